@@ -1,0 +1,7 @@
+"""somtd: self-organising maps as reinforcement-learning value functions, batched in PyTorch.
+
+Shape letters used in comments throughout: A agents (independent learners), E envs per agent,
+N neurons, D input dims, K actions, S discrete states, M samples.
+"""
+
+__version__ = "0.1.0"
