@@ -1,0 +1,364 @@
+"""SOM training rules, batched over A independent maps: Kohonen's online rule (eq. 3) and the batch map.
+
+Online rule, one sample x at a time (paper, eqs. 1-3)::
+
+    c = argmin_i ||x - w_i||^2          (winner, eq. 1)
+    h_i = h(|n_c - n_i|^2; sigma)       (neighbourhood, eq. 2)
+    w_i += eta * h_i * (x - w_i)        (update, eq. 3)
+
+Batch map (Kohonen): with the winners c(m) of all samples under the current weights,
+``w_i = sum_m h_{c(m) i} x_m / sum_m h_{c(m) i}``; neurons with no positive total weight keep their weights.
+
+Per-map / per-sample hyperparameters: ``sigma`` and ``eta`` are floats, [A] tensors (one value per map) or, in
+the epoch functions, [A, M] tensors (one value per sample). ``mask`` marks valid samples; a masked sample
+changes nothing (masked inputs must still be finite). All functions return new weights and leave their inputs
+untouched.
+
+Implementation notes (speed): the online loop is inherently sequential over samples, so each step is a handful
+of preallocated, in-place torch ops on [A, N] / [A, D, N] buffers (6-7 kernel calls per sample, batched over
+A). The winner uses the direct form sum_k (x_k - w_ik)^2 (eq. 1 exactly) because ``x - w`` is needed for the
+update anyway. When sigma and eta are constant over an epoch and the epoch is long, the per-map rows ``eta *
+h(grid_d2)`` are tabulated once ([A, N, N]) and each step only looks a row up; the result equals the per-step
+computation up to float rounding of h (~1 ulp). The batch map sums inputs per winner (``index_add_``) and then
+smooths those sums with the [N, N] neighbourhood table, O(M D + N^2 D) instead of O(M N D); with per-sample
+sigma it falls back to the direct [A, M, N] weights, in chunks. On CUDA the per-winner sums use a one-hot
+matmul, which is deterministic (``index_add_`` there uses float atomics).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from somtd import rng
+from somtd.som.distance import winners as _winners
+from somtd.som.neighbourhood import get_neighbourhood
+from somtd.som.schedules import decay
+
+PerMap = float | torch.Tensor
+
+# Online epochs at least this long (in samples) tabulate eta * h once per epoch (table cost ~ N^2 per map).
+_TABLE_MIN_M = 128
+# ... as long as the [A, N, N] table stays below this many elements (256 MiB of float32).
+_TABLE_MAX_ELEMS = 1 << 26
+# Elements of an [A, chunk, N] block in the batch map's per-sample-sigma and one-hot paths.
+_BLOCK = 1 << 22
+# Step weights eta * h below this are set to exactly 0. Far-away neurons otherwise get subnormal float32
+# weights (exp(-d2 / (2 sigma^2)) < 1.2e-38), and subnormal arithmetic is ~50x slower on x86 CPUs; a weight
+# < 1e-30 cannot move any float32 prototype of magnitude > 1e-23, so results are unchanged in practice.
+_H_TINY = 1e-30
+_LOG_H_TINY = math.log(_H_TINY)
+
+
+def _per_sample(v: PerMap, a: int, m: int, ref: torch.Tensor) -> torch.Tensor:
+    """A float, [] , [A] or [A, M] value as an [A, M] tensor on ref's device and dtype."""
+    t = torch.as_tensor(v, dtype=ref.dtype, device=ref.device)  # [], [A] or [A, M]
+    if t.dim() == 1:
+        t = t.unsqueeze(-1)  # [A, 1]
+    if t.dim() > 2:
+        raise ValueError(f"per-map value must be a float, [A] or [A, M]; got shape {tuple(t.shape)}")
+    return t.expand(a, m)  # [A, M]
+
+
+def _is_per_map(v: PerMap) -> bool:
+    """True for a float, [] or [A] value (constant over the samples of an epoch)."""
+    return not isinstance(v, torch.Tensor) or v.dim() <= 1
+
+
+def _per_map(v: PerMap, a: int, ref: torch.Tensor) -> torch.Tensor:
+    """A float, [] or [A] value as an [A, 1, 1] tensor on ref's device and dtype."""
+    return torch.as_tensor(v, dtype=ref.dtype, device=ref.device).expand(a).reshape(a, 1, 1)  # [A, 1, 1]
+
+
+def _flush_tiny(h: torch.Tensor) -> torch.Tensor:
+    """h with entries of magnitude below _H_TINY set to 0 (keeps the loops free of subnormals)."""
+    return h.masked_fill(h.abs() < _H_TINY, 0.0)  # [*]
+
+
+def _online_loop(
+    w: torch.Tensor,
+    x: torch.Tensor,
+    grid_d2: torch.Tensor,
+    sigma: PerMap,
+    eta: PerMap,
+    neighbourhood: str,
+    mask: torch.Tensor | None,
+    allow_table: bool,
+) -> torch.Tensor:
+    """The sequential rule over x [A, M, D] starting from w [A, N, D]; returns new weights [A, N, D].
+
+    Works on a transposed copy [A, D, N]: with N innermost, ``x - w`` and the update broadcast along
+    contiguous rows and the squared distance is a tiny matmul (ones [A, 1, D] @ (x - w)^2), ~1-2 us each.
+    """
+    fn = get_neighbourhood(neighbourhood)
+    a, m, d = x.shape
+    n = w.shape[1]
+    if m == 0:
+        return w.clone()  # [A, N, D]
+    wt = w.transpose(1, 2).contiguous()  # [A, D, N]  working copy
+    x = x.to(device=w.device, dtype=w.dtype)  # [A, M, D]
+    grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
+    diff = torch.empty_like(wt)  # [A, D, N]  x - w
+    sq = torch.empty_like(wt)  # [A, D, N]  (x - w)^2
+    ones = wt.new_ones((a, 1, d))  # [A, 1, D]
+    dist = wt.new_empty((a, 1, n))  # [A, 1, N]  squared distances, eq. 1
+    dist2 = dist.view(a, n)  # [A, N]
+    step = wt.new_empty((a, 1, n))  # [A, 1, N]  eta * h, one row per map
+    step2 = step.view(a, n)  # [A, N]
+    row = wt.new_empty((a, n))  # [A, N]  |n_c - n_i|^2
+    xs = x.unsqueeze(-1).unbind(1)  # M x [A, D, 1]
+
+    use_table = (
+        allow_table
+        and _is_per_map(sigma)
+        and _is_per_map(eta)
+        and m >= _TABLE_MIN_M
+        and a * n * n <= _TABLE_MAX_ELEMS
+    )
+    if use_table:
+        # Row c of map a holds eta_a * h(|n_c - n_i|^2; sigma_a), so a step only looks one row up.
+        table = _per_map(eta, a, w) * fn(grid_d2.unsqueeze(0), _per_map(sigma, a, w))  # [A, N, N]
+        table = _flush_tiny(table)  # [A, N, N]
+        table = table.reshape(a * n, n)  # [A*N, N]
+        offs = torch.arange(a, device=w.device) * n  # [A]
+        mk = None
+        if mask is not None:
+            mk = mask.to(device=w.device, dtype=w.dtype).t().unsqueeze(-1).unbind(0)  # M x [A, 1]
+        for i in range(m):
+            torch.sub(xs[i], wt, out=diff)  # [A, D, N]
+            torch.mul(diff, diff, out=sq)  # [A, D, N]
+            torch.bmm(ones, sq, out=dist)  # [A, 1, N]
+            c = dist2.argmin(-1)  # [A]  winner (lowest index on ties)
+            if a > 1:
+                c = c + offs  # [A]  row in the stacked table
+            torch.index_select(table, 0, c, out=step2)  # [A, N]
+            if mk is not None:
+                step2.mul_(mk[i])  # [A, N]
+            wt.addcmul_(diff, step)  # [A, D, N]  eq. 3
+        return wt.transpose(1, 2).contiguous()  # [A, N, D]
+
+    sig = _per_sample(sigma, a, m, w)  # [A, M]
+    et = _per_sample(eta, a, m, w)  # [A, M]
+    if mask is not None:
+        et = et * mask.to(device=w.device, dtype=w.dtype)  # [A, M]
+    if neighbourhood == "gaussian":
+        # eta * exp(-d2 / (2 sigma^2)) = exp(log(eta) + d2 * coef): two fused ops per step (needs eta >= 0).
+        coef = (-0.5 / (sig * sig)).t().unsqueeze(-1).unbind(0)  # M x [A, 1]
+        log_eta = torch.log(et).t().unsqueeze(-1).unbind(0)  # M x [A, 1]
+        for i in range(m):
+            torch.sub(xs[i], wt, out=diff)  # [A, D, N]
+            torch.mul(diff, diff, out=sq)  # [A, D, N]
+            torch.bmm(ones, sq, out=dist)  # [A, 1, N]
+            c = dist2.argmin(-1)  # [A]
+            torch.index_select(grid_d2, 0, c, out=row)  # [A, N]
+            torch.addcmul(log_eta[i], row, coef[i], out=step2)  # [A, N]  log(eta * h)
+            torch.nn.functional.threshold_(step2, _LOG_H_TINY, -math.inf).exp_()  # [A, N]  eta * h, eq. 2
+            wt.addcmul_(diff, step)  # [A, D, N]  eq. 3
+        return wt.transpose(1, 2).contiguous()  # [A, N, D]
+    sigs = sig.t().unsqueeze(-1).unbind(0)  # M x [A, 1]
+    etas = et.t().unsqueeze(-1).unbind(0)  # M x [A, 1]
+    for i in range(m):
+        torch.sub(xs[i], wt, out=diff)  # [A, D, N]
+        torch.mul(diff, diff, out=sq)  # [A, D, N]
+        torch.bmm(ones, sq, out=dist)  # [A, 1, N]
+        c = dist2.argmin(-1)  # [A]
+        torch.index_select(grid_d2, 0, c, out=row)  # [A, N]
+        torch.mul(fn(row, sigs[i]), etas[i], out=step2)  # [A, N]  eta * h
+        step2.masked_fill_(step2.abs() < _H_TINY, 0.0)  # [A, N]
+        wt.addcmul_(diff, step)  # [A, D, N]  eq. 3
+    return wt.transpose(1, 2).contiguous()  # [A, N, D]
+
+
+def online_step(
+    w: torch.Tensor,
+    x: torch.Tensor,
+    grid_d2: torch.Tensor,
+    sigma: PerMap,
+    eta: PerMap,
+    neighbourhood: str = "gaussian",
+    mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """One sample per map through eq. 3: w [A, N, D], x [A, D] -> new w [A, N, D].
+
+    ``sigma``/``eta`` float or [A]; ``mask`` [A] bool: False maps are returned unchanged. Equals one iteration
+    of ``online_epoch`` bit for bit (same code path).
+    """
+    mask2 = None if mask is None else mask.unsqueeze(-1)  # [A, 1]
+    new = _online_loop(
+        w, x.unsqueeze(1), grid_d2, sigma, eta, neighbourhood, mask2, allow_table=False
+    )  # [A, N, D]
+    if mask is None:
+        return new
+    return torch.where(mask.view(-1, 1, 1), new, w)  # [A, N, D]
+
+
+def online_epoch(
+    w: torch.Tensor,
+    x: torch.Tensor,
+    grid_d2: torch.Tensor,
+    sigma: PerMap,
+    eta: PerMap,
+    neighbourhood: str = "gaussian",
+    mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """The paper's sequential rule over x [A, M, D] in the given order (sample 0 first), batched over A maps.
+
+    ``sigma``/``eta``: float, [A] or [A, M] (per-sample values, e.g. from a per-sample schedule); ``mask`` [A,
+    M] bool skips samples. Returns new w [A, N, D].
+    """
+    return _online_loop(w, x, grid_d2, sigma, eta, neighbourhood, mask, allow_table=True)
+
+
+def _winner_sums(
+    x: torch.Tensor, win: torch.Tensor, n: int, wt: torch.Tensor | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-neuron sums of the (weighted) inputs won by each neuron: (S [A, N, D], count [A, N])."""
+    a, m, d = x.shape
+    ones = torch.ones((a, m), dtype=x.dtype, device=x.device) if wt is None else wt  # [A, M]
+    if x.device.type == "cuda":
+        s = x.new_zeros((a, n, d))  # [A, N, D]
+        cnt = x.new_zeros((a, n, 1))  # [A, N, 1]
+        step = max(1, _BLOCK // max(1, a * n))
+        for s0 in range(0, m, step):
+            oh = torch.nn.functional.one_hot(win[:, s0 : s0 + step], n).to(x.dtype)  # [A, m, N]
+            oh = oh * ones[:, s0 : s0 + step].unsqueeze(-1)  # [A, m, N]
+            s.baddbmm_(oh.transpose(1, 2), x[:, s0 : s0 + step])  # [A, N, D]
+            cnt.baddbmm_(oh.transpose(1, 2), ones.new_ones((a, oh.shape[1], 1)))  # [A, N, 1]
+        return s, cnt.squeeze(-1)  # [A, N, D], [A, N]
+    flat = (win + torch.arange(a, device=x.device).unsqueeze(-1) * n).reshape(-1)  # [A*M]
+    xw = x if wt is None else x * wt.unsqueeze(-1)  # [A, M, D]
+    s = x.new_zeros((a * n, d)).index_add_(0, flat, xw.reshape(a * m, d))  # [A*N, D]
+    cnt = x.new_zeros((a * n,)).index_add_(0, flat, ones.reshape(-1))  # [A*N]
+    return s.view(a, n, d), cnt.view(a, n)  # [A, N, D], [A, N]
+
+
+def batch_map_epoch(
+    w: torch.Tensor,
+    x: torch.Tensor,
+    grid_d2: torch.Tensor,
+    sigma: PerMap,
+    neighbourhood: str = "gaussian",
+    mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """One epoch of Kohonen's batch map: w [A, N, D], x [A, M, D] -> new w [A, N, D].
+
+    ``sigma``: float, [A] or [A, M] (per-sample width); ``mask`` [A, M] bool drops samples. Neurons whose
+    total neighbourhood weight is not positive keep their weights.
+    """
+    fn = get_neighbourhood(neighbourhood)
+    a, m, d = x.shape
+    n = w.shape[1]
+    x = x.to(w.dtype)  # [A, M, D]
+    grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
+    wt = None if mask is None else mask.to(device=w.device, dtype=w.dtype)  # [A, M]
+    win, _ = _winners(x, w)  # [A, M]
+    if _is_per_map(sigma):
+        if isinstance(sigma, torch.Tensor) and sigma.dim() == 1:
+            h = fn(grid_d2.unsqueeze(0), _per_map(sigma, a, w))  # [A, N, N]  h[a, c, i]
+        else:
+            h = fn(grid_d2, float(sigma) if not isinstance(sigma, torch.Tensor) else sigma.to(w))  # [N, N]
+        h = _flush_tiny(h)  # [A, N, N] or [N, N]
+        s, cnt = _winner_sums(x, win, n, wt)  # [A, N, D], [A, N]
+        h_t = h.transpose(-1, -2)  # [A, N, N] or [N, N]  h_t[i, c]
+        num = torch.matmul(h_t, s)  # [A, N, D]
+        den = torch.matmul(h_t, cnt.unsqueeze(-1))  # [A, N, 1]
+    else:
+        sig = _per_sample(sigma, a, m, w)  # [A, M]
+        num = w.new_zeros((a, n, d))  # [A, N, D]
+        den = w.new_zeros((a, n, 1))  # [A, N, 1]
+        step = max(1, _BLOCK // max(1, a * n))
+        for s0 in range(0, m, step):
+            hh = fn(grid_d2[win[:, s0 : s0 + step]], sig[:, s0 : s0 + step].unsqueeze(-1))  # [A, m, N]
+            hh = _flush_tiny(hh)  # [A, m, N]
+            if wt is not None:
+                hh = hh * wt[:, s0 : s0 + step].unsqueeze(-1)  # [A, m, N]
+            num.baddbmm_(hh.transpose(1, 2), x[:, s0 : s0 + step])  # [A, N, D]
+            den.add_(hh.sum(1).unsqueeze(-1))  # [A, N, 1]
+    ok = den > 0  # [A, N, 1]
+    return torch.where(ok, num / torch.where(ok, den, torch.ones_like(den)), w)  # [A, N, D]
+
+
+def _unsqueeze_per_map(v: PerMap) -> PerMap:
+    """[A] -> [A, 1] so a per-agent value broadcasts against per-sample steps [1, M]."""
+    return v.unsqueeze(-1) if isinstance(v, torch.Tensor) and v.dim() == 1 else v
+
+
+def epoch_order(seeds: torch.Tensor, epoch: int, m: int) -> torch.Tensor:
+    """Random visiting order of M samples for one epoch, per map: a permutation [A, M] long.
+
+    Stream ``rng.STREAM_SOM_ORDER`` with counter = epoch, so map a's order depends only on (seeds[a], epoch).
+    """
+    bits = rng.random_bits(seeds, rng.STREAM_SOM_ORDER, epoch, (m,))  # [A, M]
+    return torch.sort(bits, dim=-1, stable=True).indices  # [A, M]
+
+
+def train_offline(
+    w: torch.Tensor,
+    x: torch.Tensor,
+    grid_d2: torch.Tensor,
+    *,
+    epochs: int,
+    sigma_start: PerMap,
+    sigma_end: PerMap,
+    eta_start: PerMap | None = None,
+    eta_end: PerMap | None = None,
+    schedule: str = "linear",
+    mode: str = "online",
+    per: str = "epoch",
+    neighbourhood: str = "gaussian",
+    seeds: torch.Tensor | None = None,
+    mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Offline SOM training on a fixed data set x [A, M, D] for ``epochs`` passes; returns new w [A, N, D].
+
+    - ``mode="online"``: the sequential rule (eq. 3), one sample after another; ``"batch"``: Kohonen's batch
+      map (one update per epoch; ignores eta).
+    - ``per="epoch"``: sigma/eta follow ``schedule`` over epochs, t = epoch, T = epochs - 1 (so the last epoch
+      uses the end values; a single epoch uses the start values). ``per="sample"``: over all samples,
+      t = epoch * M + m, T = epochs * M - 1.
+    - sigma/eta start/end: floats or [A] tensors (per-map hyperparameters).
+    - ``seeds`` [A] int64: shuffle the order every epoch (``epoch_order``, stream STREAM_SOM_ORDER, counter =
+      epoch); None keeps the given order. ``mask`` [A, M] bool drops samples.
+    """
+    if mode not in ("online", "batch"):
+        raise ValueError(f"unknown mode {mode!r}; valid: ['batch', 'online']")
+    if per not in ("epoch", "sample"):
+        raise ValueError(f"unknown per {per!r}; valid: ['epoch', 'sample']")
+    get_neighbourhood(neighbourhood)
+    decay(schedule, 1.0, 1.0, 0, 1)  # validates the schedule name before any work
+    if mode == "online" and (eta_start is None or eta_end is None):
+        raise ValueError("online mode needs eta_start and eta_end")
+    a, m, d = x.shape
+    w = w.clone()  # [A, N, D]
+    steps = torch.arange(m, device=w.device, dtype=torch.float64).unsqueeze(0)  # [1, M]
+    for e in range(epochs):
+        if seeds is not None:
+            order = epoch_order(seeds.to(x.device), e, m)  # [A, M]
+            xe = x.gather(1, order.unsqueeze(-1).expand(a, m, d))  # [A, M, D]
+            me = None if mask is None else mask.gather(1, order)  # [A, M]
+        else:
+            xe, me = x, mask  # [A, M, D], [A, M]
+        if per == "epoch":
+            sig = decay(schedule, sigma_start, sigma_end, e, epochs - 1)  # float or [A]
+            eta = (
+                None if mode == "batch" else decay(schedule, eta_start, eta_end, e, epochs - 1)
+            )  # float or [A]
+        else:
+            t = steps + e * m  # [1, M]
+            T = epochs * m - 1
+            sig = decay(
+                schedule, _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end), t, T
+            )  # [., M]
+            sig = sig.to(w.dtype).expand(a, m)  # [A, M]
+            eta = None
+            if mode == "online":
+                eta = decay(
+                    schedule, _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end), t, T
+                )  # [., M]
+                eta = eta.to(w.dtype).expand(a, m)  # [A, M]
+        if mode == "online":
+            w = online_epoch(w, xe, grid_d2, sig, eta, neighbourhood, me)  # [A, N, D]
+        else:
+            w = batch_map_epoch(w, xe, grid_d2, sig, neighbourhood, me)  # [A, N, D]
+    return w
