@@ -6,8 +6,8 @@ which is what makes winner search fast on CPU and GPU. The form loses absolute p
 order 1 in float32 the error is ~1e-6, far below typical winner margins. (The sequential online rule in
 ``update.py`` needs ``x - w`` anyway and uses the direct difference form instead.)
 
-Winner search works through M in chunks so the [A, chunk, N] score block stays cache-sized on CPU (and bounded
-in memory on GPU); ``chunk=None`` picks a size per device.
+Winner search works through M in chunks so each map's [chunk, N] score block stays cache-sized on CPU (and the
+[A, chunk, N] block bounded in memory on GPU); ``chunk=None`` picks a size per device.
 """
 
 from __future__ import annotations
@@ -18,6 +18,15 @@ import torch
 # on GPU larger blocks are faster and memory is the only limit.
 _CPU_BLOCK = 1 << 18
 _GPU_BLOCK = 1 << 26
+
+
+def _pad_k1(x: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """For D = 1, append a zero input dim to both operands (the products are unchanged): a K = 1 matmul is
+    an outer product whose CPU kernel gives results that depend on the batch size A, which would break the
+    rule that a population member equals its solo run bit for bit."""
+    if x.shape[-1] != 1:
+        return x, w
+    return torch.nn.functional.pad(x, (0, 1)), torch.nn.functional.pad(w, (0, 1))  # [A, M, 2], [A, N, 2]
 
 
 def sq_norms(w: torch.Tensor) -> torch.Tensor:
@@ -33,16 +42,23 @@ def sq_distances(x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor | None = N
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
     x_sq = (x * x).sum(-1, keepdim=True)  # [A, M, 1]
+    x, w = _pad_k1(x, w)  # [A, M, D'], [A, N, D']
     d = torch.baddbmm(w_sq.unsqueeze(1), x, w.transpose(1, 2), alpha=-2.0)  # [A, M, N]
     return d.add_(x_sq).clamp_(min=0.0)  # [A, M, N]
 
 
 def _chunk_rows(x: torch.Tensor, n: int, chunk: int | None) -> int:
-    """Rows of M per chunk so that an [A, chunk, N] block stays near the device's block budget."""
+    """Rows of M per chunk.
+
+    CPU: a [chunk, N] block per map near the cache budget, independent of A, so every map sees the same matmul
+    shapes whatever the batch (a population member equals its solo run bit for bit). GPU: the whole
+    [A, chunk, N] block within the memory budget.
+    """
     if chunk is not None:
         return max(1, int(chunk))
-    budget = _GPU_BLOCK if x.device.type == "cuda" else _CPU_BLOCK
-    return max(1, budget // max(1, x.shape[0] * n))
+    if x.device.type == "cuda":
+        return max(1, _GPU_BLOCK // max(1, x.shape[0] * n))
+    return max(1, _CPU_BLOCK // max(1, n))
 
 
 def winners(
@@ -58,7 +74,9 @@ def winners(
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
     w_sq1 = w_sq.unsqueeze(1)  # [A, 1, N]
-    w_t = w.transpose(1, 2)  # [A, D, N]
+    x_sq = (x * x).sum(-1)  # [A, M]
+    x, w = _pad_k1(x, w)  # [A, M, D'], [A, N, D']
+    w_t = w.transpose(1, 2)  # [A, D', N]
     step = _chunk_rows(x, n, chunk)
     if step >= m:
         score = torch.baddbmm(w_sq1, x, w_t, alpha=-2.0)  # [A, M, N]
@@ -69,7 +87,6 @@ def winners(
         for s in range(0, m, step):
             score = torch.baddbmm(w_sq1, x[:, s : s + step], w_t, alpha=-2.0)  # [A, m, N]
             torch.min(score, dim=-1, out=(val[:, s : s + step], idx[:, s : s + step]))  # [A, m]
-    x_sq = (x * x).sum(-1)  # [A, M]
     return idx, (val + x_sq).clamp_(min=0.0)  # [A, M], [A, M]
 
 
@@ -87,7 +104,9 @@ def two_winners(
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
     w_sq1 = w_sq.unsqueeze(1)  # [A, 1, N]
-    w_t = w.transpose(1, 2)  # [A, D, N]
+    x_sq = (x * x).sum(-1)  # [A, M]
+    x, w = _pad_k1(x, w)  # [A, M, D'], [A, N, D']
+    w_t = w.transpose(1, 2)  # [A, D', N]
     step = _chunk_rows(x, n, chunk)
     vals, idxs = [], []
     for s in range(0, max(m, 1), step):
@@ -97,5 +116,4 @@ def two_winners(
         idxs.append(i)
     val = torch.cat(vals, dim=1) if len(vals) > 1 else vals[0]  # [A, M, 2]
     idx = torch.cat(idxs, dim=1) if len(idxs) > 1 else idxs[0]  # [A, M, 2]
-    x_sq = (x * x).sum(-1, keepdim=True)  # [A, M, 1]
-    return idx, (val + x_sq).clamp_(min=0.0)  # [A, M, 2], [A, M, 2]
+    return idx, (val + x_sq.unsqueeze(-1)).clamp_(min=0.0)  # [A, M, 2], [A, M, 2]

@@ -12,12 +12,14 @@ Conventions (chosen so schedules are safe in training loops):
 - ``t / T`` is clamped to [0, 1]: before 0 the value is ``start``, past T it stays at ``end``.
 - ``T <= 0`` means "no decay": the value is ``start`` (e.g. a one-epoch run with per-epoch decay).
 - ``start``, ``end`` are floats or tensors (e.g. [A] per-agent hyperparameters); ``t`` an int/float or a
-  tensor; ``T`` an int/float or a tensor. Plain numbers in give a float out; any tensor in gives a tensor
-  (float32 unless a float64 tensor is involved), broadcast over all the inputs' shapes.
+  tensor; ``T`` an int/float or a tensor. Plain numbers in give a float out; any tensor in gives a tensor,
+  broadcast over all the inputs' shapes (float32 unless a float64 tensor is involved; integer steps count as
+  float32). For [A] start/end with per-sample steps [M], pass start[:, None] and t[None, :] to get [A, M].
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import torch
@@ -56,6 +58,7 @@ def get_schedule(name: str) -> Callable[[Value, Value, Value], Value]:
 
 
 def _as_float_tensor(v: Value, device: torch.device | None) -> torch.Tensor:
+    """v as a tensor on device; integer tensors become float32."""
     t = torch.as_tensor(v, device=device)  # [*]
     return t if t.is_floating_point() else t.to(torch.float32)  # [*]
 
@@ -75,15 +78,18 @@ def decay(name: str, start: Value, end: Value, t: Value, T: Value) -> Value:
     """Value of schedule ``name`` at step ``t`` of ``T`` (see the module docstring for the conventions)."""
     fn = get_schedule(name)
     frac = progress(t, T)
-    if isinstance(frac, torch.Tensor) or isinstance(start, torch.Tensor) or isinstance(end, torch.Tensor):
-        dev = next(v.device for v in (frac, start, end) if isinstance(v, torch.Tensor))
-        start_t = _as_float_tensor(start, dev)  # [*]
-        end_t = _as_float_tensor(end, dev)  # [*]
-        frac_t = _as_float_tensor(frac, dev)  # [*]
-        out = fn(start_t, end_t, frac_t)  # [*]
-        # Pin the endpoints exactly (pow/division can be off by an ulp).
-        out = torch.where(frac_t <= 0, start_t, out)  # [*]
-        return torch.where(frac_t >= 1, end_t, out)  # [*]
+    tensors = [v for v in (frac, start, end) if isinstance(v, torch.Tensor)]
+    if tensors:
+        # Python numbers become tensors of the tensors' float dtype, so a float hyperparameter and the same
+        # value inside a per-agent tensor give bit-identical schedules (solo run == population member).
+        dev = tensors[0].device
+        floats = [v.dtype for v in tensors if v.is_floating_point()]
+        dtype = functools.reduce(torch.promote_types, floats, floats[0]) if floats else torch.float32
+        frac, start, end = (torch.as_tensor(v, dtype=dtype, device=dev) for v in (frac, start, end))  # [*]
+        out = fn(start, end, frac)  # [*]
+        # Pin the endpoints exactly (pow / division can be off by an ulp).
+        out = torch.where(frac <= 0, start, out)  # [*]
+        return torch.where(frac >= 1, end, out)  # [*]
     if frac <= 0:
         return float(start)
     if frac >= 1:

@@ -40,8 +40,8 @@ PerMap = float | torch.Tensor
 
 # Online epochs at least this long (in samples) tabulate eta * h once per epoch (table cost ~ N^2 per map).
 _TABLE_MIN_M = 128
-# ... as long as the [A, N, N] table stays below this many elements (256 MiB of float32).
-_TABLE_MAX_ELEMS = 1 << 26
+# ... as long as the [A, N, N] table stays below this many elements (64 MiB of float32).
+_TABLE_MAX_ELEMS = 1 << 24
 # Elements of an [A, chunk, N] block in the batch map's per-sample-sigma and one-hot paths.
 _BLOCK = 1 << 22
 # Step weights eta * h below this are set to exactly 0. Far-away neurons otherwise get subnormal float32
@@ -210,27 +210,24 @@ def online_epoch(
     return _online_loop(w, x, grid_d2, sigma, eta, neighbourhood, mask, allow_table=True)
 
 
-def _winner_sums(
-    x: torch.Tensor, win: torch.Tensor, n: int, wt: torch.Tensor | None
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-neuron sums of the (weighted) inputs won by each neuron: (S [A, N, D], count [A, N])."""
-    a, m, d = x.shape
-    ones = torch.ones((a, m), dtype=x.dtype, device=x.device) if wt is None else wt  # [A, M]
-    if x.device.type == "cuda":
-        s = x.new_zeros((a, n, d))  # [A, N, D]
-        cnt = x.new_zeros((a, n, 1))  # [A, N, 1]
+def _winner_sums(xa: torch.Tensor, win: torch.Tensor, n: int, onehot: bool | None = None) -> torch.Tensor:
+    """Per-neuron sums of the rows of xa [A, M, K] over the samples each neuron wins, [A, N, K].
+
+    ``onehot`` picks the one-hot matmul (deterministic on CUDA) over ``index_add_``; None: on CUDA only.
+    """
+    a, m, k = xa.shape
+    if onehot is None:
+        onehot = xa.device.type == "cuda"
+    if onehot:
+        s = xa.new_zeros((a, n, k))  # [A, N, K]
         step = max(1, _BLOCK // max(1, a * n))
         for s0 in range(0, m, step):
-            oh = torch.nn.functional.one_hot(win[:, s0 : s0 + step], n).to(x.dtype)  # [A, m, N]
-            oh = oh * ones[:, s0 : s0 + step].unsqueeze(-1)  # [A, m, N]
-            s.baddbmm_(oh.transpose(1, 2), x[:, s0 : s0 + step])  # [A, N, D]
-            cnt.baddbmm_(oh.transpose(1, 2), ones.new_ones((a, oh.shape[1], 1)))  # [A, N, 1]
-        return s, cnt.squeeze(-1)  # [A, N, D], [A, N]
-    flat = (win + torch.arange(a, device=x.device).unsqueeze(-1) * n).reshape(-1)  # [A*M]
-    xw = x if wt is None else x * wt.unsqueeze(-1)  # [A, M, D]
-    s = x.new_zeros((a * n, d)).index_add_(0, flat, xw.reshape(a * m, d))  # [A*N, D]
-    cnt = x.new_zeros((a * n,)).index_add_(0, flat, ones.reshape(-1))  # [A*N]
-    return s.view(a, n, d), cnt.view(a, n)  # [A, N, D], [A, N]
+            oh = torch.nn.functional.one_hot(win[:, s0 : s0 + step], n).to(xa.dtype)  # [A, m, N]
+            s.baddbmm_(oh.transpose(1, 2), xa[:, s0 : s0 + step])  # [A, N, K]
+        return s  # [A, N, K]
+    flat = (win + torch.arange(a, device=xa.device).unsqueeze(-1) * n).reshape(-1)  # [A*M]
+    s = xa.new_zeros((a * n, k)).index_add_(0, flat, xa.reshape(a * m, k))  # [A*N, K]
+    return s.view(a, n, k)  # [A, N, K]
 
 
 def batch_map_epoch(
@@ -249,32 +246,29 @@ def batch_map_epoch(
     fn = get_neighbourhood(neighbourhood)
     a, m, d = x.shape
     n = w.shape[1]
-    x = x.to(w.dtype)  # [A, M, D]
+    x = x.to(device=w.device, dtype=w.dtype)  # [A, M, D]
     grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
-    wt = None if mask is None else mask.to(device=w.device, dtype=w.dtype)  # [A, M]
     win, _ = _winners(x, w)  # [A, M]
+    # Inputs with a column of sample weights appended: one matmul then yields numerator and denominator
+    # (and never degenerates into a matrix-vector product, whose result can depend on the batch size A).
+    wt = (
+        x.new_ones((a, m, 1)) if mask is None else mask.to(device=w.device, dtype=w.dtype).unsqueeze(-1)
+    )  # [A, M, 1]
+    xa = torch.cat((x * wt, wt), dim=-1) if mask is not None else torch.cat((x, wt), dim=-1)  # [A, M, D+1]
     if _is_per_map(sigma):
-        if isinstance(sigma, torch.Tensor) and sigma.dim() == 1:
-            h = fn(grid_d2.unsqueeze(0), _per_map(sigma, a, w))  # [A, N, N]  h[a, c, i]
-        else:
-            h = fn(grid_d2, float(sigma) if not isinstance(sigma, torch.Tensor) else sigma.to(w))  # [N, N]
-        h = _flush_tiny(h)  # [A, N, N] or [N, N]
-        s, cnt = _winner_sums(x, win, n, wt)  # [A, N, D], [A, N]
-        h_t = h.transpose(-1, -2)  # [A, N, N] or [N, N]  h_t[i, c]
-        num = torch.matmul(h_t, s)  # [A, N, D]
-        den = torch.matmul(h_t, cnt.unsqueeze(-1))  # [A, N, 1]
+        # A float sigma goes through the same [A, 1, 1] tensor as a per-map one (bit-identical results).
+        h = _flush_tiny(fn(grid_d2.unsqueeze(0), _per_map(sigma, a, w)))  # [A, N, N]  h[a, c, i]
+        s = _winner_sums(xa, win, n)  # [A, N, D+1]
+        nd = torch.bmm(h.transpose(1, 2), s)  # [A, N, D+1]
     else:
         sig = _per_sample(sigma, a, m, w)  # [A, M]
-        num = w.new_zeros((a, n, d))  # [A, N, D]
-        den = w.new_zeros((a, n, 1))  # [A, N, 1]
+        nd = w.new_zeros((a, n, d + 1))  # [A, N, D+1]
         step = max(1, _BLOCK // max(1, a * n))
         for s0 in range(0, m, step):
             hh = fn(grid_d2[win[:, s0 : s0 + step]], sig[:, s0 : s0 + step].unsqueeze(-1))  # [A, m, N]
             hh = _flush_tiny(hh)  # [A, m, N]
-            if wt is not None:
-                hh = hh * wt[:, s0 : s0 + step].unsqueeze(-1)  # [A, m, N]
-            num.baddbmm_(hh.transpose(1, 2), x[:, s0 : s0 + step])  # [A, N, D]
-            den.add_(hh.sum(1).unsqueeze(-1))  # [A, N, 1]
+            nd.baddbmm_(hh.transpose(1, 2), xa[:, s0 : s0 + step])  # [A, N, D+1]
+    num, den = nd[..., :d], nd[..., d:]  # [A, N, D], [A, N, 1]
     ok = den > 0  # [A, N, 1]
     return torch.where(ok, num / torch.where(ok, den, torch.ones_like(den)), w)  # [A, N, D]
 
@@ -331,6 +325,15 @@ def train_offline(
         raise ValueError("online mode needs eta_start and eta_end")
     a, m, d = x.shape
     w = w.clone()  # [A, N, D]
+    # Hyperparameters as tensors of w's dtype, so a float and the same value in an [A] tensor give identical
+    # schedules (solo run == population member, bit for bit).
+    sigma_start, sigma_end = (
+        torch.as_tensor(v, dtype=w.dtype, device=w.device) for v in (sigma_start, sigma_end)
+    )
+    if eta_start is not None and eta_end is not None:
+        eta_start, eta_end = (
+            torch.as_tensor(v, dtype=w.dtype, device=w.device) for v in (eta_start, eta_end)
+        )
     steps = torch.arange(m, device=w.device, dtype=torch.float64).unsqueeze(0)  # [1, M]
     for e in range(epochs):
         if seeds is not None:
