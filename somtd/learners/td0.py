@@ -1,0 +1,107 @@
+"""TD(0) value iteration with a model (paper section 3).
+
+For every env and every action valid in its state the env's model predicts (next state, reward); the look-ahead
+scores r + gamma * V(next) for all of them in one batched value call and takes the best valid action. The paper
+writes argmin, but its rewards are costs (-1), so the best action maximises. Ties are broken at random (seeded,
+per agent); the policy is epsilon-greedy over the valid actions. After the env step the target is
+y = r + gamma * V(s') (y = r when s' is terminal; on truncation it bootstraps unless ``bootstrap_truncated`` is
+off, which makes the time limit the end of the return, as the Khepera experiment with gamma = 1 needs).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from somtd import rng
+from somtd.envs.base import BatchedEnv, StepResult
+from somtd.values.base import ValueFunction
+
+
+def first_true(mask: torch.Tensor) -> torch.Tensor:
+    """Index of the first True along the last dim [..., K] -> [...] (0 where none)."""
+    return mask.to(torch.uint8).argmax(dim=-1)  # [...]
+
+
+def epsilon_greedy(
+    q: torch.Tensor,
+    valid: torch.Tensor,
+    epsilon: torch.Tensor,
+    seeds: torch.Tensor,
+    step: int,
+    greedy: bool,
+) -> torch.Tensor:
+    """Epsilon-greedy choice over valid actions from scores ``q`` [A, E, K]; returns [A, E] long."""
+    q = torch.where(valid, q, torch.full_like(q, -torch.inf))  # [A, E, K]
+    best = (q == q.amax(dim=-1, keepdim=True)) & valid  # [A, E, K]
+    if greedy:
+        return first_true(best)  # [A, E]
+    a_greedy = rng.choose_masked(seeds, rng.STREAM_TIEBREAK, step, best)  # [A, E]
+    explore = rng.uniform(seeds, rng.STREAM_EXPLORE, step, tuple(q.shape[1:2])) < epsilon.view(-1, 1)  # [A, E]
+    a_random = rng.choose_masked(seeds, rng.STREAM_EXPLORE_ACTION, step, valid)  # [A, E]
+    return torch.where(explore, a_random, a_greedy)  # [A, E]
+
+
+class TD0Model:
+    """TD(0) with one-step model look-ahead, batched over agents and envs; hyperparameters are [A] tensors."""
+
+    def __init__(
+        self,
+        value: ValueFunction,
+        *,
+        gamma: torch.Tensor,
+        epsilon: torch.Tensor,
+        seeds: torch.Tensor,
+        model_reward: bool = True,
+        bootstrap_truncated: bool = True,
+    ) -> None:
+        self.value = value
+        self.gamma = gamma  # [A]
+        self.epsilon = epsilon  # [A]
+        self.seeds = seeds  # [A]
+        self.model_reward = model_reward
+        self.bootstrap_truncated = bootstrap_truncated
+
+    def lookahead(self, env: BatchedEnv, state: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        """Scores r(s, a) + gamma * V(f(s, a)) [A, E, K] and the valid mask [A, E, K]."""
+        pred = env.model(state)
+        a, e, k, d = pred.next_obs.shape  # A, E, K, D
+        v_next = self.value.value(pred.next_obs.reshape(a, e * k, d)).view(a, e, k)  # [A, E, K]
+        v_next = torch.where(pred.terminated, torch.zeros_like(v_next), v_next)  # [A, E, K]
+        q = self.gamma.view(-1, 1, 1) * v_next  # [A, E, K]
+        if self.model_reward:
+            q = q + pred.reward  # [A, E, K]
+        return q, pred.valid
+
+    def act(self, env: BatchedEnv, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+        q, valid = self.lookahead(env, state)  # [A, E, K], [A, E, K]
+        return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
+
+    def targets(self, result: StepResult) -> torch.Tensor:
+        """y = r + gamma * V(s'), V(s') = 0 at terminal states (and at truncation unless bootstrapping)."""
+        v_next = self.value.value(result.next_obs)  # [A, E]
+        boot = ~result.terminated  # [A, E]
+        if not self.bootstrap_truncated:
+            boot = boot & ~result.truncated  # [A, E]
+        v_next = torch.where(boot, v_next, torch.zeros_like(v_next))  # [A, E]
+        return result.reward + self.gamma.view(-1, 1) * v_next  # [A, E]
+
+    def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
+        y = self.targets(result)  # [A, E]
+        mask = active.view(-1, 1).expand_as(y)  # [A, E]
+        return self.value.update(obs, y, mask)  # [A, E]
+
+
+class RandomPolicy:
+    """Uniform over the valid actions, learns nothing: the baseline of the Khepera experiment."""
+
+    def __init__(self, seeds: torch.Tensor) -> None:
+        self.seeds = seeds  # [A]
+
+    def act(self, env: BatchedEnv, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+        valid = env.valid_actions(state)  # [A, E, K]
+        return rng.choose_masked(self.seeds, rng.STREAM_EXPLORE_ACTION, step, valid)  # [A, E]
+
+    def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
+        return torch.zeros_like(result.reward)  # [A, E]

@@ -1,0 +1,128 @@
+"""SOM value map (paper section 4): a Kohonen map whose neurons carry one output weight each, the state value.
+
+Readouts (``agent.readout``):
+
+- ``winner`` (the paper): V(s) is the output weight of the winner neuron (eq. 1). V is then constant over each
+  neuron's Voronoi cell, so a greedy look-ahead sees no gradient between states mapped to the same neuron.
+- ``soft``: V(s) = sum_i g_i(s) v_i with g a normalised Gaussian of the input-space distances to the
+  prototypes, width ``soft_width`` times the mean spacing of grid-adjacent prototypes (measured once after
+  pre-classification). The output-weight update is weighted the same way: the kernel is g_i / max_j g_j, so
+  the nearest prototype moves by eta2, exactly as the winner does under eq. 7.
+
+Updates, for a batch of visited states x_m with targets y_m (m over the E envs of one agent):
+
+- output weights (eq. 7): v_i += eta2 * sum_m k_mi (y_m - v_i) / max(1, sum_m k_mi), with k the grid
+  neighbourhood h_ci (winner readout) or the soft kernel;
+- optional refinement of the prototypes at visited states (eq. 3 with the online sigma and eta; the paper's
+  Khepera values are sigma = 0.1, eta = 0.3) through the same normalised rule.
+
+With one env per agent both are exactly the paper's sequential rules.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from somtd.som import (
+    grid_coords,
+    grid_sq_dists,
+    mean_neighbour_spacing,
+    neighbourhood,
+    sq_distances,
+)
+from somtd.values.base import normalised_update
+
+READOUTS = ("winner", "soft")
+
+
+class SomValueMap:
+    """A SOM value function for A agents: prototypes ``w`` [A, N, D] and output weights ``v`` [A, N]."""
+
+    def __init__(
+        self,
+        weights: torch.Tensor,
+        rows: int,
+        cols: int,
+        *,
+        value_init: torch.Tensor,
+        sigma: torch.Tensor,
+        eta: torch.Tensor,
+        eta2: torch.Tensor,
+        refine: bool = True,
+        readout: str = "soft",
+        soft_width: torch.Tensor | None = None,
+        neighbourhood_name: str = "gaussian",
+    ) -> None:
+        if readout not in READOUTS:
+            raise ValueError(f"unknown readout {readout!r}; expected one of {', '.join(READOUTS)}")
+        self.w = weights.to(torch.float32).clone()  # [A, N, D]
+        self.num_agents, n, _ = self.w.shape  # A, N
+        if n != rows * cols:
+            raise ValueError(f"weights have {n} neurons but the grid is {rows}x{cols}")
+        self.rows, self.cols = rows, cols
+        dev = self.w.device
+        self.coords = grid_coords(rows, cols, device=dev)  # [N, 2]
+        self.grid_d2 = grid_sq_dists(self.coords)  # [N, N]
+        self.v = value_init.to(self.w).view(-1, 1).repeat(1, n)  # [A, N]
+        self.sigma = sigma.to(self.w)  # [A]
+        self.eta = eta.to(self.w)  # [A]
+        self.eta2 = eta2.to(self.w)  # [A]
+        self.refine = refine
+        self.readout = readout
+        self.neighbourhood_name = neighbourhood_name
+        width = soft_width if soft_width is not None else torch.ones(self.num_agents)  # [A]
+        spacing = mean_neighbour_spacing(self.w, self.coords)  # [A]
+        self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
+
+    # -- readout ---------------------------------------------------------------------------------------------
+    def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
+        return -d2 / (2.0 * self.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        d2 = sq_distances(obs, self.w)  # [A, M, N]
+        if self.readout == "winner":
+            c = d2.argmin(dim=-1)  # [A, M]
+            return torch.gather(self.v, 1, c)  # [A, M]
+        g = torch.softmax(self._soft_logits(d2), dim=-1)  # [A, M, N]
+        return torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+
+    # -- learning --------------------------------------------------------------------------------------------
+    def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        d2 = sq_distances(obs, self.w)  # [A, M, N]
+        c = d2.argmin(dim=-1)  # [A, M]
+        m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
+        h = neighbourhood(self.neighbourhood_name, self.grid_d2, c, self.sigma) * m  # [A, M, N]
+        if self.readout == "winner":
+            before = torch.gather(self.v, 1, c)  # [A, M]
+            # eq. 7: each neuron moves toward the target by its neighbourhood weight
+            dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
+        else:
+            g = torch.softmax(self._soft_logits(d2), dim=-1) * m  # [A, M, N]
+            before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+            # the readout's own weights share the TD error (semi-gradient of (y - V)^2): pulling every
+            # neighbour toward y instead would drag the successor's neuron toward r + V(s') and drift down
+            err = (target - before).unsqueeze(-1) * m  # [A, M, 1]
+            den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
+            dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
+        self.v += dv.squeeze(-1)  # [A, N]
+        if self.refine:
+            self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
+        return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
+
+    # -- bookkeeping -----------------------------------------------------------------------------------------
+    def num_parameters(self) -> int:
+        n, d = self.w.shape[1], self.w.shape[2]
+        return n * d + n
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {"w": self.w.clone(), "v": self.v.clone(), "tau": self.tau.clone()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        for key in ("w", "v", "tau"):
+            if state[key].shape != getattr(self, key).shape:
+                raise ValueError(
+                    f"SOM {key} shape {tuple(state[key].shape)} does not match {tuple(getattr(self, key).shape)}"
+                )
+        self.w.copy_(state["w"])
+        self.v.copy_(state["v"])
+        self.tau.copy_(state["tau"])
