@@ -1,0 +1,46 @@
+# somtd developer commands. `make help` lists them.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+CONFIG ?= configs/gridworld.yaml
+TORCH_VERSION ?= 2.13.0
+
+.DEFAULT_GOAL := help
+.PHONY: help install test test-fast lint train tensorboard bench bench-quick reproduce clean
+
+help: ## list the targets
+	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-12s %s\n", $$1, $$2}'
+
+install: ## create .venv, install torch==$(TORCH_VERSION) (CPU) first, then somtd with dev extras
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q torch==$(TORCH_VERSION)
+	$(BIN)/pip install -q -e '.[dev,sweep]'
+
+test: ## the whole test suite, slow learning tests included (what CI runs)
+	$(BIN)/pytest
+
+test-fast: ## the suite without the slow learning tests
+	$(BIN)/pytest -m 'not slow'
+
+lint: ## ruff check and format check
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+train: ## train one config: make train CONFIG=configs/khepera.yaml
+	$(BIN)/somtd-train --config $(CONFIG)
+
+tensorboard: ## serve TensorBoard on the runs/ directory
+	$(BIN)/tensorboard --logdir runs
+
+bench: ## run the benchmarks (figures for BENCHMARKS.md)
+	$(BIN)/python scripts/bench_core.py
+
+bench-quick: ## benchmarks in quick mode (CI smoke; asserts nothing about speed)
+	$(BIN)/python scripts/bench_core.py --quick
+
+reproduce: ## reproduce the paper's gridworld figure into docs/results/
+	$(BIN)/python scripts/reproduce_gridworld.py
+
+clean: ## remove caches and build outputs (keeps .venv and runs/)
+	rm -rf build dist *.egg-info .pytest_cache .ruff_cache

@@ -1,0 +1,128 @@
+"""``somtd-train``: train a population of SOM (or table) TD(0) agents from a YAML config."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from somtd.config import Config, ConfigError, load_config, read_yaml
+
+
+class CliError(Exception):
+    """Bad command-line input: reported as one ``somtd-train: error: ...`` line, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own errors: same one-line format, exit 2
+        raise CliError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="somtd-train",
+        description="Train SOM value-function agents (TD(0) with a model) from a YAML config.",
+    )
+    p.add_argument("--config", help="YAML config file")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set agent.epsilon=0.05 (repeatable)",
+    )
+    p.add_argument("--logdir", default="runs", help="parent directory of run directories (default: runs)")
+    p.add_argument("--run-name", help="run directory name (default: config stem + timestamp)")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="torch device (default: cpu)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: 1 on CPU)")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or final table")
+    return p
+
+
+def _resolve(args: argparse.Namespace) -> tuple[Config, Path, bool]:
+    if args.resume:
+        run_dir = Path(args.resume)
+        if not (run_dir / "config.yaml").is_file():
+            raise CliError(f"--resume {run_dir}: no config.yaml there (not a run directory)")
+        if not (run_dir / "checkpoint.pt").is_file():
+            raise CliError(f"--resume {run_dir}: no checkpoint.pt to resume from")
+        if args.config or args.overrides:
+            raise CliError("--resume takes the run's own config.yaml; do not pass --config or --set")
+        data = read_yaml(run_dir / "config.yaml")
+        from somtd.config import config_from_dict
+
+        return config_from_dict(data), run_dir, True
+    if not args.config:
+        raise CliError("the following arguments are required: --config (or --resume RUN_DIR)")
+    cfg = load_config(args.config, args.overrides)
+    name = args.run_name or f"{Path(args.config).stem}_{time.strftime('%Y%m%d-%H%M%S')}"
+    if not name or "/" in name or name in (".", ".."):
+        raise CliError(f"--run-name {name!r}: must be a plain directory name")
+    run_dir = Path(args.logdir) / name
+    if run_dir.exists():
+        raise CliError(f"run directory {run_dir} already exists (pick another --run-name, or --resume it)")
+    return cfg, run_dir, False
+
+
+def _print_table(summary: dict) -> None:
+    agents = summary.get("agents", [])
+    if not agents:
+        return
+    cols = ["agent", "seed", "episodes_to_optimal", "greedy_length", "return_last10", "collisions_last10"]
+    cols = [c for c in cols if any(a.get(c) is not None for a in agents) or c in ("agent", "seed")]
+    print("  ".join(f"{c:>19}" for c in cols))
+    for a in agents:
+        vals = []
+        for c in cols:
+            v = a.get(c)
+            vals.append(f"{v:>19.3f}" if isinstance(v, float) else f"{'-' if v is None else v:>19}")
+        print("  ".join(vals))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.threads is not None and args.threads < 1:
+            raise CliError(f"--threads: must be >= 1, got {args.threads}")
+        if args.device == "cuda" and not torch.cuda.is_available():
+            raise CliError("--device cuda: CUDA is not available on this machine")
+        cfg, run_dir, resume = _resolve(args)
+        threads = args.threads or (1 if args.device == "cpu" else torch.get_num_threads())
+        torch.set_num_threads(threads)
+        from somtd.population import build_population, solo_configs
+
+        pop = build_population(solo_configs(cfg), device=args.device)
+        from somtd.train import CheckpointError, run_training
+
+        result = run_training(
+            cfg,
+            run_dir,
+            device=args.device,
+            threads=threads,
+            resume=resume,
+            progress=not args.quiet,
+            pop=pop,
+        )
+    except (CliError, ConfigError) as exc:
+        print(f"somtd-train: error: {exc}", file=sys.stderr)
+        return 2
+    except CheckpointError as exc:
+        print(f"somtd-train: error: {exc}", file=sys.stderr)
+        return 2
+    if result.interrupted:
+        print(f"somtd-train: interrupted; resume with: somtd-train --resume {run_dir}", file=sys.stderr)
+        return 130
+    if not args.quiet:
+        _print_table(result.summary)
+        print(f"run directory: {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
