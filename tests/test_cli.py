@@ -1,0 +1,147 @@
+"""somtd-train end to end, in-process: run directory, TensorBoard scalars, determinism, resume, bad input."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from somtd.cli import main
+
+TINY = [
+    "--set", "env.map=tiny5",
+    "--set", "episodes=6",
+    "--set", "agent.som.rows=3",
+    "--set", "agent.som.cols=3",
+    "--set", "pretrain.epochs=5",
+    "--set", "logging.checkpoint_every=2",
+    "--quiet",
+]
+ROOT = Path(__file__).resolve().parents[1]
+GRID = str(ROOT / "configs" / "gridworld.yaml")
+
+
+def _train(tmp_path, name, *extra):
+    rc = main(["--config", GRID, "--logdir", str(tmp_path), "--run-name", name, *TINY, *extra])
+    assert rc == 0
+    return tmp_path / name
+
+
+def _rows(run_dir):
+    with open(run_dir / "episodes.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_run_directory_contents_and_tensorboard_scalars(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = _train(tmp_path, "r", "--set", "agents=2")
+    for name in ("config.yaml", "meta.json", "episodes.csv", "summary.json", "checkpoint.pt"):
+        assert (run / name).is_file(), name
+    meta = json.loads((run / "meta.json").read_text())
+    assert meta["threads"] == 1 and meta["device"] == "cpu" and meta["torch"] == torch.__version__
+    assert meta["end_time"] is not None
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["shortest_path"] == 14
+    assert [a["seed"] for a in summary["agents"]] == [0, 1]
+    rows = _rows(run)
+    assert [r["episode"] for r in rows if r["agent"] == "1"] == [str(i) for i in range(1, 7)]
+    for k in (0, 1):
+        acc = EventAccumulator(str(run / f"agent_{k:03d}"))
+        acc.Reload()
+        tags = acc.Tags()["scalars"]
+        for tag in ("charts/episodic_return", "charts/episodic_length", "charts/SPS", "losses/td_error"):
+            assert tag in tags, tag
+        returns = [e.value for e in acc.Scalars("charts/episodic_return")]
+        assert returns == [float(r["return"]) for r in rows if r["agent"] == str(k)]
+        assert [e.step for e in acc.Scalars("charts/episodic_return")] == list(range(1, 7))
+
+
+def test_same_seed_twice_is_identical(tmp_path):
+    a = _train(tmp_path, "a", "--set", "agent.epsilon=0.2")
+    b = _train(tmp_path, "b", "--set", "agent.epsilon=0.2")
+    assert (a / "episodes.csv").read_text() == (b / "episodes.csv").read_text()
+
+
+@pytest.mark.parametrize("value", ["som", "table"])
+def test_agent_k_of_a_population_equals_solo_run(tmp_path, value):
+    extra = ["--set", f"agent.value={value}", "--set", "agent.epsilon=0.1", "--set", "env.num_envs=2"]
+    pop = _rows(_train(tmp_path, "pop", "--set", "agents=3", "--set", "seed=5", *extra))
+    solo = _rows(_train(tmp_path, "solo", "--set", "seed=7", *extra))
+    mine = [{**r, "agent": "0"} for r in pop if r["agent"] == "2"]
+    assert mine == solo
+
+
+def test_resume_equals_uninterrupted_run(tmp_path):
+    from somtd.config import load_config
+    from somtd.train import run_training
+
+    overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["agent.epsilon=0.2", "episodes=8"]
+    cfg = load_config(GRID, overrides)
+    full = run_training(cfg, tmp_path / "full", progress=False)
+    part = run_training(cfg, tmp_path / "part", progress=False, stop_after_episodes=3)
+    assert not (tmp_path / "part" / "summary.json").exists()
+    assert 3 <= len(part.rows) < len(full.rows)
+    assert main(["--resume", str(tmp_path / "part"), "--quiet"]) == 0
+    assert (tmp_path / "part" / "episodes.csv").read_text() == (tmp_path / "full" / "episodes.csv").read_text()
+    s_full = json.loads((tmp_path / "full" / "summary.json").read_text())
+    s_part = json.loads((tmp_path / "part" / "summary.json").read_text())
+    assert s_full == s_part
+
+
+def _bad(tmp_path, capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and err[0].startswith("somtd-train: error: "), err
+    assert "Traceback" not in err[0]
+    return err[0]
+
+
+def test_bad_inputs_exit_2_with_one_line_naming_the_problem(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("agent:\n  som:\n    rows: 3\n")
+    bad_map = tmp_path / "m.txt"
+    bad_map.write_text("S..\n.x.\n..G\n")
+    unreachable = tmp_path / "u.txt"
+    unreachable.write_text("S#.\n##.\n..G\n")
+    badyaml = tmp_path / "y.yaml"
+    badyaml.write_text("agent: [1,\n")
+    out = str(tmp_path / "runs")
+    cases = [
+        (["--config", str(cfg), "--set", "agent.som.rowz=3"], "agent.som.rowz"),
+        (["--config", str(cfg), "--set", "agent.gamma=2"], "agent.gamma"),
+        (["--config", str(cfg), "--set", "agent.epsilon=lots"], "agent.epsilon"),
+        (["--config", str(cfg), "--set", "env.map=" + str(bad_map)], ":2:2: unknown character"),
+        (["--config", str(cfg), "--set", "env.map=" + str(unreachable)], "unreachable"),
+        (["--config", str(cfg), "--set", "env.map=nosuchmap"], "env.map"),
+        (["--config", str(cfg), "--set", "env.name=atari"], "env.name"),
+        (["--config", str(tmp_path / "missing.yaml")], "config file not found"),
+        (["--config", str(badyaml)], "y.yaml:"),
+        (["--config", str(cfg), "--threads", "0"], "--threads"),
+        (["--config", str(cfg), "--device", "tpu"], "--device"),
+        (["--config", str(cfg), "--bogus"], "unrecognized arguments"),
+        (["--config", str(cfg), "--set", "noequals"], "KEY=VALUE"),
+        ([], "--config"),
+        (["--resume", str(tmp_path / "nowhere")], "--resume"),
+    ]
+    for argv, needle in cases:
+        line = _bad(tmp_path, capsys, [*argv, "--logdir", out, "--run-name", "x", "--quiet"])
+        assert needle in line, (argv, line)
+    assert not (tmp_path / "runs" / "x").exists()  # nothing half-written
+
+
+def test_existing_run_dir_is_refused_and_untouched(tmp_path, capsys):
+    run = _train(tmp_path, "r")
+    before = (run / "episodes.csv").read_text()
+    line = _bad(tmp_path, capsys, ["--config", GRID, "--logdir", str(tmp_path), "--run-name", "r", *TINY])
+    assert "already exists" in line
+    assert (run / "episodes.csv").read_text() == before
+
+
+def test_corrupt_checkpoint_is_one_line_exit_2(tmp_path, capsys):
+    run = _train(tmp_path, "r")
+    (run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    line = _bad(tmp_path, capsys, ["--resume", str(run), "--quiet"])
+    assert "checkpoint" in line
