@@ -1,13 +1,14 @@
 """Squared distances between inputs and prototypes (eq. 1) and best-matching units, batched over A maps.
 
-All distances use the matmul form ``||x||^2 - 2 x.w + ||w||^2`` as one batched matmul (``torch.baddbmm``),
-which is what makes winner search fast on CPU and GPU. The form loses absolute precision when ``||x||`` and
-``||w||`` are large compared with ``||x - w||`` (cancellation), so results are clamped at 0; for inputs of
-order 1 in float32 the error is ~1e-6, far below typical winner margins. (The sequential online rule in
-``update.py`` needs ``x - w`` anyway and uses the direct difference form instead.)
+All distances use the matmul form ``||x||^2 - 2 x.w + ||w||^2`` as one batched matmul (the norms are folded
+into augmented operands, see ``_augmented``), which is what makes winner search fast on CPU and GPU. The form
+loses absolute precision when ``||x||`` and ``||w||`` are large compared with ``||x - w||`` (cancellation), so
+results are clamped at 0; for inputs of order 1 in float32 the error is ~1e-6, far below typical winner
+margins. (The sequential online rule in ``update.py`` needs ``x - w`` anyway and uses the direct difference
+form instead; ``quality.quantization_error`` recomputes the winner's distance directly.)
 
-Winner search works through M in chunks so each map's [chunk, N] score block stays cache-sized on CPU (and the
-[A, chunk, N] block bounded in memory on GPU); ``chunk=None`` picks a size per device.
+Winner search works through blocks of maps and samples so each score block stays cache-sized on CPU (and
+bounded in memory on GPU); ``chunk=None`` picks the rows per block per device.
 """
 
 from __future__ import annotations
@@ -20,13 +21,25 @@ _CPU_BLOCK = 1 << 18
 _GPU_BLOCK = 1 << 26
 
 
-def _pad_k1(x: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """For D = 1, append a zero input dim to both operands (the products are unchanged): a K = 1 matmul is
-    an outer product whose CPU kernel gives results that depend on the batch size A, which would break the
-    rule that a population member equals its solo run bit for bit."""
-    if x.shape[-1] != 1:
-        return x, w
-    return torch.nn.functional.pad(x, (0, 1)), torch.nn.functional.pad(w, (0, 1))  # [A, M, 2], [A, N, 2]
+def _augmented(
+    x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor, with_x_sq: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Operands whose plain matmul is the (partial) squared distance, so one ``bmm`` does all the work.
+
+    [x, 1] . [-2 w, ||w||^2] = ||w||^2 - 2 x.w, and with ``with_x_sq`` also [.., ||x||^2] . [.., 1] adds
+    ||x||^2. Folding the norms into the matmul avoids ``baddbmm``'s copy of a broadcast bias into the
+    [A, M, N] output (a full extra pass), and K = D + 1 >= 2 avoids the K = 1 outer-product kernel, whose CPU
+    result depends on the batch size (a population member must equal its solo run bit for bit).
+    """
+    ones = x.new_ones((*x.shape[:-1], 1))  # [A, M, 1]
+    wq = w_sq.unsqueeze(-1).to(w.dtype)  # [A, N, 1]
+    if with_x_sq:
+        xa = torch.cat((x, ones, (x * x).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]
+        wa = torch.cat((-2.0 * w, wq, torch.ones_like(wq)), dim=-1)  # [A, N, D+2]
+    else:
+        xa = torch.cat((x, ones), dim=-1)  # [A, M, D+1]
+        wa = torch.cat((-2.0 * w, wq), dim=-1)  # [A, N, D+1]
+    return xa, wa.transpose(1, 2)  # [A, M, K], [A, K, N]
 
 
 def sq_norms(w: torch.Tensor) -> torch.Tensor:
@@ -37,28 +50,35 @@ def sq_norms(w: torch.Tensor) -> torch.Tensor:
 def sq_distances(x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor | None = None) -> torch.Tensor:
     """Squared distances d[a, m, n] = ||x[a, m] - w[a, n]||^2 (eq. 1), [A, M, D] x [A, N, D] -> [A, M, N].
 
-    ``w_sq`` [A, N] may pass precomputed ``||w||^2``. One ``baddbmm``; clamped at 0 against cancellation.
+    ``w_sq`` [A, N] may pass precomputed ``||w||^2``. One ``bmm``; clamped at 0 against cancellation.
     """
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
-    x_sq = (x * x).sum(-1, keepdim=True)  # [A, M, 1]
-    x, w = _pad_k1(x, w)  # [A, M, D'], [A, N, D']
-    d = torch.baddbmm(w_sq.unsqueeze(1), x, w.transpose(1, 2), alpha=-2.0)  # [A, M, N]
-    return d.add_(x_sq).clamp_(min=0.0)  # [A, M, N]
+    xa, wa_t = _augmented(x, w, w_sq, with_x_sq=True)  # [A, M, D+2], [A, D+2, N]
+    return torch.bmm(xa, wa_t).clamp_(min=0.0)  # [A, M, N]
 
 
-def _chunk_rows(x: torch.Tensor, n: int, chunk: int | None) -> int:
-    """Rows of M per chunk.
+def _blocks(x: torch.Tensor, n: int, chunk: int | None) -> list[tuple[slice, slice]]:
+    """(agent slice, sample slice) blocks covering [A, M] for the winner search.
 
-    CPU: a [chunk, N] block per map near the cache budget, independent of A, so every map sees the same matmul
-    shapes whatever the batch (a population member equals its solo run bit for bit). GPU: the whole
-    [A, chunk, N] block within the memory budget.
+    CPU: at most ``_CPU_BLOCK`` scores per block (cache-sized), made of whole [rows, N] slabs of up to
+    ``_CPU_BLOCK // N`` rows for a group of maps; the rows per map do not depend on A, so every map sees the
+    same matmul shapes whatever the batch (a population member equals its solo run bit for bit). GPU: all maps
+    at once, rows limited by the ``_GPU_BLOCK`` memory budget. ``chunk`` fixes the rows per block.
     """
-    if chunk is not None:
-        return max(1, int(chunk))
+    a, m = x.shape[0], x.shape[1]
     if x.device.type == "cuda":
-        return max(1, _GPU_BLOCK // max(1, x.shape[0] * n))
-    return max(1, _CPU_BLOCK // max(1, n))
+        rows = chunk or max(1, _GPU_BLOCK // max(1, a * n))
+        group = a
+    else:
+        rows = chunk or max(1, _CPU_BLOCK // max(1, n))
+        group = max(1, _CPU_BLOCK // max(1, min(rows, max(m, 1)) * n))
+    rows = max(1, int(rows))
+    return [
+        (slice(a0, a0 + group), slice(s0, s0 + rows))
+        for a0 in range(0, a, group)
+        for s0 in range(0, max(m, 1), rows)
+    ]
 
 
 def winners(
@@ -73,20 +93,18 @@ def winners(
     n = w.shape[1]
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
-    w_sq1 = w_sq.unsqueeze(1)  # [A, 1, N]
     x_sq = (x * x).sum(-1)  # [A, M]
-    x, w = _pad_k1(x, w)  # [A, M, D'], [A, N, D']
-    w_t = w.transpose(1, 2)  # [A, D', N]
-    step = _chunk_rows(x, n, chunk)
-    if step >= m:
-        score = torch.baddbmm(w_sq1, x, w_t, alpha=-2.0)  # [A, M, N]
-        val, idx = score.min(dim=-1)  # [A, M], [A, M]
+    xa, wa_t = _augmented(x, w, w_sq, with_x_sq=False)  # [A, M, D+1], [A, D+1, N]
+    blocks = _blocks(x, n, chunk)
+    if len(blocks) == 1:
+        score = torch.bmm(xa, wa_t)  # [A, M, N]  ||w||^2 - 2 x.w
+        val, idx = score.min(dim=-1)  # [A, M], [A, M]  (min with indices beats argmin ~3x on CPU)
     else:
         idx = torch.empty((a, m), dtype=torch.long, device=x.device)  # [A, M]
         val = torch.empty((a, m), dtype=x.dtype, device=x.device)  # [A, M]
-        for s in range(0, m, step):
-            score = torch.baddbmm(w_sq1, x[:, s : s + step], w_t, alpha=-2.0)  # [A, m, N]
-            torch.min(score, dim=-1, out=(val[:, s : s + step], idx[:, s : s + step]))  # [A, m]
+        for ab, sb in blocks:
+            score = torch.bmm(xa[ab, sb], wa_t[ab])  # [a, m, N]
+            torch.min(score, dim=-1, out=(val[ab, sb], idx[ab, sb]))  # [a, m]
     return idx, (val + x_sq).clamp_(min=0.0)  # [A, M], [A, M]
 
 
@@ -103,17 +121,13 @@ def two_winners(
         raise ValueError(f"two_winners needs at least 2 neurons, got N={n}")
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
-    w_sq1 = w_sq.unsqueeze(1)  # [A, 1, N]
     x_sq = (x * x).sum(-1)  # [A, M]
-    x, w = _pad_k1(x, w)  # [A, M, D'], [A, N, D']
-    w_t = w.transpose(1, 2)  # [A, D', N]
-    step = _chunk_rows(x, n, chunk)
-    vals, idxs = [], []
-    for s in range(0, max(m, 1), step):
-        score = torch.baddbmm(w_sq1, x[:, s : s + step], w_t, alpha=-2.0)  # [A, m, N]
-        v, i = score.topk(2, dim=-1, largest=False, sorted=True)  # [A, m, 2], [A, m, 2]
-        vals.append(v)
-        idxs.append(i)
-    val = torch.cat(vals, dim=1) if len(vals) > 1 else vals[0]  # [A, M, 2]
-    idx = torch.cat(idxs, dim=1) if len(idxs) > 1 else idxs[0]  # [A, M, 2]
+    xa, wa_t = _augmented(x, w, w_sq, with_x_sq=False)  # [A, M, D+1], [A, D+1, N]
+    idx = torch.empty((a, m, 2), dtype=torch.long, device=x.device)  # [A, M, 2]
+    val = torch.empty((a, m, 2), dtype=x.dtype, device=x.device)  # [A, M, 2]
+    for ab, sb in _blocks(x, n, chunk):
+        score = torch.bmm(xa[ab, sb], wa_t[ab])  # [a, m, N]
+        v, i = score.topk(2, dim=-1, largest=False, sorted=True)  # [a, m, 2], [a, m, 2]
+        val[ab, sb] = v
+        idx[ab, sb] = i
     return idx, (val + x_sq.unsqueeze(-1)).clamp_(min=0.0)  # [A, M, 2], [A, M, 2]

@@ -44,6 +44,8 @@ _TABLE_MIN_M = 128
 _TABLE_MAX_ELEMS = 1 << 24
 # Elements of an [A, chunk, N] block in the batch map's per-sample-sigma and one-hot paths.
 _BLOCK = 1 << 22
+# Elements of a [g, N, N] neighbourhood table block in the batch map (4 MiB: built and used while in cache).
+_H_BLOCK = 1 << 20
 # Step weights eta * h below this are set to exactly 0. Far-away neurons otherwise get subnormal float32
 # weights (exp(-d2 / (2 sigma^2)) < 1.2e-38), and subnormal arithmetic is ~50x slower on x86 CPUs; a weight
 # < 1e-30 cannot move any float32 prototype of magnitude > 1e-23, so results are unchanged in practice.
@@ -74,6 +76,18 @@ def _per_map(v: PerMap, a: int, ref: torch.Tensor) -> torch.Tensor:
 def _flush_tiny(h: torch.Tensor) -> torch.Tensor:
     """h with entries of magnitude below _H_TINY set to 0 (keeps the loops free of subnormals)."""
     return h.masked_fill(h.abs() < _H_TINY, 0.0)  # [*]
+
+
+def _h_table(neighbourhood: str, grid_d2: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+    """Weights of every neuron for every winner, per map: [N, N] d2, [g, 1, 1] sigma -> [g, N, N].
+
+    Gaussian: exp(d2 * (-1 / (2 sigma^2))) with arguments below log(_H_TINY) sent to -inf, so exp never
+    produces (slow) subnormals and no separate flush pass is needed; other functions are flushed afterwards.
+    """
+    if neighbourhood == "gaussian":
+        z = grid_d2.unsqueeze(0) * (-0.5 / (sigma * sigma))  # [g, N, N]
+        return torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf).exp_()  # [g, N, N]
+    return _flush_tiny(get_neighbourhood(neighbourhood)(grid_d2.unsqueeze(0), sigma))  # [g, N, N]
 
 
 def _online_loop(
@@ -118,8 +132,8 @@ def _online_loop(
     )
     if use_table:
         # Row c of map a holds eta_a * h(|n_c - n_i|^2; sigma_a), so a step only looks one row up.
-        table = _per_map(eta, a, w) * fn(grid_d2.unsqueeze(0), _per_map(sigma, a, w))  # [A, N, N]
-        table = _flush_tiny(table)  # [A, N, N]
+        table = _h_table(neighbourhood, grid_d2, _per_map(sigma, a, w))  # [A, N, N]
+        table = _flush_tiny(table.mul_(_per_map(eta, a, w)))  # [A, N, N]
         table = table.reshape(a * n, n)  # [A*N, N]
         offs = torch.arange(a, device=w.device) * n  # [A]
         mk = None
@@ -257,9 +271,13 @@ def batch_map_epoch(
     xa = torch.cat((x * wt, wt), dim=-1) if mask is not None else torch.cat((x, wt), dim=-1)  # [A, M, D+1]
     if _is_per_map(sigma):
         # A float sigma goes through the same [A, 1, 1] tensor as a per-map one (bit-identical results).
-        h = _flush_tiny(fn(grid_d2.unsqueeze(0), _per_map(sigma, a, w)))  # [A, N, N]  h[a, c, i]
+        sig = _per_map(sigma, a, w)  # [A, 1, 1]
         s = _winner_sums(xa, win, n)  # [A, N, D+1]
-        nd = torch.bmm(h.transpose(1, 2), s)  # [A, N, D+1]
+        nd = torch.empty_like(s)  # [A, N, D+1]
+        group = max(1, _H_BLOCK // (n * n))  # maps per [g, N, N] table, kept cache-sized
+        for a0 in range(0, a, group):
+            h = _h_table(neighbourhood, grid_d2, sig[a0 : a0 + group])  # [g, N, N]  h[g, c, i]
+            torch.bmm(h.transpose(1, 2), s[a0 : a0 + group], out=nd[a0 : a0 + group])  # [g, N, D+1]
     else:
         sig = _per_sample(sigma, a, m, w)  # [A, M]
         nd = w.new_zeros((a, n, d + 1))  # [A, N, D+1]
