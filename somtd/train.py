@@ -53,6 +53,7 @@ class LoopState:
     rows: list[list[Any]] = field(default_factory=list)  # episodes.csv rows in completion order
     td_abs_sum: torch.Tensor | None = None  # [A] sum of |TD error| in the current episode window
     elapsed: float = 0.0  # seconds of training before this process (resume)
+    failed: torch.Tensor | None = None  # [A] bool: agents whose values became NaN/inf, masked out (sweeps)
 
 
 def _env_state_to_dict(env: Any, state: Any) -> dict[str, Any]:
@@ -97,7 +98,10 @@ def train_steps(
     keep stepping so the batch keeps its shape.
     """
     env, learner = pop.env, pop.learner
-    budget = pop.episodes  # [A]
+    if ls.failed is None:
+        ls.failed = torch.zeros(pop.num_agents, dtype=torch.bool)  # [A]
+    # a failed agent's budget shrinks to the episodes it completed: it stops learning and logging, the rest go on
+    budget = torch.where(ls.failed, ls.episodes_done, pop.episodes)  # [A]
     while bool((ls.episodes_done < budget).any()):
         if should_stop is not None and should_stop(ls):
             break
@@ -105,6 +109,10 @@ def train_steps(
         actions = learner.act(env, ls.env_state, ls.obs, ls.step)  # [A, E]
         res = env.step(ls.env_state, actions)
         td = learner.learn(ls.obs, res, active)  # [A, E]
+        bad = nonfinite_agents(pop.value, td).cpu()  # [A]
+        if bool(bad.any()):
+            ls.failed |= bad  # [A]
+            budget = torch.where(ls.failed, torch.minimum(ls.episodes_done, budget), budget)  # [A]
         ls.td_abs_sum += td.abs().sum(dim=1)  # [A]
         ls.ep_return += res.reward  # [A, E]
         ls.ep_length += 1  # [A, E]
@@ -120,6 +128,16 @@ def train_steps(
                 on_episodes(new_rows)
         ls.env_state, ls.obs = res.state, res.obs
     return ls
+
+
+def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
+    """[A] bool: agents whose TD errors ``td`` [A, E] or value parameters (``v``, ``w``) hold NaN or inf."""
+    bad = ~torch.isfinite(td).all(dim=1)  # [A]
+    for name in ("v", "w"):
+        t = getattr(value, name, None)
+        if isinstance(t, torch.Tensor):
+            bad = bad | ~torch.isfinite(t.reshape(t.shape[0], -1)).all(dim=1)  # [A]
+    return bad
 
 
 def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) -> list[list[Any]]:
