@@ -1,0 +1,360 @@
+"""``KheperaEnv``: A agents x E worlds of the Khepera obstacle-avoidance task (paper, section 5.2), batched.
+
+Each world is one Khepera I on a desk arena (``arena.py``). Actions (K = 3): 0 turn left, 1 turn right,
+2 forward (wheel speeds in ``KheperaParams``). Observation (D = 8): the 8 IR readings / 1023. Reward:
+``collision_reward`` (-1) for a step that ends with the robot closer than ``contact_tolerance`` to a wall or
+block, else 0, plus ``forward_reward`` per metre moved forward. Episodes last ``max_steps`` steps (50 in the
+paper) and do not end at a collision unless ``collision_ends_episode``.
+
+State and side effects: ``KheperaState`` holds the poses and counters; the physics lives in pymunk Spaces
+inside the env (``physics.py``). ``step`` writes the state's poses into pymunk, steps it and reads the poses
+back, so it *mutates the Spaces*; stepping the same state again reproduces the motion (pymunk's contact caches
+aside). ``model`` and ``representative_states`` never touch pymunk. ``get_state``/``set_state`` convert a
+state to and from a dict of tensors for checkpoints (poses and counters are the whole state; velocities are
+zeroed every step).
+
+Randomness (``somtd.rng``): start poses use ``STREAM_RESET`` with counter = 64 * (the world's episode number)
++ retry, sensor noise ``STREAM_NOISE`` with counter = 2 * clock (+1 for auto-reset observations), the
+representative set ``STREAM_SAMPLE``. Element indices include the world index, so agent a's draws depend only
+on seeds[a].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ...rng import STREAM_NOISE, STREAM_RESET, STREAM_SAMPLE, normal, uniform
+from .. import base
+from .arena import Arena, load_arena
+from .geometry import ArenaGeometry
+from .physics import PhysicsWorlds, active_reach
+from .robot import (
+    NUM_ACTIONS,
+    NUM_SENSORS,
+    SENSOR_MAX,
+    KheperaParams,
+    action_deltas,
+    apply_deltas,
+    response,
+)
+
+START_CANDIDATES = 32
+"""Uniform candidate poses drawn per reset; the first collision-free one is used (else fresh draws)."""
+
+
+@dataclass
+class KheperaState:
+    """Batched env state. Poses are float64 (metres, radians) in each world's local arena coordinates."""
+
+    pose: torch.Tensor  # [A, E, 3] (x, y, heading)
+    t: torch.Tensor  # [A, E] long: steps taken in the current episode
+    episode: torch.Tensor  # [A, E] long: episodes started in this world (the reset stream's counter)
+    clock: int  # env steps since ``reset()`` (the noise stream's counter)
+    clearance: torch.Tensor | None = None  # [A, E] float64: derived from ``pose`` (cache; None = recompute)
+
+
+@dataclass
+class KheperaModelPrediction(base.ModelPrediction):
+    """``ModelPrediction`` plus the predicted contact and pose of each action."""
+
+    collision: torch.Tensor  # [A, E, K] bool
+    pose: torch.Tensor  # [A, E, K, 3] float64
+
+
+class KheperaEnv:
+    """Batched Khepera env implementing ``somtd.envs.base.BatchedEnv`` (see the module docstring)."""
+
+    num_actions = NUM_ACTIONS
+    obs_dim = NUM_SENSORS
+    num_states = 2**NUM_SENSORS
+
+    def __init__(
+        self,
+        arena: Arena | str = "office",
+        params: KheperaParams | None = None,
+        num_agents: int = 1,
+        num_envs: int = 1,
+        max_steps: int = 50,
+        seeds: torch.Tensor | None = None,
+        device: str | torch.device = "cpu",
+    ):
+        self.arena = load_arena(arena)
+        self.params = params if params is not None else KheperaParams()
+        if num_agents < 1 or num_envs < 1 or max_steps < 1:
+            raise ValueError("num_agents, num_envs and max_steps must be >= 1")
+        self.num_agents, self.num_envs, self.max_steps = num_agents, num_envs, max_steps
+        if seeds is None:
+            seeds = torch.arange(num_agents, dtype=torch.int64)  # [A]
+        seeds = torch.as_tensor(seeds, dtype=torch.int64).reshape(-1).cpu()  # [A]
+        if seeds.shape[0] != num_agents:
+            raise ValueError(f"seeds must have shape [{num_agents}], got {tuple(seeds.shape)}")
+        self.seeds = seeds  # [A]
+        self.device = torch.device(device)
+        self.geometry = ArenaGeometry(self.arena, self.params)
+        self.physics = PhysicsWorlds(self.arena, self.params, num_agents, num_envs)
+        self._deltas = action_deltas(self.params)  # [K, 3] body-frame move of each action
+        self._moving = np.flatnonzero(np.abs(self._deltas[:, :2]).max(axis=1) > 0.0)  # actions that translate
+        self._reach = active_reach(self.params)
+
+    # ------------------------------------------------------------------ helpers
+    def _out(self, x: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(x)).to(device=self.device, dtype=dtype)
+
+    def _noise(self, values: np.ndarray, counter: int) -> np.ndarray:
+        """Add seeded Gaussian noise to readings [A, E, 8] (raw units) and clip."""
+        std = self.params.noise_std
+        if std <= 0.0:
+            return values  # [A, E, 8]
+        z = normal(self.seeds, STREAM_NOISE, counter, (self.num_envs, NUM_SENSORS))  # [A, E, 8]
+        return np.clip(values + std * z.double().numpy(), 0.0, SENSOR_MAX)  # [A, E, 8]
+
+    def _readings(self, pose: np.ndarray) -> np.ndarray:
+        """Noise-free readings [..., 8] (raw units) at poses [..., 3]."""
+        flat = pose.reshape(-1, 3)  # [Q, 3]
+        return self.geometry.sensor_values(flat).reshape(*pose.shape[:-1], NUM_SENSORS)  # [..., 8]
+
+    def _clearance(self, pose: np.ndarray) -> np.ndarray:
+        """Robot clearance [...] at poses [..., 3]."""
+        return self.geometry.clearance(pose.reshape(-1, 3)[:, :2]).reshape(pose.shape[:-1])  # [...]
+
+    def _start_poses(self, episode: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Collision-free random start poses [A, E, 3] for episode numbers [A, E] (only ``mask`` is used)."""
+        p = self.params
+        a_n, e_n = self.num_agents, self.num_envs
+        pose = np.zeros((a_n, e_n, 3))  # [A, E, 3]
+        todo = mask.copy()  # [A, E]
+        for attempt in range(64):
+            if not todo.any():
+                break
+            counter = torch.from_numpy(episode * 64 + attempt).view(a_n, e_n, 1, 1)  # [A, E, 1, 1]
+            u = uniform(self.seeds, STREAM_RESET, counter, (e_n, START_CANDIDATES, 3))  # [A, E, C, 3]
+            cand, found = self.geometry.sample_free_poses(
+                u.double().numpy().reshape(a_n * e_n, START_CANDIDATES, 3), p.start_clearance,
+                self.arena.start_bounds,
+            )  # [A*E, 3], [A*E]
+            cand, found = cand.reshape(a_n, e_n, 3), found.reshape(a_n, e_n)  # [A, E, 3], [A, E]
+            take = todo & found  # [A, E]
+            pose[take] = cand[take]
+            todo &= ~take
+        if todo.any():
+            raise RuntimeError(f"no collision-free start pose found in arena {self.arena.name!r}")
+        return pose  # [A, E, 3]
+
+    def _state_clearance(self, state: KheperaState) -> np.ndarray:
+        if state.clearance is not None:
+            return state.clearance.numpy()  # [A, E]
+        return self._clearance(state.pose.numpy())  # [A, E]
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self) -> tuple[KheperaState, torch.Tensor]:
+        """Start episode 0 in every world; returns (state, obs [A, E, 8])."""
+        a_n, e_n = self.num_agents, self.num_envs
+        episode = np.zeros((a_n, e_n), dtype=np.int64)  # [A, E]
+        pose = self._start_poses(episode, np.ones((a_n, e_n), dtype=bool))  # [A, E, 3]
+        obs = self._noise(self._readings(pose), 1) / SENSOR_MAX  # [A, E, 8]
+        state = KheperaState(
+            pose=torch.from_numpy(pose), t=torch.zeros(a_n, e_n, dtype=torch.int64),
+            episode=torch.from_numpy(episode), clock=0, clearance=torch.from_numpy(self._clearance(pose)),
+        )
+        return state, self._out(obs)
+
+    def reset_worlds(self, state: KheperaState, mask: torch.Tensor) -> tuple[KheperaState, torch.Tensor]:
+        """Start the next episode in the worlds ``mask`` [A, E]; returns (state, obs [A, E, 8])."""
+        m = mask.cpu().numpy().astype(bool)  # [A, E]
+        pose = state.pose.numpy().copy()  # [A, E, 3]
+        episode = state.episode.numpy().copy()  # [A, E]
+        t = state.t.numpy().copy()  # [A, E]
+        clear = self._state_clearance(state).copy()  # [A, E]
+        episode[m] += 1
+        t[m] = 0
+        if m.any():
+            pose[m] = self._start_poses(episode, m)[m]
+            clear[m] = self._clearance(pose[m])
+        obs = self._noise(self._readings(pose), 2 * state.clock + 1) / SENSOR_MAX  # [A, E, 8]
+        new = KheperaState(pose=torch.from_numpy(pose), t=torch.from_numpy(t),
+                           episode=torch.from_numpy(episode), clock=state.clock,
+                           clearance=torch.from_numpy(clear))
+        return new, self._out(obs)
+
+    def step(self, state: KheperaState, actions: torch.Tensor) -> base.StepResult:
+        """Apply ``actions`` [A, E] (0 left, 1 right, 2 forward), auto-reset finished worlds.
+
+        ``info``: ``collision`` [A, E] bool, ``distance`` [A, E] metres travelled, ``forward`` [A, E] metres
+        along the start heading (>= 0), ``clearance`` [A, E] metres to the nearest surface, ``pose`` [A, E, 3]
+        float64 successor pose (before any reset), ``simulated`` [A, E] bool (stepped by pymunk; the others
+        were far from everything and moved kinematically).
+        """
+        p = self.params
+        act = actions.cpu().numpy().astype(np.int64)  # [A, E]
+        if act.shape != (self.num_agents, self.num_envs):
+            raise ValueError(f"actions must have shape {(self.num_agents, self.num_envs)}, got {act.shape}")
+        if act.min() < 0 or act.max() >= NUM_ACTIONS:
+            raise ValueError("actions must be in {0, 1, 2}")
+        pose0 = state.pose.numpy()  # [A, E, 3]
+        # only robots that could touch something this step are simulated by pymunk; others move kinematically
+        active = self._state_clearance(state) < self._reach  # [A, E]
+        pose1 = self.physics.step(pose0, act, active)  # [A, E, 3]
+        clock = state.clock + 1
+        disp = pose1[..., :2] - pose0[..., :2]  # [A, E, 2]
+        distance = np.hypot(disp[..., 0], disp[..., 1])  # [A, E]
+        heading = np.cos(pose0[..., 2]), np.sin(pose0[..., 2])  # [A, E] x2
+        forward = np.maximum(disp[..., 0] * heading[0] + disp[..., 1] * heading[1], 0.0)  # [A, E]
+        clearance = self._clearance(pose1)  # [A, E]
+        collision = clearance < p.contact_tolerance  # [A, E]
+        next_obs = self._noise(self._readings(pose1), 2 * clock) / SENSOR_MAX  # [A, E, 8]
+        reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]
+        t = state.t.numpy() + 1  # [A, E]
+        terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E]
+        truncated = (t >= self.max_steps) & ~terminated  # [A, E]
+        done = terminated | truncated  # [A, E]
+        mid = KheperaState(pose=torch.from_numpy(pose1), t=torch.from_numpy(t), episode=state.episode.clone(),
+                           clock=clock, clearance=torch.from_numpy(clearance))
+        next_obs_t = self._out(next_obs)  # [A, E, 8]
+        if done.any():
+            new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))
+            obs = torch.where(self._out(done, torch.bool)[..., None], obs_reset, next_obs_t)  # [A, E, 8]
+        else:
+            new, obs = mid, next_obs_t
+        info = {
+            "collision": self._out(collision, torch.bool),
+            "distance": self._out(distance),
+            "forward": self._out(forward),
+            "clearance": self._out(clearance),
+            "pose": self._out(pose1, torch.float64),
+            "simulated": self._out(active, torch.bool),
+        }
+        return base.StepResult(
+            state=new, obs=obs, next_obs=next_obs_t, reward=self._out(reward),
+            terminated=self._out(terminated, torch.bool), truncated=self._out(truncated, torch.bool),
+            info=info,
+        )
+
+    def valid_actions(self, state: KheperaState) -> torch.Tensor:
+        """All three actions are always allowed: [A, E, 3] True."""
+        return torch.ones(self.num_agents, self.num_envs, NUM_ACTIONS, dtype=torch.bool, device=self.device)
+
+    def predict_poses(self, pose: np.ndarray, clearance: np.ndarray | None = None) -> (
+        tuple[np.ndarray, np.ndarray]
+    ):
+        """Look-ahead poses [..., K, 3] from poses [..., 3] and their clearance [..., K].
+
+        The exact kinematic pose of each action, pushed out along the surface normal where it would overlap a
+        wall or block. ``clearance`` of ``pose`` [...] (optional) is reused for actions that do not translate.
+        """
+        pred = apply_deltas(pose[..., None, :], self._deltas)  # [..., K, 3]
+        if clearance is None:
+            clearance = self._clearance(pose)  # [...]
+        clear = np.repeat(clearance[..., None], NUM_ACTIONS, axis=-1)  # [..., K]
+        if self._moving.size:
+            clear[..., self._moving] = self._clearance(pred[..., self._moving, :])  # [..., Km]
+        over = clear < 0.0  # [..., K]
+        if over.any():
+            pred[over, :2] = self.geometry.push_out(pred[over, :2])  # [n_over, 2]
+            clear[over] = self._clearance(pred[over])  # [n_over]
+        return pred, clear  # [..., K, 3], [..., K]
+
+    def model(self, state: KheperaState) -> KheperaModelPrediction:
+        """Look-ahead for all 3 actions of every world without stepping pymunk.
+
+        The successor pose of each action is the exact differential-drive pose; where it would overlap a wall
+        or block it is pushed out along the surface normal (a frictionless stand-in for the physics' contact
+        response). The readings (noise-free) and the contact test are evaluated at that pose. Without a
+        contact this equals ``step`` to float precision; with one it is an approximation (pymunk lets the
+        robot overlap by up to one substep's travel and resolves it over a few substeps, and the drive joint's
+        finite force slows a sliding robot).
+        """
+        p = self.params
+        pose0 = state.pose.numpy()  # [A, E, 3]
+        pred, clearance = self.predict_poses(pose0, self._state_clearance(state))  # [A, E, K, 3], [A, E, K]
+        collision = clearance < p.contact_tolerance  # [A, E, K]
+        values = self._readings(pred)  # [A, E, K, 8]
+        disp = pred[..., :2] - pose0[..., None, :2]  # [A, E, K, 2]
+        c, s = np.cos(pose0[..., 2])[..., None], np.sin(pose0[..., 2])[..., None]  # [A, E, 1]
+        forward = np.maximum(disp[..., 0] * c + disp[..., 1] * s, 0.0)  # [A, E, K]
+        reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E, K]
+        terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E, K]
+        return KheperaModelPrediction(
+            next_obs=self._out(values / SENSOR_MAX), reward=self._out(reward),
+            terminated=self._out(terminated, torch.bool),
+            valid=torch.ones(*collision.shape, dtype=torch.bool, device=self.device),
+            collision=self._out(collision, torch.bool), pose=self._out(pred, torch.float64),
+        )
+
+    def state_index(self, obs: torch.Tensor) -> torch.Tensor:
+        """Binarise at ``state_threshold`` (bit k = obs[..., k] > threshold): [...] long in [0, 256)."""
+        bits = (obs > self.params.state_threshold).to(torch.int64)  # [..., 8]
+        weights = 2 ** torch.arange(NUM_SENSORS, device=obs.device, dtype=torch.int64)  # [8]
+        return (bits * weights).sum(-1)  # [...]
+
+    def representative_states(self, count: int, arenas: list[Arena | str] | None = None) -> torch.Tensor:
+        """[A, M, 8] readings (noise-free, / 1023) at ``count`` random collision-free poses per agent.
+
+        Poses are uniform over the free desk (heading uniform), drawn from ``STREAM_SAMPLE`` with agent a's
+        seed. With ``arenas`` given, the M poses are split evenly (in order) over those arenas instead of the
+        training arena.
+        """
+        if count < 1:
+            raise ValueError("count must be >= 1")
+        geoms = [self.geometry] if arenas is None else [
+            ArenaGeometry(load_arena(a), self.params) for a in arenas
+        ]
+        a_n = self.num_agents
+        chunks = np.array_split(np.arange(count), len(geoms))
+        out = np.zeros((a_n, count, NUM_SENSORS))  # [A, M, 8]
+        for gi, (geom, idx) in enumerate(zip(geoms, chunks, strict=True)):
+            m = idx.size
+            if m == 0:
+                continue
+            todo = np.ones((a_n, m), dtype=bool)  # [A, m]
+            poses = np.zeros((a_n, m, 3))  # [A, m, 3]
+            w, h = geom.arena.size
+            for attempt in range(64):
+                if not todo.any():
+                    break
+                shape = (m, START_CANDIDATES, 3)
+                u = uniform(self.seeds, STREAM_SAMPLE, gi * 4096 + attempt, shape)  # [A, m, C, 3]
+                cand, found = geom.sample_free_poses(
+                    u.double().numpy().reshape(a_n * m, START_CANDIDATES, 3), 0.0, (0.0, 0.0, w, h)
+                )  # [A*m, 3], [A*m]
+                cand, found = cand.reshape(a_n, m, 3), found.reshape(a_n, m)  # [A, m, 3], [A, m]
+                take = todo & found  # [A, m]
+                poses[take] = cand[take]
+                todo &= ~take
+            if todo.any():
+                raise RuntimeError(f"no free poses found in arena {geom.arena.name!r}")
+            out[:, idx] = geom.sensor_values(poses.reshape(-1, 3)).reshape(a_n, m, NUM_SENSORS)  # [A, m, 8]
+        return self._out(out / SENSOR_MAX)  # [A, M, 8]
+
+    # ------------------------------------------------------------------ checkpoints and references
+    def get_state(self, state: KheperaState) -> dict[str, torch.Tensor]:
+        """A checkpointable dict of the state (poses and counters are all there is)."""
+        return {"pose": state.pose.clone(), "t": state.t.clone(), "episode": state.episode.clone(),
+                "clock": torch.tensor(state.clock, dtype=torch.int64)}
+
+    def set_state(self, d: dict[str, torch.Tensor]) -> KheperaState:
+        """Inverse of ``get_state``; the next ``step`` writes the poses into pymunk."""
+        pose = torch.as_tensor(d["pose"], dtype=torch.float64).cpu().clone()  # [A, E, 3]
+        if pose.shape != (self.num_agents, self.num_envs, 3):
+            raise ValueError(f"pose must have shape {(self.num_agents, self.num_envs, 3)}, "
+                             f"got {tuple(pose.shape)}")
+        return KheperaState(pose=pose, t=torch.as_tensor(d["t"]).long().cpu().clone(),
+                            episode=torch.as_tensor(d["episode"]).long().cpu().clone(), clock=int(d["clock"]),
+                            clearance=torch.from_numpy(self._clearance(pose.numpy())))
+
+    def observe(self, state: KheperaState) -> torch.Tensor:
+        """Noise-free observation [A, E, 8] of ``state``'s poses."""
+        return self._out(self._readings(state.pose.numpy()) / SENSOR_MAX)
+
+    def reference_sensor_values(self, pose: np.ndarray, agent: int = 0, world: int = 0) -> np.ndarray:
+        """Readings [Q, 8] at local poses [Q, 3] via pymunk ``segment_query_first``, one ray at a time."""
+        rays = self.geometry.rays
+        pose = np.asarray(pose, dtype=np.float64)  # [Q, 3]
+        hits = self.physics.reference_ray_hits(agent, world, pose, rays)  # [Q, K, J]
+        return response(hits - rays.t_rim[None], self.params).mean(-1)  # [Q, 8]
+
+    def __repr__(self) -> str:
+        return (f"KheperaEnv(arena={self.arena.name!r}, A={self.num_agents}, E={self.num_envs}, "
+                f"max_steps={self.max_steps})")

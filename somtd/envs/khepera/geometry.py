@@ -1,0 +1,389 @@
+"""Batched queries against an arena's static geometry: IR ray casting and robot clearance, in numpy.
+
+The geometry is the same for every world of one arena, so it is preprocessed once into culling tables:
+
+* Ray casting. Every pose [Q, 3] falls in a grid cell (``grid_cell``, 2 cm) and a heading bin (16 bins). For
+  each (cell, heading bin, sensor) a table lists the segments and circles that any ray of that sensor can
+  reach from any pose in the cell with a heading in the bin: a primitive is listed when it comes within the
+  bounding disk of the sensor's ray fan (over the whole heading bin) grown by the cell's half diagonal. A
+  query expands the (pose, sensor) pairs into (pose, sensor, candidate) triples (CSR), intersects the J rays
+  of each triple with its candidate, and reduces with ``np.minimum.reduceat``. Most sensors of most poses have
+  no candidate, so the work is a small fraction of dense casting (every ray x every primitive).
+* Clearance. Per cell, the boxes and circles within reach (body radius + ``NEAR_MARGIN``) are listed; the four
+  border walls are computed directly. Clearance beyond ``NEAR_MARGIN`` is reported as "at least" that.
+
+Ray/surface semantics follow pymunk's ``segment_query`` so that the reference implementation agrees: box edges
+are one-sided (a ray only hits an edge whose outside it starts on, as for pymunk's ``Poly``), circles are hit
+only from outside, the border walls are hit from inside the arena.
+
+Everything here is float64 numpy: small arrays, where numpy's per-call overhead (~1 us) beats torch's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arena import Arena
+from .robot import KheperaParams, SensorRays, response, sensor_rays
+
+NEAR_MARGIN = 0.03
+"""Clearance (body surface to obstacle) below which ``clearance`` is exact; beyond it, only a lower bound."""
+_FAR = 1e9
+
+
+@dataclass(frozen=True)
+class _CSR:
+    offsets: np.ndarray  # [n_keys + 1] int64
+    ids: np.ndarray  # [nnz] int64
+    counts: np.ndarray  # [n_keys] int64
+
+    @staticmethod
+    def from_mask(mask: np.ndarray) -> _CSR:
+        """CSR rows of a boolean [n_keys, P] candidate mask."""
+        rows, cols = np.nonzero(mask)  # [nnz], [nnz]
+        counts = np.bincount(rows, minlength=mask.shape[0])  # [n_keys]
+        offsets = np.zeros(mask.shape[0] + 1, dtype=np.int64)  # [n_keys + 1]
+        np.cumsum(counts, out=offsets[1:])
+        return _CSR(offsets=offsets, ids=cols.astype(np.int64), counts=counts.astype(np.int64))
+
+    def expand(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Triples for query keys [M]: (row of each triple [T], candidate id [T], group starts [G], rows [G]).
+
+        Groups are the rows with at least one candidate, in order; ``group starts`` index into the triples.
+        """
+        cnt = self.counts[keys]  # [M]
+        grow = np.flatnonzero(cnt)  # [G]
+        if grow.shape[0] == 0:
+            empty = np.zeros(0, dtype=np.int64)  # [0]
+            return empty, empty, empty, empty
+        cg = cnt[grow]  # [G]
+        gstart = np.cumsum(cg) - cg  # [G]
+        total = int(gstart[-1] + cg[-1])
+        row = np.repeat(grow, cg)  # [T]
+        cand = self.ids[np.repeat(self.offsets[keys[grow]] - gstart, cg) + np.arange(total)]  # [T]
+        return row, cand, gstart, grow
+
+
+def _point_segment_distance(px, py, ax, ay, bx, by):
+    """Distance from points to segments (all arrays broadcast)."""
+    ex, ey = bx - ax, by - ay
+    ll = ex * ex + ey * ey
+    t = np.clip(((px - ax) * ex + (py - ay) * ey) / np.where(ll > 0, ll, 1.0), 0.0, 1.0)
+    dx, dy = px - (ax + t * ex), py - (ay + t * ey)
+    return np.sqrt(dx * dx + dy * dy)
+
+
+class ArenaGeometry:
+    """Preprocessed static geometry of one arena for one parameter set (see the module docstring)."""
+
+    def __init__(self, arena: Arena, params: KheperaParams):
+        self.arena = arena
+        self.params = params
+        self.rays: SensorRays = sensor_rays(params)
+        w, h = arena.size
+        self.width, self.height = w, h
+        # --- oriented one-sided segments for ray casting: border walls (normals inward), box edges (outward)
+        p0, p1, nrm = [], [], []
+        for a, b, n in (((0, 0), (w, 0), (0, 1)), ((w, 0), (w, h), (-1, 0)), ((w, h), (0, h), (0, -1)),
+                        ((0, h), (0, 0), (1, 0))):
+            p0.append(a)
+            p1.append(b)
+            nrm.append(n)
+        for box in arena.boxes:
+            c = box.corners()  # [4, 2] counter-clockwise
+            for i in range(4):
+                a, b = c[i], c[(i + 1) % 4]
+                e = b - a  # [2]
+                n = np.array([e[1], -e[0]]) / np.linalg.norm(e)  # [2] outward for a CCW polygon
+                p0.append(tuple(a))
+                p1.append(tuple(b))
+                nrm.append(tuple(n))
+        p0a, p1a = np.asarray(p0, dtype=np.float64), np.asarray(p1, dtype=np.float64)  # [S, 2]
+        seg_len = np.linalg.norm(p1a - p0a, axis=1)  # [S]
+        self.num_segments = p0a.shape[0]
+        # index S is a dummy that is never hit (far away, zero length)
+        self.seg_p0 = np.vstack([p0a, [[_FAR, _FAR]]])  # [S+1, 2]
+        self.seg_p1 = np.vstack([p1a, [[_FAR, _FAR]]])  # [S+1, 2]
+        self.seg_n = np.vstack([np.asarray(nrm, dtype=np.float64), [[1.0, 0.0]]])  # [S+1, 2]
+        safe_len = np.maximum(np.append(seg_len, 1.0), 1e-300)  # [S+1]
+        self.seg_t = (self.seg_p1 - self.seg_p0) / safe_len[:, None]  # [S+1, 2]
+        self.seg_len = np.append(seg_len, 0.0)  # [S+1]
+        # --- boxes (for clearance) and circles
+        nb = len(arena.boxes)
+        self.box_c = np.asarray([b.center for b in arena.boxes], dtype=np.float64).reshape(nb, 2)  # [B, 2]
+        ang = np.radians([b.angle for b in arena.boxes]).reshape(nb)  # [B]
+        self.box_cos, self.box_sin = np.cos(ang), np.sin(ang)  # [B], [B]
+        sizes = np.asarray([b.size for b in arena.boxes], dtype=np.float64).reshape(nb, 2)  # [B, 2]
+        self.box_half = sizes / 2.0  # [B, 2]
+        nc = len(arena.circles)
+        self.circ_c = np.asarray([c.center for c in arena.circles], dtype=np.float64).reshape(nc, 2)  # [C, 2]
+        self.circ_r = np.asarray([c.radius for c in arena.circles], dtype=np.float64).reshape(nc)  # [C]
+        # --- packed per-primitive / per-ray tables for the kernels (one gather each)
+        n, tg, p0s = self.seg_n, self.seg_t, self.seg_p0  # [S+1, 2] each
+        self._seg_tab = np.stack([n[:, 0], n[:, 1], (n * p0s).sum(1), tg[:, 0], tg[:, 1], (tg * p0s).sum(1),
+                                  self.seg_len])  # [7, S+1]
+        self._circ_tab = np.stack([self.circ_c[:, 0], self.circ_c[:, 1], self.circ_r**2])  # [3, C]
+        r = self.rays
+        tab = np.stack([r.origin[..., 0], r.origin[..., 1], r.direction[..., 0], r.direction[..., 1],
+                        r.length])  # [5, K, J]
+        self._ray_tab = np.ascontiguousarray(tab.transpose(0, 2, 1))  # [5, J, K]
+        self._k_range = np.arange(r.t_rim.shape[0])[None, :]  # [1, K]
+        # --- culling grid
+        g = params.grid_cell
+        self.nx, self.ny = max(1, math.ceil(w / g)), max(1, math.ceil(h / g))
+        self.cell = g
+        ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny), indexing="xy")  # [ny, nx]
+        centers = np.stack([(ix.ravel() + 0.5) * g, (iy.ravel() + 0.5) * g], axis=1)  # [NC, 2] row = iy*nx+ix
+        half_diag = g * math.sqrt(0.5)
+        self._build_ray_tables(centers, half_diag)
+        self._build_near_tables(centers, half_diag)
+
+    # ------------------------------------------------------------------ tables
+    def _fan_disks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding disks (relative to the robot centre) of each sensor's rays over each heading bin.
+
+        Returns centres [Bh, K, 2] and radii [Bh, K]. Headings are sampled at 9 points per bin; any heading in
+        between rotates a ray point at radius rho by at most rho * (bin / 8) / 2 from a sample, which is
+        added.
+        """
+        nb = self.params.heading_bins
+        width = 2.0 * math.pi / nb
+        samples = 9
+        th = (np.arange(nb)[:, None] + np.linspace(0.0, 1.0, samples)[None, :]) * width  # [Bh, S]
+        o, u, ln = self.rays.origin, self.rays.direction, self.rays.length  # [K, J, 2], [K, J, 2], [K, J]
+        ends = np.stack([o, o + ln[..., None] * u], axis=2)  # [K, J, 2, 2] (start/end, xy)
+        c, s = np.cos(th), np.sin(th)  # [Bh, S]
+        ex, ey = ends[..., 0], ends[..., 1]  # [K, J, 2]
+        wx = c[:, :, None, None, None] * ex - s[:, :, None, None, None] * ey  # [Bh, S, K, J, 2]
+        wy = s[:, :, None, None, None] * ex + c[:, :, None, None, None] * ey  # [Bh, S, K, J, 2]
+        wx = wx.transpose(0, 2, 1, 3, 4).reshape(nb, ends.shape[0], -1)  # [Bh, K, S*J*2]
+        wy = wy.transpose(0, 2, 1, 3, 4).reshape(nb, ends.shape[0], -1)  # [Bh, K, S*J*2]
+        cx = 0.5 * (wx.min(-1) + wx.max(-1))  # [Bh, K]
+        cy = 0.5 * (wy.min(-1) + wy.max(-1))  # [Bh, K]
+        rad = np.sqrt((wx - cx[..., None]) ** 2 + (wy - cy[..., None]) ** 2).max(-1)  # [Bh, K]
+        rho_max = float(np.sqrt((ends**2).sum(-1)).max())
+        rad = rad + rho_max * (width / (samples - 1)) / 2.0 + 1e-6  # [Bh, K]
+        return np.stack([cx, cy], axis=-1), rad  # [Bh, K, 2], [Bh, K]
+
+    def _build_ray_tables(self, centers: np.ndarray, half_diag: float) -> None:
+        disk_c, disk_r = self._fan_disks()  # [Bh, K, 2], [Bh, K]
+        qx = centers[:, None, None, 0] + disk_c[None, :, :, 0]  # [NC, Bh, K]
+        qy = centers[:, None, None, 1] + disk_c[None, :, :, 1]  # [NC, Bh, K]
+        reach = np.broadcast_to(disk_r[None] + half_diag, qx.shape).ravel()  # [NK]
+        qx, qy = qx.ravel(), qy.ravel()  # [NK], [NK]
+        ns = self.num_segments
+        seg_mask = np.zeros((qx.shape[0], ns), dtype=bool)  # [NK, S]
+        for i in range(ns):
+            d = _point_segment_distance(qx, qy, self.seg_p0[i, 0], self.seg_p0[i, 1], self.seg_p1[i, 0],
+                                        self.seg_p1[i, 1])  # [NK]
+            seg_mask[:, i] = d <= reach
+        nc = self.circ_r.shape[0]
+        circ_mask = np.zeros((qx.shape[0], nc), dtype=bool)  # [NK, C]
+        for i in range(nc):
+            d = np.hypot(qx - self.circ_c[i, 0], qy - self.circ_c[i, 1]) - self.circ_r[i]  # [NK]
+            circ_mask[:, i] = d <= reach
+        self.ray_seg = _CSR.from_mask(seg_mask)
+        self.ray_circ = _CSR.from_mask(circ_mask)
+
+    def _build_near_tables(self, centers: np.ndarray, half_diag: float) -> None:
+        reach = self.params.body_radius + NEAR_MARGIN + half_diag
+        nb = self.box_c.shape[0]
+        box_mask = np.zeros((centers.shape[0], nb), dtype=bool)  # [NC, B]
+        for i in range(nb):
+            box_mask[:, i] = self._box_sd(centers, i) <= reach
+        circ_mask = (
+            np.hypot(centers[:, None, 0] - self.circ_c[None, :, 0],
+                     centers[:, None, 1] - self.circ_c[None, :, 1])
+            - self.circ_r[None, :] <= reach
+        )  # [NC, C]
+        self.near_box = _CSR.from_mask(box_mask)
+        self.near_circ = _CSR.from_mask(circ_mask)
+
+    def _box_sd(self, xy: np.ndarray, i: int) -> np.ndarray:
+        rx, ry = xy[:, 0] - self.box_c[i, 0], xy[:, 1] - self.box_c[i, 1]  # [M]
+        c, s = self.box_cos[i], self.box_sin[i]
+        ex = np.abs(rx * c + ry * s) - self.box_half[i, 0]  # [M]
+        ey = np.abs(-rx * s + ry * c) - self.box_half[i, 1]  # [M]
+        return np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0)) + np.minimum(np.maximum(ex, ey), 0.0)  # [M]
+
+    def table_stats(self) -> dict[str, float]:
+        """Mean and max candidates per (cell, heading bin, sensor), for profiling and the docs."""
+        cs = np.diff(self.ray_seg.offsets)  # [NK]
+        cc = np.diff(self.ray_circ.offsets)  # [NK]
+        return {"seg_mean": float(cs.mean()), "seg_max": int(cs.max()), "circ_mean": float(cc.mean()),
+                "circ_max": int(cc.max()) if cc.size else 0, "keys": int(cs.size)}
+
+    # ------------------------------------------------------------------ queries
+    def cell_index(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Grid cell of points (clamped to the grid) [Q] int64."""
+        ix = np.clip((x * (1.0 / self.cell)).astype(np.int64), 0, self.nx - 1)  # [Q]
+        iy = np.clip((y * (1.0 / self.cell)).astype(np.int64), 0, self.ny - 1)  # [Q]
+        return iy * self.nx + ix  # [Q]
+
+    def ray_hits(self, pose: np.ndarray) -> np.ndarray:
+        """Distance along each ray to the first surface hit, [Q, K, J] (inf where nothing is in range).
+
+        Distances are from the ray start (inside the rim); see ``sensor_values`` for the reading. The
+        candidate primitives are moved into each pose's body frame (per triple), where the rays are constants;
+        arrays are laid out [J, T] so every numpy loop runs over the long triple axis.
+        """
+        q = pose.shape[0]
+        kk, jj = self.rays.t_rim.shape
+        out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
+        if q == 0:
+            return out.reshape(jj, q, kk).transpose(1, 2, 0)  # [Q, K, J]
+        x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]  # [Q]
+        nbin = self.params.heading_bins
+        hb = (np.remainder(th, 2.0 * math.pi) * (nbin / (2.0 * math.pi))).astype(np.int64)  # [Q]
+        hb = np.minimum(hb, nbin - 1)  # [Q]
+        keys = (((self.cell_index(x, y) * nbin + hb) * kk)[:, None] + self._k_range).ravel()  # [Q*K]
+        c, s = np.cos(th), np.sin(th)  # [Q]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for table, kind in ((self.ray_seg, 0), (self.ray_circ, 1)):
+                row, cand, gstart, grow = table.expand(keys)  # [T], [T], [G], [G]
+                if row.shape[0] == 0:
+                    continue
+                qi = row // kk  # [T]
+                ki = row - qi * kk  # [T]
+                cq, sq, xq, yq = c[qi], s[qi], x[qi], y[qi]  # [T] each
+                ox, oy, ux, uy, lmax = self._ray_tab.take(ki, axis=2)  # [J, T] each (body frame)
+                if kind == 0:
+                    nx, ny, cn, tx, ty, ct, ln = self._seg_tab.take(cand, axis=1)  # [T] each
+                    nbx, nby = cq * nx + sq * ny, cq * ny - sq * nx  # [T] normal in the body frame
+                    cnb = cn - (nx * xq + ny * yq)  # [T] n . (p0 - x)
+                    tbx, tby = cq * tx + sq * ty, cq * ty - sq * tx  # [T] tangent in the body frame
+                    ctb = ct - (tx * xq + ty * yq)  # [T] t . (p0 - x)
+                    un = ux * nbx + uy * nby  # [J, T]
+                    tt = (ox * nbx + oy * nby - cnb) / (-un)  # [J, T] distance to the edge's line
+                    along = ox * tbx + oy * tby - ctb + tt * (ux * tbx + uy * tby)  # [J, T] where on the edge
+                    # one-sided: moving against the outward normal (so the start is outside when tt >= 0)
+                    ok = (un < 0.0) & (tt >= 0.0) & (tt <= lmax) & (along >= 0.0) & (along <= ln)  # [J, T]
+                else:
+                    cx, cy, r2 = self._circ_tab.take(cand, axis=1)  # [T] each
+                    dx0, dy0 = cx - xq, cy - yq  # [T]
+                    dx = ox - (cq * dx0 + sq * dy0)  # [J, T] ray start minus centre, body frame
+                    dy = oy - (cq * dy0 - sq * dx0)  # [J, T]
+                    b = dx * ux + dy * uy  # [J, T]
+                    cc = dx * dx + dy * dy - r2  # [J, T] > 0 outside the circle
+                    disc = b * b - cc  # [J, T]
+                    tt = -b - np.sqrt(disc)  # [J, T]
+                    ok = (cc >= 0.0) & (disc >= 0.0) & (tt >= 0.0) & (tt <= lmax)  # [J, T]
+                tmin = np.minimum.reduceat(np.where(ok, tt, np.inf), gstart, axis=1)  # [J, G]
+                if kind == 0:
+                    out[:, grow] = tmin
+                else:
+                    out[:, grow] = np.minimum(out[:, grow], tmin)  # [J, G]
+        return out.reshape(jj, q, kk).transpose(1, 2, 0)  # [Q, K, J]
+
+    def sensor_values(self, pose: np.ndarray) -> np.ndarray:
+        """Noise-free IR readings [Q, K] in [0, 1023] at poses [Q, 3]: mean over each sensor's rays."""
+        hits = self.ray_hits(pose)  # [Q, K, J]
+        return response(hits - self.rays.t_rim[None], self.params).mean(-1)  # [Q, K]
+
+    def clearance(self, xy: np.ndarray) -> np.ndarray:
+        """Gap between the robot body at centres [Q, 2] and the nearest wall or block, metres [Q].
+
+        Negative when overlapping. Exact when below ``NEAR_MARGIN`` (for walls always); otherwise a lower
+        bound of at least ``NEAR_MARGIN``.
+        """
+        x, y = xy[:, 0], xy[:, 1]  # [Q]
+        d = np.minimum(np.minimum(x, self.width - x), np.minimum(y, self.height - y))  # [Q]
+        cells = self.cell_index(x, y)  # [Q]
+        row, cand, gstart, grow = self.near_box.expand(cells)  # [T], ...
+        if row.shape[0]:
+            rx, ry = x[row] - self.box_c[cand, 0], y[row] - self.box_c[cand, 1]  # [T]
+            c, s = self.box_cos[cand], self.box_sin[cand]  # [T]
+            ex = np.abs(rx * c + ry * s) - self.box_half[cand, 0]  # [T]
+            ey = np.abs(-rx * s + ry * c) - self.box_half[cand, 1]  # [T]
+            sd = np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0)) + np.minimum(np.maximum(ex, ey), 0)  # [T]
+            d[grow] = np.minimum(d[grow], np.minimum.reduceat(sd, gstart))  # [G]
+        row, cand, gstart, grow = self.near_circ.expand(cells)  # [T], ...
+        if row.shape[0]:
+            sd = np.hypot(x[row] - self.circ_c[cand, 0], y[row] - self.circ_c[cand, 1])  # [T]
+            sd -= self.circ_r[cand]  # [T]
+            d[grow] = np.minimum(d[grow], np.minimum.reduceat(sd, gstart))  # [G]
+        return d - self.params.body_radius  # [Q]
+
+    def push_out(self, xy: np.ndarray, iterations: int = 4) -> np.ndarray:
+        """Move overlapping robot centres [Q, 2] out of the geometry along the nearest surface normal.
+
+        An approximation of the physics' contact response for the look-ahead model: a robot driven into a flat
+        wall ends touching it, one driven at an angle slides along it (frictionless contact). Uses all
+        primitives (the caller passes only the few overlapping poses).
+        """
+        p = xy.copy()  # [Q, 2]
+        r = self.params.body_radius
+        todo = np.arange(p.shape[0])  # [Q'] poses still overlapping
+        for _ in range(iterations):
+            sd, nrm = self._nearest(p[todo])  # [Q'], [Q', 2]
+            pen = r - sd  # [Q']
+            keep = pen > 1e-12  # [Q']
+            if not keep.any():
+                break
+            todo, pen, nrm = todo[keep], pen[keep], nrm[keep]  # [Q''] ...
+            p[todo] += (pen + 1e-12)[:, None] * nrm  # [Q'', 2]
+        return p  # [Q, 2]
+
+    def _nearest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance [Q] of centres [Q, 2] to the nearest surface and the outward unit normal [Q, 2]."""
+        x, y = p[:, 0], p[:, 1]  # [Q]
+        cands = [x, self.width - x, y, self.height - y]
+        normals = [np.array([1.0, 0.0]), np.array([-1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, -1.0])]
+        sd = np.stack(cands, axis=1)  # [Q, 4]
+        nrm = np.broadcast_to(np.stack(normals)[None], (p.shape[0], 4, 2))  # [Q, 4, 2]
+        sds, nrms = [sd], [nrm]
+        if self.box_c.shape[0]:
+            rx = x[:, None] - self.box_c[None, :, 0]  # [Q, B]
+            ry = y[:, None] - self.box_c[None, :, 1]  # [Q, B]
+            c, s = self.box_cos[None], self.box_sin[None]  # [1, B]
+            lx, ly = rx * c + ry * s, -rx * s + ry * c  # [Q, B]
+            ex = np.abs(lx) - self.box_half[None, :, 0]  # [Q, B]
+            ey = np.abs(ly) - self.box_half[None, :, 1]  # [Q, B]
+            ox, oy = np.maximum(ex, 0.0), np.maximum(ey, 0.0)  # [Q, B]
+            out_d = np.hypot(ox, oy)  # [Q, B]
+            inside = out_d == 0.0  # [Q, B]
+            # gradient in the box frame: outside -> towards the point; inside -> the nearest face
+            gx = np.where(inside, np.where(ex > ey, 1.0, 0.0), ox / np.where(inside, 1.0, out_d))  # [Q, B]
+            gy = np.where(inside, np.where(ex > ey, 0.0, 1.0), oy / np.where(inside, 1.0, out_d))  # [Q, B]
+            gx, gy = gx * np.sign(lx + (lx == 0)), gy * np.sign(ly + (ly == 0))  # [Q, B]
+            wx, wy = gx * c - gy * s, gx * s + gy * c  # [Q, B]
+            sds.append(out_d + np.minimum(np.maximum(ex, ey), 0.0))  # [Q, B]
+            nrms.append(np.stack([wx, wy], axis=-1))  # [Q, B, 2]
+        if self.circ_c.shape[0]:
+            dx = x[:, None] - self.circ_c[None, :, 0]  # [Q, C]
+            dy = y[:, None] - self.circ_c[None, :, 1]  # [Q, C]
+            dist = np.hypot(dx, dy)  # [Q, C]
+            safe = np.where(dist > 0, dist, 1.0)  # [Q, C]
+            sds.append(dist - self.circ_r[None])  # [Q, C]
+            nrms.append(np.stack([np.where(dist > 0, dx / safe, 1.0), dy / safe], axis=-1))  # [Q, C, 2]
+        sd_all = np.concatenate(sds, axis=1)  # [Q, P]
+        n_all = np.concatenate(nrms, axis=1)  # [Q, P, 2]
+        best = sd_all.argmin(axis=1)  # [Q]
+        idx = np.arange(p.shape[0])  # [Q]
+        return sd_all[idx, best], n_all[idx, best]  # [Q], [Q, 2]
+
+    def sample_free_poses(self, u: np.ndarray, margin: float, region: tuple[float, float, float, float]) -> (
+        tuple[np.ndarray, np.ndarray]
+    ):
+        """Poses from uniforms ``u`` [M, C, 3] in ``region`` (xmin, ymin, xmax, ymax): the first of each row's
+        C candidates with clearance >= ``margin``. Returns poses [M, 3] and found [M] bool."""
+        r = self.params.body_radius
+        x0, y0, x1, y1 = region
+        x0, y0 = max(x0, r), max(y0, r)
+        x1, y1 = min(x1, self.width - r), min(y1, self.height - r)
+        if x1 < x0:
+            x0 = x1 = 0.5 * (x0 + x1)
+        if y1 < y0:
+            y0 = y1 = 0.5 * (y0 + y1)
+        m, cands = u.shape[0], u.shape[1]
+        px = x0 + (x1 - x0) * u[..., 0]  # [M, C]
+        py = y0 + (y1 - y0) * u[..., 1]  # [M, C]
+        th = (2.0 * u[..., 2] - 1.0) * math.pi  # [M, C]
+        ok = self.clearance(np.stack([px.ravel(), py.ravel()], axis=1)).reshape(m, cands) >= margin  # [M, C]
+        first = ok.argmax(axis=1)  # [M]
+        idx = np.arange(m)  # [M]
+        pose = np.stack([px[idx, first], py[idx, first], th[idx, first]], axis=1)  # [M, 3]
+        return pose, ok.any(axis=1)  # [M, 3], [M]

@@ -1,0 +1,286 @@
+"""pymunk physics for A x E Khepera worlds: one Space per agent, its E worlds tiled far apart.
+
+Drive. Each robot is a dynamic circle driven like pymunk's ``tank.py`` example: a kinematic control body
+carries the commanded velocity, and a PivotJoint (``max_bias = 0``, ``max_force`` = wheel friction) plus a
+GearJoint (``max_bias = 0``, ``max_force`` = rotational friction) make the robot follow it. The joints and the
+contacts are solved together, so a wall always wins against the drive and the robot cannot be pushed through
+it, unlike setting the robot's velocity every step (which re-injects the velocity after the contact solve and
+was measured to creep through thin walls). Contacts are frictionless and inelastic (smooth wooden blocks): a
+robot driven into a wall at an angle slides along it.
+
+One env step = one priming ``Space.step`` plus ``physics_substeps`` steps of ``step_duration / substeps``.
+pymunk integrates positions with the velocities solved in the *previous* step, so the robot, whose velocity is
+zeroed at the start of each env step, does not move in the priming step: that step only solves the joints (and
+any contacts) for the commanded velocity. The following substeps then move it by exactly ``v * step_duration``
+in free space, which is what the look-ahead model predicts. For arc actions (``turn_forward_speed != 0``) the
+control velocity is updated every substep to the chord of the exact arc.
+
+``collision_slop`` is 0.1 mm (pymunk's 0.1 default is meant for pixels: 10 cm here) and ``collision_bias``
+1e-6 (an overlap shrinks ~30% per 25 ms substep instead of ~15%). With substeps of at most 2.5 mm the worst
+overlap measured driving into walls, angled boxes and circles for 2000 steps is well under a millimetre
+(see tests/test_khepera_physics.py).
+
+Layout, measured (pymunk 7.1, this 2-core Xeon, robots with the two joints, wall box + 6 blocks per world):
+
+=======================================  ==========  ============  =============
+us per ``Space.step`` call               1 world     16 worlds     256 worlds
+=======================================  ==========  ============  =============
+one Space, worlds tiled 2 m apart         1.6         6.6 (0.41/w)  57-115 (0.22-0.45/w)
+one Space per world (Python loop)         3.6         44  (2.7/w)   589 (2.3/w)
+one Space, one arena copy, robots         --          --            73-84 (0.29-0.33/w)
+  overlapping (shape-filter group)
+=======================================  ==========  ============  =============
+
+Tiling wins by 5-10x over a Space per world (the Python call per ``step`` dominates) and beats overlapping all
+robots in one arena copy (the broadphase then pairs up robots only to filter them). The compromise taken: one
+Space *per agent* with that agent's E worlds tiled, so agent k of a population runs exactly the operations of
+a solo run with seed k (the solver's contact ordering depends on the Space's contents), at the cost of A
+``step`` calls per substep instead of one. Bodies are read and written in bulk with ``pymunk.batch`` (1 call
+per Space), not per body (0.5-2 us per attribute access). An idle body with its joints costs ~0.2 us per
+substep.
+
+``step`` mutates the Spaces. The state that matters is the poses, which are written into pymunk at the start
+of every step (velocities zeroed), so stepping from a saved pose reproduces the same motion; the only hidden
+state is pymunk's contact caches (warm-started impulses, pending overlap correction), which affect contacts
+only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+import pymunk.batch as pb
+
+from .arena import Arena
+from .robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose, wrap_angle
+
+CAT_STATIC = 0b01
+CAT_ROBOT = 0b10
+WALL_RADIUS = 0.01
+"""Border walls are pymunk Segments of this radius, centred outside the desk so the inner face is the edge."""
+WORLD_GAP = 1.0
+"""Metres between tiled worlds (>> sensor range + robot)."""
+ACTIVE_MARGIN = 0.005
+"""Extra clearance (metres) beyond one step's travel and the contact tolerance below which a world is
+simulated."""
+
+
+def active_reach(params: KheperaParams) -> float:
+    """Clearance below which a world must be simulated by pymunk this step: the robot could touch something.
+
+    Any point of the robot moves at most |v| * step_duration (arc length >= chord) in a step, so a robot whose
+    clearance exceeds that plus the contact tolerance (plus a margin) cannot touch anything during the step,
+    and pymunk would move it exactly along the kinematic path.
+    """
+    v, _ = params.action_twist()  # [K]
+    return float(np.abs(v).max()) * params.step_duration + params.contact_tolerance + ACTIVE_MARGIN
+
+_BF = pb.BodyFields
+_FIELDS = _BF.POSITION | _BF.ANGLE | _BF.VELOCITY | _BF.ANGULAR_VELOCITY
+_VEL_FIELDS = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
+
+
+def add_static_arena(space: pymunk.Space, arena: Arena, offset: tuple[float, float]) -> None:
+    """Add the arena's walls and blocks to ``space``'s static body, shifted by ``offset``."""
+    ox, oy = offset
+    w, h = arena.size
+    r = WALL_RADIUS
+    sb = space.static_body
+    shapes: list[pymunk.Shape] = []
+    # inner faces on the desk edges; ends extended by r so the corners are closed
+    for a, b in (((-r, -r), (w + r, -r)), ((w + r, -r), (w + r, h + r)), ((w + r, h + r), (-r, h + r)),
+                 ((-r, h + r), (-r, -r))):
+        shapes.append(pymunk.Segment(sb, (a[0] + ox, a[1] + oy), (b[0] + ox, b[1] + oy), r))
+    for box in arena.boxes:
+        shapes.append(pymunk.Poly(sb, [(float(x) + ox, float(y) + oy) for x, y in box.corners()], radius=0.0))
+    for c in arena.circles:
+        shapes.append(pymunk.Circle(sb, c.radius, offset=(c.center[0] + ox, c.center[1] + oy)))
+    for s in shapes:
+        s.friction = 0.0
+        s.elasticity = 0.0
+        s.filter = pymunk.ShapeFilter(categories=CAT_STATIC)
+    space.add(*shapes)
+
+
+class PhysicsWorlds:
+    """The pymunk side of ``KheperaEnv``: A Spaces x E tiled worlds, stepped in bulk.
+
+    Only worlds flagged ``active`` (robot near a wall or block) are simulated; their robot, control body and
+    joints are added to the Space when they become active and removed when they stop being so. Inactive worlds
+    move by the exact kinematics, which is what pymunk would produce without a contact (to rounding).
+    """
+
+    def __init__(self, arena: Arena, params: KheperaParams, num_agents: int, num_envs: int):
+        self.arena, self.params = arena, params
+        self.num_agents, self.num_envs = num_agents, num_envs
+        cols = max(1, math.ceil(math.sqrt(num_envs)))
+        w, h = arena.size
+        e = np.arange(num_envs)  # [E]
+        off = np.stack([(e % cols) * (w + WORLD_GAP), (e // cols) * (h + WORLD_GAP)], axis=1)  # [E, 2]
+        self.offsets = off.astype(np.float64)  # [E, 2]
+        self.spaces: list[pymunk.Space] = []
+        self._objs: list[list[tuple]] = []  # per agent, per world: (ctrl, body, shape, pivot, gear)
+        self.in_space = np.zeros((num_agents, num_envs), dtype=bool)  # [A, E]
+        self._id_sorted: list[np.ndarray] = []  # per agent: sorted body ids [2E]
+        self._id_slot: list[np.ndarray] = []  # per agent: world * 2 + is_ctrl of each sorted id [2E]
+        self._rows: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * num_agents
+        self._set: dict[int, tuple[np.ndarray, pb.Buffer]] = {}  # per agent: bulk-write array [NB, 6], buffer
+        self._get_buf = pb.Buffer()
+        self.query_filter = pymunk.ShapeFilter(mask=CAT_STATIC)
+        self.deltas = action_deltas(params)  # [K, 3]
+        p = params
+        moment = pymunk.moment_for_circle(p.mass, 0.0, p.body_radius)
+        max_force, max_torque = p.drive_limits()
+        for _ in range(num_agents):
+            space = pymunk.Space()
+            space.iterations = p.solver_iterations
+            space.collision_slop = p.collision_slop
+            space.collision_bias = p.collision_bias
+            space.gravity = (0.0, 0.0)
+            for i in range(num_envs):
+                add_static_arena(space, arena, (float(self.offsets[i, 0]), float(self.offsets[i, 1])))
+            objs, ids, slots = [], [], []
+            for i in range(num_envs):
+                ctrl = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+                body = pymunk.Body(p.mass, moment)
+                shape = pymunk.Circle(body, p.body_radius)
+                shape.friction, shape.elasticity = 0.0, 0.0
+                shape.filter = pymunk.ShapeFilter(categories=CAT_ROBOT)
+                pivot = pymunk.PivotJoint(ctrl, body, (0.0, 0.0), (0.0, 0.0))
+                pivot.max_bias = 0.0  # velocity only: never drags the robot to the control body's position
+                pivot.max_force = max_force
+                gear = pymunk.GearJoint(ctrl, body, 0.0, 1.0)
+                gear.max_bias = 0.0
+                gear.max_force = max_torque
+                objs.append((ctrl, body, shape, pivot, gear))
+                ids += [body.id, ctrl.id]
+                slots += [2 * i, 2 * i + 1]
+            order = np.argsort(np.asarray(ids, dtype=np.uint64))  # [2E]
+            self._id_sorted.append(np.asarray(ids, dtype=np.uint64)[order])  # [2E]
+            self._id_slot.append(np.asarray(slots, dtype=np.int64)[order])  # [2E]
+            self.spaces.append(space)
+            self._objs.append(objs)
+
+    def _sync_membership(self, a: int, want: np.ndarray) -> None:
+        """Add/remove agent ``a``'s robots so that exactly the worlds in ``want`` [E] are in its Space."""
+        cur = self.in_space[a]  # [E]
+        space, objs = self.spaces[a], self._objs[a]
+        changed = False
+        for i in np.flatnonzero(cur & ~want):
+            ctrl, body, shape, pivot, gear = objs[i]
+            space.remove(pivot, gear, shape, body, ctrl)
+            changed = True
+        for i in np.flatnonzero(want & ~cur):
+            space.add(*objs[i])
+            changed = True
+        self.in_space[a] = want
+        if changed or self._rows[a] is None:
+            buf = pb.Buffer()
+            pb.get_space_bodies(space, pb.BodyFields.BODY_ID | _FIELDS, buf)
+            ids = np.frombuffer(buf.int_buf(), dtype=np.uintp).astype(np.uint64)  # [NB]
+            arr = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(ids.shape[0], 6).copy()  # [NB, 6]
+            srt = self._id_sorted[a]  # [2E]
+            pos = np.minimum(np.searchsorted(srt, ids), srt.shape[0] - 1)  # [NB]
+            known = srt[pos] == ids  # [NB] False for the static body
+            slot = self._id_slot[a][pos[known]]  # [nb]
+            rows = np.flatnonzero(known)  # [nb]
+            body_rows = np.full(self.num_envs, -1, dtype=np.int64)  # [E]
+            ctrl_rows = np.full(self.num_envs, -1, dtype=np.int64)  # [E]
+            is_ctrl = slot % 2 == 1  # [nb]
+            body_rows[slot[~is_ctrl] // 2] = rows[~is_ctrl]
+            ctrl_rows[slot[is_ctrl] // 2] = rows[is_ctrl]
+            worlds = np.flatnonzero(want)  # [Ea]
+            sbuf = pb.Buffer()
+            sbuf.set_float_buf(arr.reshape(-1))
+            self._rows[a] = (worlds, body_rows[worlds], ctrl_rows[worlds])
+            self._set[a] = (arr, sbuf)
+
+    def step(self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        """Advance every world one env step from ``pose`` [A, E, 3] (local coordinates) under ``actions`` [A,
+        E].
+
+        ``active`` [A, E] bool selects the worlds simulated by pymunk (default all); the others move by the
+        exact kinematics. Returns the new poses [A, E, 3] (heading wrapped).
+        """
+        p = self.params
+        n = p.physics_substeps
+        dt = p.step_duration / n
+        out = apply_deltas(pose, self.deltas[actions])  # [A, E, 3] kinematic successor of every world
+        if active is None:
+            active = np.ones(actions.shape, dtype=bool)  # [A, E]
+        v_act, w_act = p.action_twist()  # [K], [K]
+        for a, space in enumerate(self.spaces):
+            self._sync_membership(a, active[a])
+            worlds, rr, cr = self._rows[a]  # [Ea], [Ea], [Ea]
+            if worlds.shape[0] == 0:
+                continue
+            arr, sbuf = self._set[a]
+            pw = pose[a, worlds]  # [Ea, 3]
+            v = v_act[actions[a, worlds]]  # [Ea]
+            w = w_act[actions[a, worlds]]  # [Ea]
+            arcs = bool(np.any((v != 0.0) & (w != 0.0)))
+            if arcs:  # chord velocities of the exact arc, per substep
+                path = np.stack([kinematic_pose(pw, v, w, i * dt) for i in range(n + 1)])  # [n+1, Ea, 3]
+                chord = (path[1:, :, :2] - path[:-1, :, :2]) / dt  # [n, Ea, 2]
+            else:
+                c, s = np.cos(pw[:, 2]), np.sin(pw[:, 2])  # [Ea]
+                chord = np.stack([v * c, v * s], axis=-1)[None]  # [1, Ea, 2]
+            gx = pw[:, 0] + self.offsets[worlds, 0]  # [Ea]
+            gy = pw[:, 1] + self.offsets[worlds, 1]  # [Ea]
+            arr[rr, 0], arr[rr, 1], arr[rr, 2] = gx, gy, pw[:, 2]
+            arr[rr, 3:6] = 0.0
+            arr[cr, 0], arr[cr, 1], arr[cr, 2] = gx, gy, pw[:, 2]
+            arr[cr, 3], arr[cr, 4], arr[cr, 5] = chord[0, :, 0], chord[0, :, 1], w
+            pb.set_space_bodies(space, _FIELDS, sbuf)
+            space.step(dt)  # priming: the robot (velocity 0) stays put; joints + contacts are solved
+            for i in range(n):
+                if arcs and i + 1 < n:
+                    # the velocity solved in this call moves the robot in the next one: give the control body
+                    # the next chord; the robots' current velocities are read and written back unchanged
+                    self._get_buf.clear()
+                    pb.get_space_bodies(space, _VEL_FIELDS, self._get_buf)
+                    vel = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64)  # [NB*3]
+                    vel = vel.reshape(-1, 3).copy()  # [NB, 3]
+                    vel[cr, 0], vel[cr, 1] = chord[i + 1, :, 0], chord[i + 1, :, 1]
+                    vbuf = pb.Buffer()
+                    vbuf.set_float_buf(vel.reshape(-1))
+                    pb.set_space_bodies(space, _VEL_FIELDS, vbuf)
+                space.step(dt)
+            self._get_buf.clear()
+            pb.get_space_bodies(space, pb.BodyFields.POSITION | pb.BodyFields.ANGLE, self._get_buf)
+            res = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64).reshape(-1, 3)  # [NB, 3]
+            out[a, worlds, 0] = res[rr, 0] - self.offsets[worlds, 0]
+            out[a, worlds, 1] = res[rr, 1] - self.offsets[worlds, 1]
+            out[a, worlds, 2] = wrap_angle(res[rr, 2])
+        return out  # [A, E, 3]
+
+    def reference_ray_hits(self, agent: int, world: int, pose: np.ndarray, rays) -> np.ndarray:
+        """Reference sensor rays: pymunk ``Space.segment_query_first`` one ray at a time.
+
+        ``pose`` [Q, 3] local poses in world ``world`` of agent ``agent``'s Space; ``rays`` the
+        ``SensorRays``. Returns distances along each ray from its start [Q, K, J] (inf = nothing in range).
+        Robot shapes are excluded by the query's shape filter.
+        """
+        space = self.spaces[agent]
+        ox, oy = self.offsets[world]
+        q = pose.shape[0]
+        kk, jj = rays.t_rim.shape
+        out = np.full((q, kk, jj), np.inf)  # [Q, K, J]
+        flt = self.query_filter
+        for i in range(q):
+            x, y, th = (float(v) for v in pose[i])
+            c, s = math.cos(th), math.sin(th)
+            for k in range(kk):
+                for j in range(jj):
+                    bx, by = rays.origin[k, j]
+                    dx, dy = rays.direction[k, j]
+                    length = float(rays.length[k, j])
+                    sx = ox + x + c * bx - s * by
+                    sy = oy + y + s * bx + c * by
+                    ux, uy = c * dx - s * dy, s * dx + c * dy
+                    hit = space.segment_query_first((sx, sy), (sx + length * ux, sy + length * uy), 0.0, flt)
+                    if hit is not None:
+                        out[i, k, j] = hit.alpha * length
+        return out  # [Q, K, J]

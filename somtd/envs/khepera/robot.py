@@ -1,0 +1,238 @@
+"""The Khepera I robot: parameters, IR sensor layout, response curve and differential-drive kinematics.
+
+Body frame: x forward, y to the robot's left, angles counter-clockwise from forward. World frame: the arena's
+(x right, y up); a pose is (x, y, theta) with theta the heading, wrapped to [-pi, pi).
+
+Sensor layout (positions and pointing directions) is taken from Cyberbotics Webots' model of the Khepera I,
+``projects/robots/k-team/khepera1/protos/Khepera1.proto`` (DistanceSensor ds0..ds7, translated from Webots'
+y-up frame, where the robot faces -z and its left wheel is at -x). It matches the Khepera user manual's
+numbering: 0 left side, 1 left 45 degrees, 2 and 3 front, 4 right 45 degrees, 5 right side, 6 back right, 7
+back left (the KiKS Matlab simulator uses the same placement, with its front pair toed out by 10 degrees). The
+same file's ``lookupTable [0 1023 0, 0.05 0 0.01]`` gives the response: 1023 at contact, falling linearly to 0
+at 5 cm, which is ``sensor_exponent = 1`` here (larger exponents give the steeper, more realistic near-field
+fall-off).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+NUM_SENSORS = 8
+NUM_ACTIONS = 3
+ACTION_LEFT, ACTION_RIGHT, ACTION_FORWARD = 0, 1, 2
+SENSOR_MAX = 1023.0
+
+# Webots Khepera1.proto ds0..ds7: (forward, left) position in metres and pointing direction in degrees.
+SENSOR_POSITIONS_WEBOTS = (
+    (0.012, 0.0245), (0.021, 0.0185), (0.027, 0.0075), (0.027, -0.0075),
+    (0.021, -0.0185), (0.012, -0.0245), (-0.026, -0.009), (-0.026, 0.009),
+)
+SENSOR_DIRECTIONS_DEG = (85.0, 45.0, 0.0, 0.0, -45.0, -85.0, 180.0, 180.0)
+
+
+@dataclass(frozen=True)
+class KheperaParams:
+    """Physical, sensor and reward parameters of the Khepera simulation (SI units: metres, seconds, kg)."""
+
+    body_radius: float = 0.0275
+    """Robot body radius; Khepera I is 55 mm across."""
+    wheel_base: float = 0.053
+    """Distance between the wheels' contact points (Khepera I: ~53 mm)."""
+    mass: float = 0.07
+    """Robot mass (Khepera I: ~70 g); only matters in contacts."""
+    forward_speed: float = 0.1
+    """Wheel speed of both wheels for action 2 (forward), m/s: 1 cm per default step, a fifth of the sensor
+    range."""
+    turn_speed: float = 0.07
+    """Wheel speed magnitude for the turns (left wheel -s, right wheel +s for action 0), m/s: 15.1 degrees per
+    default step."""
+    turn_forward_speed: float = 0.0
+    """Extra speed added to both wheels during turns; non-zero turns become arcs instead of turning on the
+    spot."""
+    max_wheel_speed: float = 1.0
+    """Khepera I top speed (~1 m/s); wheel speeds above it are rejected."""
+    step_duration: float = 0.1
+    """Seconds of simulated time per env step (the control period)."""
+    physics_substeps: int = 4
+    """pymunk steps per env step (plus one priming step, see ``physics.py``): each moves at most 2.5 mm by
+    default, a tenth of the body radius."""
+    solver_iterations: int = 10
+    """pymunk ``Space.iterations``."""
+    collision_slop: float = 1e-4
+    """pymunk ``Space.collision_slop`` in metres: overlap the solver tolerates without correcting. pymunk's
+    default of 0.1 assumes pixel units and would allow 10 cm here; 0.1 mm keeps contacts crisp."""
+    collision_bias: float = 1e-6
+    """pymunk ``Space.collision_bias``: fraction of an overlap left uncorrected after one second (pymunk's
+    default 0.0018 corrects only ~15% of an overlap per 25 ms substep; 1e-6 corrects ~30%)."""
+    drive_force_margin: float = 1.25
+    """The drive joints' ``max_force`` (wheel friction) is this times the force (torque) that brings the robot
+    from rest to the fastest commanded speed within one substep: enough to follow the wheels exactly in free
+    space, and small enough that the contact solve wins within a few solver iterations (pymunk solves joints
+    after contacts; a much stronger drive keeps re-pushing the robot into the wall for all 10 iterations)."""
+    contact_tolerance: float = 1e-3
+    """A step ends in contact (reward -1) when the robot's distance to a wall or block is below this (metres).
+    """
+    sensor_range: float = 0.05
+    """Distance from the body surface at which an IR reading falls to 0 (Khepera: about 5 cm)."""
+    sensor_rays: int = 3
+    """Rays per sensor, spread evenly over ``sensor_aperture``; the reading is the mean of the rays' values.
+    """
+    sensor_aperture: float = 30.0
+    """Total opening angle of a sensor's ray fan, degrees (ignored for a single ray)."""
+    sensor_exponent: float = 1.0
+    """Response ``1023 * (1 - d / sensor_range) ** sensor_exponent`` for surface distance d < range, else 0.
+    """
+    sensor_inset: float = 0.003
+    """Rays start this far inside the body rim (distances are still measured from the rim), so that a sensor
+    pressed against a block (overlap up to the physics' few tenths of a mm) still sees it."""
+    noise_std: float = 0.0
+    """Std of Gaussian noise added to each reading in raw units (0..1023), then clipped; 0 = noise-free."""
+    state_threshold: float = 0.25
+    """``state_index`` sets bit k when obs[k] > threshold (0.25 = raw 256, 3.75 cm with the linear curve)."""
+    forward_reward: float = 0.0
+    """Reward per metre moved forward (displacement along the start heading, >= 0); 0 = the paper's reward."""
+    collision_reward: float = -1.0
+    """Reward of a step that ends in contact (the paper: -1)."""
+    collision_ends_episode: bool = False
+    """End (terminate) the episode at the first contact; the paper's episodes run the full 50 steps."""
+    start_clearance: float = 0.005
+    """Random start poses keep at least this gap to every wall and block (metres)."""
+    grid_cell: float = 0.02
+    """Cell size of the culling grid for the batched sensor and contact queries (metres)."""
+    heading_bins: int = 16
+    """Heading bins of the per-sensor culling tables."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"KheperaParams.{f.name} must be finite, got {v}")
+        for name in ("body_radius", "wheel_base", "mass", "step_duration", "sensor_range", "grid_cell",
+                     "collision_slop"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"KheperaParams.{name} must be positive, got {getattr(self, name)}")
+        if self.physics_substeps < 1 or self.sensor_rays < 1 or self.heading_bins < 1:
+            raise ValueError("physics_substeps, sensor_rays and heading_bins must be >= 1")
+        if self.drive_force_margin < 1.0:
+            raise ValueError(f"drive_force_margin must be >= 1, got {self.drive_force_margin}")
+        if not 0.0 < self.collision_bias < 1.0:
+            raise ValueError(f"collision_bias must be in (0, 1), got {self.collision_bias}")
+        if not 0.0 <= self.sensor_inset < self.body_radius:
+            raise ValueError("sensor_inset must be in [0, body_radius)")
+        for (vl, vr) in self.wheel_speeds:
+            if max(abs(vl), abs(vr)) > self.max_wheel_speed:
+                raise ValueError(
+                    f"wheel speed {max(abs(vl), abs(vr))} m/s exceeds max_wheel_speed {self.max_wheel_speed}"
+                )
+
+    @property
+    def wheel_speeds(self) -> tuple[tuple[float, float], ...]:
+        """(left, right) wheel speeds of actions 0 (turn left), 1 (turn right), 2 (forward)."""
+        f, s, a = self.forward_speed, self.turn_speed, self.turn_forward_speed
+        return ((a - s, a + s), (a + s, a - s), (f, f))
+
+    def drive_limits(self) -> tuple[float, float]:
+        """(max_force N, max_torque N m) of the PivotJoint and GearJoint that drive the robot."""
+        v, w = self.action_twist()  # [K], [K]
+        dt = self.step_duration / self.physics_substeps
+        inertia = 0.5 * self.mass * self.body_radius**2
+        force = self.drive_force_margin * self.mass * max(float(np.abs(v).max()), 1e-3) / dt
+        torque = self.drive_force_margin * inertia * max(float(np.abs(w).max()), 1e-2) / dt
+        return force, torque
+
+    def action_twist(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per action: linear speed v [K] (m/s) and angular speed omega [K] (rad/s)."""
+        ws = np.asarray(self.wheel_speeds, dtype=np.float64)  # [K, 2]
+        v = 0.5 * (ws[:, 0] + ws[:, 1])  # [K]
+        w = (ws[:, 1] - ws[:, 0]) / self.wheel_base  # [K]
+        return v, w
+
+
+def wrap_angle(theta: np.ndarray) -> np.ndarray:
+    """Wrap angles to [-pi, pi)."""
+    return np.remainder(theta + math.pi, 2.0 * math.pi) - math.pi  # [...]
+
+
+def kinematic_pose(pose: np.ndarray, v: np.ndarray, w: np.ndarray, duration: float) -> np.ndarray:
+    """Exact differential-drive pose after ``duration`` at constant (v, w).
+
+    ``pose`` [..., 3]; ``v``, ``w`` broadcast against ``pose[..., 0]`` (e.g. pose [A, E, 1, 3] with v, w [K]
+    gives [A, E, K, 3]). Returns the broadcast shape + [3], heading wrapped.
+    Straight motion (w == 0) and turning on the spot (v == 0) are the exact special cases of the arc formula.
+    """
+    x, y, th, v, w = np.broadcast_arrays(pose[..., 0], pose[..., 1], pose[..., 2], v, w)  # [...] each
+    dth = w * duration  # [...]
+    straight = np.abs(dth) < 1e-12  # [...]
+    c0, s0 = np.cos(th), np.sin(th)  # [...]
+    th1 = th + dth  # [...]
+    safe_w = np.where(straight, 1.0, w)  # [...]
+    # arc: x += v/w (sin th1 - sin th), y -= v/w (cos th1 - cos th)
+    dx_arc = v / safe_w * (np.sin(th1) - s0)  # [...]
+    dy_arc = -v / safe_w * (np.cos(th1) - c0)  # [...]
+    dx = np.where(straight, v * duration * c0, dx_arc)  # [...]
+    dy = np.where(straight, v * duration * s0, dy_arc)  # [...]
+    return np.stack([x + dx, y + dy, wrap_angle(th1)], axis=-1)  # [..., 3]
+
+
+def action_deltas(params: KheperaParams) -> np.ndarray:
+    """Body-frame pose change of each action over one step, [K, 3]: (forward, left, heading change).
+
+    Constant (v, w) per action, so the exact arc is a fixed body-frame displacement: (v/w sin wT, v/w (1 - cos
+    wT)) for w != 0, (vT, 0) for w == 0.
+    """
+    v, w = params.action_twist()  # [K], [K]
+    dur = params.step_duration
+    dth = w * dur  # [K]
+    straight = np.abs(dth) < 1e-12  # [K]
+    safe = np.where(straight, 1.0, w)  # [K]
+    fwd = np.where(straight, v * dur, v / safe * np.sin(dth))  # [K]
+    left = np.where(straight, 0.0, v / safe * (1.0 - np.cos(dth)))  # [K]
+    return np.stack([fwd, left, dth], axis=1)  # [K, 3]
+
+
+def apply_deltas(pose: np.ndarray, deltas: np.ndarray) -> np.ndarray:
+    """Poses after body-frame moves: pose [..., 3] and deltas broadcastable [..., 3] -> [..., 3] (wrapped)."""
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])  # [...]
+    f, l_, d = deltas[..., 0], deltas[..., 1], deltas[..., 2]  # [...]
+    x = pose[..., 0] + c * f - s * l_  # [...]
+    y = pose[..., 1] + s * f + c * l_  # [...]
+    return np.stack(np.broadcast_arrays(x, y, wrap_angle(pose[..., 2] + d)), axis=-1)  # [..., 3]
+
+
+@dataclass(frozen=True)
+class SensorRays:
+    """Body-frame ray geometry of the 8 sensors x J rays, derived from the parameters."""
+
+    origin: np.ndarray  # [K, J, 2] ray start (body frame), inset from the rim
+    direction: np.ndarray  # [K, J, 2] unit direction (body frame)
+    t_rim: np.ndarray  # [K, J] distance along the ray from its start to the body rim
+    length: np.ndarray  # [K, J] cast length: t_rim + sensor_range
+
+
+def sensor_rays(params: KheperaParams) -> SensorRays:
+    """Ray fans at the Webots Khepera1.proto positions, moved onto the rim (radius body_radius - inset)."""
+    pos = np.asarray(SENSOR_POSITIONS_WEBOTS, dtype=np.float64)  # [K, 2]
+    ang_pos = np.arctan2(pos[:, 1], pos[:, 0])  # [K]
+    r0 = params.body_radius - params.sensor_inset
+    base = np.stack([r0 * np.cos(ang_pos), r0 * np.sin(ang_pos)], axis=1)  # [K, 2]
+    j = params.sensor_rays
+    half = math.radians(params.sensor_aperture) / 2.0
+    offs = np.linspace(-half, half, j) if j > 1 else np.zeros(1)  # [J]
+    phi = np.radians(np.asarray(SENSOR_DIRECTIONS_DEG))[:, None] + offs[None, :]  # [K, J]
+    direction = np.stack([np.cos(phi), np.sin(phi)], axis=-1)  # [K, J, 2]
+    origin = np.broadcast_to(base[:, None, :], direction.shape).copy()  # [K, J, 2]
+    ou = (origin * direction).sum(-1)  # [K, J]
+    oo = (origin * origin).sum(-1)  # [K, J]
+    t_rim = -ou + np.sqrt(ou * ou - (oo - params.body_radius**2))  # [K, J]
+    return SensorRays(origin=origin, direction=direction, t_rim=t_rim, length=t_rim + params.sensor_range)
+
+
+def response(distance: np.ndarray, params: KheperaParams) -> np.ndarray:
+    """IR value in [0, 1023] of a surface at ``distance`` metres from the rim (inf = nothing in range)."""
+    frac = np.clip(1.0 - np.maximum(distance, 0.0) / params.sensor_range, 0.0, 1.0)  # [...]
+    if params.sensor_exponent == 1.0:
+        return SENSOR_MAX * frac  # [...]
+    return SENSOR_MAX * frac**params.sensor_exponent  # [...]
