@@ -21,27 +21,6 @@ _CPU_BLOCK = 1 << 18
 _GPU_BLOCK = 1 << 26
 
 
-def _augmented(
-    x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor, with_x_sq: bool
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Operands whose plain matmul is the (partial) squared distance, so one ``bmm`` does all the work.
-
-    [x, 1] . [-2 w, ||w||^2] = ||w||^2 - 2 x.w, and with ``with_x_sq`` also [.., ||x||^2] . [.., 1] adds
-    ||x||^2. Folding the norms into the matmul avoids ``baddbmm``'s copy of a broadcast bias into the
-    [A, M, N] output (a full extra pass), and K = D + 1 >= 2 avoids the K = 1 outer-product kernel, whose CPU
-    result depends on the batch size (a population member must equal its solo run bit for bit).
-    """
-    ones = x.new_ones((*x.shape[:-1], 1))  # [A, M, 1]
-    wq = w_sq.unsqueeze(-1).to(w.dtype)  # [A, N, 1]
-    if with_x_sq:
-        xa = torch.cat((x, ones, (x * x).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]
-        wa = torch.cat((-2.0 * w, wq, torch.ones_like(wq)), dim=-1)  # [A, N, D+2]
-    else:
-        xa = torch.cat((x, ones), dim=-1)  # [A, M, D+1]
-        wa = torch.cat((-2.0 * w, wq), dim=-1)  # [A, N, D+1]
-    return xa, wa.transpose(1, 2)  # [A, M, K], [A, K, N]
-
-
 def sq_norms(w: torch.Tensor) -> torch.Tensor:
     """Squared norms of the prototypes, [A, N, D] -> [A, N]."""
     return (w * w).sum(-1)  # [A, N]
@@ -54,8 +33,11 @@ def sq_distances(x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor | None = N
     """
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
-    xa, wa_t = _augmented(x, w, w_sq, with_x_sq=True)  # [A, M, D+2], [A, D+2, N]
-    return torch.bmm(xa, wa_t).clamp_(min=0.0)  # [A, M, N]
+    xa = torch.cat((x_operand(x), (x * x).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]  [x, 1, ||x||^2]
+    wa = torch.cat(
+        (-2.0 * w, w_sq.unsqueeze(-1).to(w.dtype), w.new_ones((*w.shape[:-1], 1))), dim=-1
+    )  # [A, N, D+2]
+    return torch.bmm(xa, wa.transpose(1, 2)).clamp_(min=0.0)  # [A, M, N]
 
 
 def _blocks(x: torch.Tensor, n: int, chunk: int | None) -> list[tuple[slice, slice]]:
@@ -81,6 +63,47 @@ def _blocks(x: torch.Tensor, n: int, chunk: int | None) -> list[tuple[slice, sli
     ]
 
 
+def x_operand(x: torch.Tensor) -> torch.Tensor:
+    """[x, 1], the input side of the winner matmul, [A, M, D] -> [A, M, D+1].
+
+    [x, 1] . [-2 w, ||w||^2] = ||w||^2 - 2 x.w: folding the norm into the matmul avoids ``baddbmm``'s copy of
+    a broadcast bias into the [A, M, N] output (a full extra pass), and K = D + 1 >= 2 avoids the K = 1
+    outer-product kernel, whose CPU result depends on the batch size (a population member must equal its solo
+    run bit for bit).
+    """
+    return torch.cat((x, x.new_ones((*x.shape[:-1], 1))), dim=-1)  # [A, M, D+1]
+
+
+def w_operand(w: torch.Tensor, w_sq: torch.Tensor | None = None) -> torch.Tensor:
+    """[-2 w, ||w||^2] transposed, the prototype side of the winner matmul, [A, N, D] -> [A, D+1, N]."""
+    if w_sq is None:
+        w_sq = sq_norms(w)  # [A, N]
+    return torch.cat((-2.0 * w, w_sq.unsqueeze(-1).to(w.dtype)), dim=-1).transpose(1, 2)  # [A, D+1, N]
+
+
+def argmin_scores(
+    xa: torch.Tensor, wa_t: torch.Tensor, chunk: int | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Winners from augmented operands: (index [A, M] long, ||w||^2 - 2 x.w at the winner [A, M]).
+
+    ``xa`` [A, M, D+1] from ``x_operand`` (a row of zeros is allowed: a dropped sample), ``wa_t`` [A, D+1, N]
+    from ``w_operand``. Ties go to the lowest index.
+    """
+    a, m, _ = xa.shape
+    n = wa_t.shape[-1]
+    blocks = _blocks(xa, n, chunk)
+    if len(blocks) == 1:
+        score = torch.bmm(xa, wa_t)  # [A, M, N]  ||w||^2 - 2 x.w
+        val, idx = score.min(dim=-1)  # [A, M], [A, M]  (min with indices beats argmin ~3x on CPU)
+        return idx, val
+    idx = torch.empty((a, m), dtype=torch.long, device=xa.device)  # [A, M]
+    val = torch.empty((a, m), dtype=xa.dtype, device=xa.device)  # [A, M]
+    for ab, sb in blocks:
+        score = torch.bmm(xa[ab, sb], wa_t[ab])  # [a, m, N]
+        torch.min(score, dim=-1, out=(val[ab, sb], idx[ab, sb]))  # [a, m]
+    return idx, val
+
+
 def winners(
     x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor | None = None, chunk: int | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -89,23 +112,8 @@ def winners(
     Ties go to the lowest neuron index. ``||x||^2`` is constant along N, so the search ranks
     ``||w||^2 - 2 x.w`` and adds ``||x||^2`` only to the winning value.
     """
-    a, m, _ = x.shape
-    n = w.shape[1]
-    if w_sq is None:
-        w_sq = sq_norms(w)  # [A, N]
-    x_sq = (x * x).sum(-1)  # [A, M]
-    xa, wa_t = _augmented(x, w, w_sq, with_x_sq=False)  # [A, M, D+1], [A, D+1, N]
-    blocks = _blocks(x, n, chunk)
-    if len(blocks) == 1:
-        score = torch.bmm(xa, wa_t)  # [A, M, N]  ||w||^2 - 2 x.w
-        val, idx = score.min(dim=-1)  # [A, M], [A, M]  (min with indices beats argmin ~3x on CPU)
-    else:
-        idx = torch.empty((a, m), dtype=torch.long, device=x.device)  # [A, M]
-        val = torch.empty((a, m), dtype=x.dtype, device=x.device)  # [A, M]
-        for ab, sb in blocks:
-            score = torch.bmm(xa[ab, sb], wa_t[ab])  # [a, m, N]
-            torch.min(score, dim=-1, out=(val[ab, sb], idx[ab, sb]))  # [a, m]
-    return idx, (val + x_sq).clamp_(min=0.0)  # [A, M], [A, M]
+    idx, val = argmin_scores(x_operand(x), w_operand(w, w_sq), chunk)  # [A, M], [A, M]
+    return idx, (val + (x * x).sum(-1)).clamp_(min=0.0)  # [A, M], [A, M]
 
 
 def two_winners(
@@ -119,10 +127,7 @@ def two_winners(
     n = w.shape[1]
     if n < 2:
         raise ValueError(f"two_winners needs at least 2 neurons, got N={n}")
-    if w_sq is None:
-        w_sq = sq_norms(w)  # [A, N]
-    x_sq = (x * x).sum(-1)  # [A, M]
-    xa, wa_t = _augmented(x, w, w_sq, with_x_sq=False)  # [A, M, D+1], [A, D+1, N]
+    xa, wa_t = x_operand(x), w_operand(w, w_sq)  # [A, M, D+1], [A, D+1, N]
     idx = torch.empty((a, m, 2), dtype=torch.long, device=x.device)  # [A, M, 2]
     val = torch.empty((a, m, 2), dtype=x.dtype, device=x.device)  # [A, M, 2]
     for ab, sb in _blocks(x, n, chunk):
@@ -130,4 +135,4 @@ def two_winners(
         v, i = score.topk(2, dim=-1, largest=False, sorted=True)  # [a, m, 2], [a, m, 2]
         val[ab, sb] = v
         idx[ab, sb] = i
-    return idx, (val + x_sq.unsqueeze(-1)).clamp_(min=0.0)  # [A, M, 2], [A, M, 2]
+    return idx, (val + (x * x).sum(-1, keepdim=True)).clamp_(min=0.0)  # [A, M, 2], [A, M, 2]

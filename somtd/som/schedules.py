@@ -20,6 +20,7 @@ Conventions (chosen so schedules are safe in training loops):
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 
 import torch
@@ -33,8 +34,15 @@ def linear(start: Value, end: Value, frac: Value) -> Value:
 
 
 def exponential(start: Value, end: Value, frac: Value) -> Value:
-    """Geometric interpolation start * (end / start) ** frac; needs start, end > 0."""
-    return start * (end / start) ** frac
+    """Geometric interpolation start * (end / start) ** frac; needs start, end > 0.
+
+    Computed as start * exp(frac * log(end / start)): torch's vectorised and scalar ``pow`` kernels disagree
+    by an ulp on ~1.5% of float32 inputs (exp and log agree), which would make a member of a population of
+    32+ maps differ from its solo run.
+    """
+    if isinstance(start, torch.Tensor) or isinstance(end, torch.Tensor) or isinstance(frac, torch.Tensor):
+        return start * torch.exp(frac * torch.log(torch.as_tensor(end / start)))
+    return start * math.exp(frac * math.log(end / start))
 
 
 def inverse(start: Value, end: Value, frac: Value) -> Value:

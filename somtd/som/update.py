@@ -32,7 +32,7 @@ import math
 import torch
 
 from somtd import rng
-from somtd.som.distance import winners as _winners
+from somtd.som.distance import argmin_scores, w_operand, x_operand
 from somtd.som.neighbourhood import get_neighbourhood
 from somtd.som.schedules import decay
 
@@ -244,6 +244,51 @@ def _winner_sums(xa: torch.Tensor, win: torch.Tensor, n: int, onehot: bool | Non
     return s.view(a, n, k)  # [A, N, K]
 
 
+def _batch_inputs(x: torch.Tensor, w: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """[q x, q] with sample weights q (1, or the mask), [A, M, D] -> [A, M, D+1].
+
+    The one operand of the batch map: a valid row is [x, 1], the winner-search operand (``x_operand``); a
+    dropped row is all zeros, so whichever neuron it "wins" gains nothing. Summed per winner, its last column
+    gives the denominator with the same matmul as the numerator (which therefore never degenerates into a
+    matrix-vector product, whose result can depend on the batch size A).
+    """
+    x = x.to(device=w.device, dtype=w.dtype)  # [A, M, D]
+    if mask is None:
+        return x_operand(x)  # [A, M, D+1]
+    q = mask.to(device=w.device, dtype=w.dtype).unsqueeze(-1)  # [A, M, 1]
+    return torch.cat((x * q, q), dim=-1)  # [A, M, D+1]
+
+
+def _batch_map(
+    w: torch.Tensor, xa: torch.Tensor, grid_d2: torch.Tensor, sigma: PerMap, neighbourhood: str
+) -> torch.Tensor:
+    """One batch-map epoch on prepared inputs xa [A, M, D+1] (``_batch_inputs``) and grid_d2 on w's device."""
+    a, m, k = xa.shape
+    n, d = w.shape[1], k - 1
+    win, _ = argmin_scores(xa, w_operand(w))  # [A, M]
+    if _is_per_map(sigma):
+        # A float sigma goes through the same [A, 1, 1] tensor as a per-map one (bit-identical results).
+        sig = _per_map(sigma, a, w)  # [A, 1, 1]
+        s = _winner_sums(xa, win, n)  # [A, N, D+1]
+        nd = torch.empty_like(s)  # [A, N, D+1]
+        group = max(1, _H_BLOCK // (n * n))  # maps per [g, N, N] table, kept cache-sized
+        for a0 in range(0, a, group):
+            h = _h_table(neighbourhood, grid_d2, sig[a0 : a0 + group])  # [g, N, N]  h[g, c, i]
+            torch.bmm(h.transpose(1, 2), s[a0 : a0 + group], out=nd[a0 : a0 + group])  # [g, N, D+1]
+    else:
+        fn = get_neighbourhood(neighbourhood)
+        sig = _per_sample(sigma, a, m, w)  # [A, M]
+        nd = w.new_zeros((a, n, k))  # [A, N, D+1]
+        step = max(1, _BLOCK // max(1, a * n))
+        for s0 in range(0, m, step):
+            hh = fn(grid_d2[win[:, s0 : s0 + step]], sig[:, s0 : s0 + step].unsqueeze(-1))  # [A, m, N]
+            hh = _flush_tiny(hh)  # [A, m, N]
+            nd.baddbmm_(hh.transpose(1, 2), xa[:, s0 : s0 + step])  # [A, N, D+1]
+    num, den = nd[..., :d], nd[..., d:]  # [A, N, D], [A, N, 1]
+    ok = den > 0  # [A, N, 1]
+    return torch.where(ok, num / torch.where(ok, den, 1.0), w)  # [A, N, D]
+
+
 def batch_map_epoch(
     w: torch.Tensor,
     x: torch.Tensor,
@@ -255,40 +300,12 @@ def batch_map_epoch(
     """One epoch of Kohonen's batch map: w [A, N, D], x [A, M, D] -> new w [A, N, D].
 
     ``sigma``: float, [A] or [A, M] (per-sample width); ``mask`` [A, M] bool drops samples. Neurons whose
-    total neighbourhood weight is not positive keep their weights.
+    total neighbourhood weight is not positive keep their weights. The result does not depend on the order of
+    the samples (up to float rounding of the sums).
     """
-    fn = get_neighbourhood(neighbourhood)
-    a, m, d = x.shape
-    n = w.shape[1]
-    x = x.to(device=w.device, dtype=w.dtype)  # [A, M, D]
+    get_neighbourhood(neighbourhood)
     grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
-    win, _ = _winners(x, w)  # [A, M]
-    # Inputs with a column of sample weights appended: one matmul then yields numerator and denominator
-    # (and never degenerates into a matrix-vector product, whose result can depend on the batch size A).
-    wt = (
-        x.new_ones((a, m, 1)) if mask is None else mask.to(device=w.device, dtype=w.dtype).unsqueeze(-1)
-    )  # [A, M, 1]
-    xa = torch.cat((x * wt, wt), dim=-1) if mask is not None else torch.cat((x, wt), dim=-1)  # [A, M, D+1]
-    if _is_per_map(sigma):
-        # A float sigma goes through the same [A, 1, 1] tensor as a per-map one (bit-identical results).
-        sig = _per_map(sigma, a, w)  # [A, 1, 1]
-        s = _winner_sums(xa, win, n)  # [A, N, D+1]
-        nd = torch.empty_like(s)  # [A, N, D+1]
-        group = max(1, _H_BLOCK // (n * n))  # maps per [g, N, N] table, kept cache-sized
-        for a0 in range(0, a, group):
-            h = _h_table(neighbourhood, grid_d2, sig[a0 : a0 + group])  # [g, N, N]  h[g, c, i]
-            torch.bmm(h.transpose(1, 2), s[a0 : a0 + group], out=nd[a0 : a0 + group])  # [g, N, D+1]
-    else:
-        sig = _per_sample(sigma, a, m, w)  # [A, M]
-        nd = w.new_zeros((a, n, d + 1))  # [A, N, D+1]
-        step = max(1, _BLOCK // max(1, a * n))
-        for s0 in range(0, m, step):
-            hh = fn(grid_d2[win[:, s0 : s0 + step]], sig[:, s0 : s0 + step].unsqueeze(-1))  # [A, m, N]
-            hh = _flush_tiny(hh)  # [A, m, N]
-            nd.baddbmm_(hh.transpose(1, 2), xa[:, s0 : s0 + step])  # [A, N, D+1]
-    num, den = nd[..., :d], nd[..., d:]  # [A, N, D], [A, N, 1]
-    ok = den > 0  # [A, N, 1]
-    return torch.where(ok, num / torch.where(ok, den, torch.ones_like(den)), w)  # [A, N, D]
+    return _batch_map(w, _batch_inputs(x, w, mask), grid_d2, sigma, neighbourhood)  # [A, N, D]
 
 
 def _unsqueeze_per_map(v: PerMap) -> PerMap:
@@ -330,8 +347,9 @@ def train_offline(
       uses the end values; a single epoch uses the start values). ``per="sample"``: over all samples,
       t = epoch * M + m, T = epochs * M - 1.
     - sigma/eta start/end: floats or [A] tensors (per-map hyperparameters).
-    - ``seeds`` [A] int64: shuffle the order every epoch (``epoch_order``, stream STREAM_SOM_ORDER, counter =
-      epoch); None keeps the given order. ``mask`` [A, M] bool drops samples.
+    - ``seeds`` [A] int64: online mode shuffles the order every epoch (``epoch_order``, stream
+      STREAM_SOM_ORDER, counter = epoch); None keeps the given order. The batch map does not depend on the
+      order, so batch mode never shuffles. ``mask`` [A, M] bool drops samples.
     """
     if mode not in ("online", "batch"):
         raise ValueError(f"unknown mode {mode!r}; valid: ['batch', 'online']")
@@ -352,34 +370,41 @@ def train_offline(
         eta_start, eta_end = (
             torch.as_tensor(v, dtype=w.dtype, device=w.device) for v in (eta_start, eta_end)
         )
+    grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
+    if per == "epoch":
+        # All epochs' values at once: t = epoch, T = epochs - 1.
+        t_e = torch.arange(epochs, device=w.device).unsqueeze(0)  # [1, E]
+        sig_e = decay(
+            schedule, _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end), t_e, epochs - 1
+        )
+        eta_e = None  # [A or 1, E] each
+        if mode == "online":
+            eta_e = decay(
+                schedule, _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end), t_e, epochs - 1
+            )
     steps = torch.arange(m, device=w.device, dtype=torch.float64).unsqueeze(0)  # [1, M]
+    xa = _batch_inputs(x, w, mask) if mode == "batch" else None  # [A, M, D+1]; order-free, never shuffled
     for e in range(epochs):
+        if per == "epoch":
+            sig = sig_e[:, e]  # [A] or [1]
+            eta = None if eta_e is None else eta_e[:, e]  # [A] or [1]
+        else:
+            t = steps + e * m  # [1, M]
+            T = epochs * m - 1
+            sig = decay(schedule, _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end), t, T)
+            sig = sig.to(w.dtype).expand(a, m)  # [A, M]
+            eta = None
+            if mode == "online":
+                eta = decay(schedule, _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end), t, T)
+                eta = eta.to(w.dtype).expand(a, m)  # [A, M]
+        if mode == "batch":
+            w = _batch_map(w, xa, grid_d2, sig, neighbourhood)  # [A, N, D]
+            continue
         if seeds is not None:
             order = epoch_order(seeds.to(x.device), e, m)  # [A, M]
             xe = x.gather(1, order.unsqueeze(-1).expand(a, m, d))  # [A, M, D]
             me = None if mask is None else mask.gather(1, order)  # [A, M]
         else:
             xe, me = x, mask  # [A, M, D], [A, M]
-        if per == "epoch":
-            sig = decay(schedule, sigma_start, sigma_end, e, epochs - 1)  # float or [A]
-            eta = (
-                None if mode == "batch" else decay(schedule, eta_start, eta_end, e, epochs - 1)
-            )  # float or [A]
-        else:
-            t = steps + e * m  # [1, M]
-            T = epochs * m - 1
-            sig = decay(
-                schedule, _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end), t, T
-            )  # [., M]
-            sig = sig.to(w.dtype).expand(a, m)  # [A, M]
-            eta = None
-            if mode == "online":
-                eta = decay(
-                    schedule, _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end), t, T
-                )  # [., M]
-                eta = eta.to(w.dtype).expand(a, m)  # [A, M]
-        if mode == "online":
-            w = online_epoch(w, xe, grid_d2, sig, eta, neighbourhood, me)  # [A, N, D]
-        else:
-            w = batch_map_epoch(w, xe, grid_d2, sig, neighbourhood, me)  # [A, N, D]
+        w = online_epoch(w, xe, grid_d2, sig, eta, neighbourhood, me)  # [A, N, D]
     return w
