@@ -1,0 +1,171 @@
+"""somtd-eval: reproduces the training's greedy rollout, renders, refuses bad runs with one line, exit 2."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from somtd.cli import main as train_main
+from somtd.evaluate import greedy_episodes, main
+
+TINY = [
+    "--config", "configs/gridworld.yaml",
+    "--set", "env.map=tiny5",
+    "--set", "episodes=20",
+    "--set", "agent.som.rows=4",
+    "--set", "agent.som.cols=4",
+    "--set", "pretrain.epochs=5",
+    "--set", "logging.tensorboard=false",
+    "--quiet",
+]  # fmt: skip
+
+
+def _train(logdir: Path, name: str, *extra: str) -> Path:
+    assert train_main([*TINY, *extra, "--logdir", str(logdir), "--run-name", name]) == 0
+    return logdir / name
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _train(tmp_path_factory.mktemp("eval"), "som", "--set", "agents=2")
+
+
+@pytest.fixture(scope="module")
+def table_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _train(tmp_path_factory.mktemp("eval_table"), "table", "--set", "agent.value=table")
+
+
+def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("somtd-eval: error: ")
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_eval_reproduces_greedy_length_of_summary(run: Path, tmp_path: Path, capsys) -> None:
+    summary = json.loads((run / "summary.json").read_text())
+    lengths = [a["greedy_length"] for a in summary["agents"]]
+    assert all(n is not None for n in lengths), "the tiny run should have learned a path"
+    out = tmp_path / "eval.png"
+    assert main([str(run), "--episodes", "3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    rows = [line.split() for line in text.splitlines() if line.split() and line.split()[0].isdigit()]
+    assert len(rows) == 2  # one row per agent
+    for k, row in enumerate(rows):
+        assert int(row[0]) == k
+        assert int(row[2]) == 3  # episodes
+        assert float(row[3]) == -lengths[k]  # return
+        assert float(row[6]) == lengths[k]  # length
+        assert int(row[8]) == 3  # all terminated
+    # two agents: one picture each, small
+    for k in range(2):
+        png = tmp_path / f"eval_agent{k:03d}.png"
+        assert png.is_file() and 0 < png.stat().st_size < 100_000
+
+
+def test_greedy_episodes_records_paths(run: Path) -> None:
+    from somtd.api import load_population
+
+    loaded = load_population(run, num_envs=2)
+    recs = greedy_episodes(loaded.pop)
+    summary = json.loads((run / "summary.json").read_text())
+    for k, agent_recs in enumerate(recs):
+        for r in agent_recs:
+            assert r.terminated and r.length == summary["agents"][k]["greedy_length"]
+            assert len(r.obs) == r.length + 1
+            assert r.obs[0] == [0.0, 0.0] and r.obs[-1] == [1.0, 1.0]  # start and goal of tiny5
+
+
+def test_eval_gif_and_other_map(run: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "walk.gif"
+    assert main([str(run), "--render", "gif", "--out", str(out), "--set", "env.map=open17"]) == 0
+    assert "open17" in capsys.readouterr().out
+    from PIL import Image
+
+    for k in range(2):
+        with Image.open(tmp_path / f"walk_agent{k:03d}.gif") as im:
+            assert im.n_frames > 1
+
+
+def test_eval_render_none_writes_nothing(run: Path, tmp_path: Path) -> None:
+    assert main([str(run), "--render", "none", "--out", str(tmp_path / "x.png")]) == 0
+    assert not list(tmp_path.iterdir())
+
+
+def test_corrupt_checkpoint_exits_2(run: Path, tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "config.yaml").write_text((run / "config.yaml").read_text())
+    (bad / "checkpoint.pt").write_bytes(b"not a checkpoint at all")
+    assert main([str(bad)]) == 2
+    assert "cannot read checkpoint" in _one_error_line(capsys)
+
+
+def test_truncated_checkpoint_exits_2(run: Path, tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "trunc"
+    bad.mkdir()
+    (bad / "config.yaml").write_text((run / "config.yaml").read_text())
+    data = (run / "checkpoint.pt").read_bytes()
+    (bad / "checkpoint.pt").write_bytes(data[: len(data) // 2])
+    assert main([str(bad)]) == 2
+    _one_error_line(capsys)
+
+
+def test_mismatched_checkpoint_exits_2(run: Path, table_run: Path, tmp_path: Path, capsys) -> None:
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    (mixed / "config.yaml").write_text((run / "config.yaml").read_text())
+    (mixed / "checkpoint.pt").write_bytes((table_run / "checkpoint.pt").read_bytes())
+    assert main([str(mixed)]) == 2
+    assert "different config" in _one_error_line(capsys)
+
+
+def test_checkpoint_with_wrong_tensors_exits_2(run: Path, tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "shapes"
+    bad.mkdir()
+    (bad / "config.yaml").write_text((run / "config.yaml").read_text())
+    payload = torch.load(run / "checkpoint.pt", weights_only=True)
+    payload["value"]["w"] = torch.zeros(2, 9, 2)
+    torch.save(payload, bad / "checkpoint.pt")
+    assert main([str(bad)]) == 2
+    assert "does not fit" in _one_error_line(capsys)
+
+
+def test_structural_override_is_refused(run: Path, capsys) -> None:
+    assert main([str(run), "--set", "agent.som.rows=5"]) == 2
+    assert "agent.som.rows" in _one_error_line(capsys)
+    assert main([str(run), "--set", "agents=3"]) == 2
+    _one_error_line(capsys)
+
+
+def test_table_on_another_map_is_refused(table_run: Path, capsys) -> None:
+    assert main([str(table_run), "--render", "none", "--set", "env.map=open17"]) == 2
+    assert "does not fit" in _one_error_line(capsys)
+    assert main([str(table_run), "--render", "none"]) == 0  # but its own map is fine
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["/nonexistent/run"],
+        ["{run}", "--episodes", "0"],
+        ["{run}", "--set", "env.nosuchkey=1"],
+        ["{run}", "--set", "env.map=nosuchmap"],
+        ["{run}", "--render", "webm"],
+    ],
+)
+def test_bad_inputs_exit_2(run: Path, argv: list[str], capsys) -> None:
+    assert main([a.format(run=run) for a in argv]) == 2
+    _one_error_line(capsys)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("imageio_ffmpeg") is not None, reason="imageio-ffmpeg installed")
+def test_mp4_without_ffmpeg_is_a_clear_error(run: Path, tmp_path: Path, capsys) -> None:
+    assert main([str(run), "--render", "mp4", "--out", str(tmp_path / "x.mp4")]) == 2
+    assert "imageio-ffmpeg" in _one_error_line(capsys)
