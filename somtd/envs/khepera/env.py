@@ -195,7 +195,8 @@ class KheperaEnv:
             raise ValueError("actions must be in {0, 1, 2}")
         pose0 = state.pose.numpy()  # [A, E, 3]
         # only robots that could touch something this step are simulated by pymunk; others move kinematically
-        active = self._state_clearance(state) < self._reach  # [A, E]
+        clear0 = self._state_clearance(state)  # [A, E]
+        active = clear0 < self._reach  # [A, E]
         pose1 = self.physics.step(pose0, act, active)  # [A, E, 3]
         clock = state.clock + 1
         disp = pose1[..., :2] - pose0[..., :2]  # [A, E, 2]
@@ -203,6 +204,7 @@ class KheperaEnv:
         heading = np.cos(pose0[..., 2]), np.sin(pose0[..., 2])  # [A, E] x2
         forward = np.maximum(disp[..., 0] * heading[0] + disp[..., 1] * heading[1], 0.0)  # [A, E]
         clearance = self._clearance(pose1)  # [A, E]
+        self.physics.flush_bias(clearance < 0.0)  # no pending pymunk correction survives the step
         collision = clearance < p.contact_tolerance  # [A, E]
         next_obs = self._noise(self._readings(pose1), 2 * clock) / SENSOR_MAX  # [A, E, 8]
         reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]

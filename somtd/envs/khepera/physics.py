@@ -52,10 +52,12 @@ import math
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+from pymunk._chipmunk_cffi import lib as _lib
 
 from .arena import Arena
 from .robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose, wrap_angle
 
+_update_position = _lib.cpBodyUpdatePosition
 CAT_STATIC = 0b01
 CAT_ROBOT = 0b10
 WALL_RADIUS = 0.01
@@ -122,6 +124,7 @@ class PhysicsWorlds:
         self.offsets = off.astype(np.float64)  # [E, 2]
         self.spaces: list[pymunk.Space] = []
         self._objs: list[list[tuple]] = []  # per agent, per world: (ctrl, body, shape, pivot, gear)
+        self._ptrs: list[list] = []  # per agent, per world: the robot's cpBody pointer
         self.in_space = np.zeros((num_agents, num_envs), dtype=bool)  # [A, E]
         self._id_sorted: list[np.ndarray] = []  # per agent: sorted body ids [2E]
         self._id_slot: list[np.ndarray] = []  # per agent: world * 2 + is_ctrl of each sorted id [2E]
@@ -162,6 +165,7 @@ class PhysicsWorlds:
             self._id_slot.append(np.asarray(slots, dtype=np.int64)[order])  # [2E]
             self.spaces.append(space)
             self._objs.append(objs)
+            self._ptrs.append([o[1]._body for o in objs])
 
     def _sync_membership(self, a: int, want: np.ndarray) -> None:
         """Add/remove agent ``a``'s robots so that exactly the worlds in ``want`` [E] are in its Space."""
@@ -197,9 +201,20 @@ class PhysicsWorlds:
             self._rows[a] = (worlds, body_rows[worlds], ctrl_rows[worlds])
             self._set[a] = (arr, sbuf)
 
+    def flush_bias(self, mask: np.ndarray) -> None:
+        """Drop the pending overlap correction (pymunk's ``v_bias``) of the robots in ``mask`` [A, E].
+
+        pymunk applies the position correction solved in one step during the next step's integration; that
+        is state the env's pose does not carry (and it survives removal from the Space and auto-reset
+        teleports). The env calls this for every robot that ends a step overlapping (only those can carry
+        any), so the next step depends on the pose alone.
+        """
+        for a, e in zip(*np.nonzero(mask & self.in_space), strict=True):
+            _update_position(self._ptrs[a][e], 0.0)  # p += (v + v_bias) * 0, then v_bias = 0
+
     def step(self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
-        """Advance every world one env step from ``pose`` [A, E, 3] (local coordinates) under ``actions`` [A,
-        E].
+        """Advance every world one env step from ``pose`` [A, E, 3] (local coordinates) under ``actions``
+        [A, E].
 
         ``active`` [A, E] bool selects the worlds simulated by pymunk (default all); the others move by the
         exact kinematics. Returns the new poses [A, E, 3] (heading wrapped).
