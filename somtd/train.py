@@ -100,7 +100,7 @@ def train_steps(
     env, learner = pop.env, pop.learner
     if ls.failed is None:
         ls.failed = torch.zeros(pop.num_agents, dtype=torch.bool)  # [A]
-    # a failed agent's budget shrinks to the episodes it completed: it stops learning and logging, the rest go on
+    # a failed agent's budget shrinks to the episodes it completed: it stops learning and logging
     budget = torch.where(ls.failed, ls.episodes_done, pop.episodes)  # [A]
     while bool((ls.episodes_done < budget).any()):
         if should_stop is not None and should_stop(ls):
