@@ -29,6 +29,7 @@ import io
 import itertools
 import json
 import math
+import os
 import signal
 import statistics
 import sys
@@ -526,6 +527,12 @@ def _atomic_write(path: Path, text: str) -> None:
 # -- Optuna storage and study --------------------------------------------------------------------------------
 
 
+def _importable(name: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(name) is not None
+
+
 def open_storage(url: str | None) -> Any:
     """None: in memory; ``journal:PATH``: a journal file (several processes, one machine); else an RDB URL."""
     import optuna
@@ -542,10 +549,14 @@ def open_storage(url: str | None) -> Any:
         return JournalStorage(JournalFileBackend(str(Path(path).expanduser())))
     if "://" not in url:
         raise SweepError(f"--storage {url}: expected sqlite:///FILE, postgresql://..., or journal:PATH")
+    if url.startswith("postgresql://") and not _importable("psycopg") and _importable("psycopg2"):
+        url = "postgresql+psycopg2://" + url[len("postgresql://") :]  # SQLAlchemy 2.1 defaults to psycopg 3
     # heartbeats let a re-run fail the RUNNING trials of a worker that died (not Ctrl-C: that tells them)
-    return optuna.storages.RDBStorage(
-        url, heartbeat_interval=60, grace_period=300, engine_kwargs={"pool_pre_ping": True}
-    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.storages.RDBStorage(
+            url, heartbeat_interval=60, grace_period=300, engine_kwargs={"pool_pre_ping": True}
+        )
 
 
 def study_fingerprint(base: dict[str, Any], dims: list[SearchDim], objective: Objective, seeds: int) -> dict:
@@ -584,7 +595,9 @@ def ask_batch(study: Any, dims: list[SearchDim], batch: int, total: int) -> list
     dists = {d.key: d.distribution() for d in dims}
     asked = []
     for _ in range(max(0, need)):
-        t = study.ask(dists)
+        with warnings.catch_warnings():  # we record heartbeats ourselves (Optuna expects Study.optimize)
+            warnings.filterwarnings("ignore", "Heartbeat of storage", UserWarning)
+            t = study.ask(dists)
         before = sum(1 for x in live_trials(study) if x.number < t.number)
         if before >= total:
             t.set_user_attr("surplus", True)
@@ -825,24 +838,30 @@ def run_search(plan: _Plan, stop: _Interrupt, inject: Any = None) -> int:
 
     args = plan.args
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = open_storage(args.storage)
     study_name = args.study or args.run_name or f"{Path(args.config).stem}_sweep"
     sampler = optuna.samplers.TPESampler(seed=args.sampler_seed, constant_liar=True)
-    try:
-        study = optuna.create_study(
-            study_name=study_name,
-            storage=storage,
-            sampler=sampler,
-            direction=plan.objective.direction,
-            load_if_exists=True,
-        )
-    except SweepError:
-        raise
-    except Exception as exc:  # unreachable database, bad URL, locked file: one line, no traceback
-        raise SweepError(
-            f"--storage {args.storage}: cannot open study {study_name!r}: "
-            f"{exc.__class__.__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-        ) from None
+    for attempt in range(4):
+        try:
+            storage = open_storage(args.storage)
+            study = optuna.create_study(
+                study_name=study_name,
+                storage=storage,
+                sampler=sampler,
+                direction=plan.objective.direction,
+                load_if_exists=True,
+            )
+            break
+        except SweepError:
+            raise
+        except Exception as exc:  # unreachable database, bad URL, locked file: one line, no traceback
+            # workers started together on a fresh database race to create Optuna's tables: retry
+            if attempt < 3 and not isinstance(exc, ImportError):
+                time.sleep(0.5 * (attempt + 1) + 0.1 * (os.getpid() % 5))
+                continue
+            raise SweepError(
+                f"--storage {args.storage}: cannot open study {study_name!r}: "
+                f"{exc.__class__.__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+            ) from None
     fp = study_fingerprint(plan.base, plan.dims, plan.objective, plan.seeds)
     old = study.user_attrs.get("somtd")
     if old is None:
