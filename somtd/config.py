@@ -16,6 +16,8 @@ from typing import Any
 
 import yaml
 
+from somtd.envs.khepera.robot import KheperaParams
+
 
 class ConfigError(ValueError):
     """Bad configuration; the message names the key path."""
@@ -24,32 +26,6 @@ class ConfigError(ValueError):
 def _check(cond: bool, path: str, msg: str) -> None:
     if not cond:
         raise ConfigError(f"{path}: {msg}")
-
-
-@dataclass(frozen=True)
-class KheperaConfig:
-    """Physics and sensor details of the simulated Khepera (section 5.2); the defaults are the real robot's."""
-
-    step_time: float = 0.05
-    """Seconds of simulated time per action."""
-    speed: float = 0.2
-    """Wheel speed of a forward step, m/s (the robot's top speed is about 1 m/s)."""
-    turn_speed: float = 0.2
-    """Wheel speed when turning on the spot, m/s (wheels opposite)."""
-    sensor_noise: float = 0.0
-    """Standard deviation of Gaussian noise on each raw sensor reading (0..1023 units); 0 turns it off."""
-    rays_per_sensor: int = 3
-    """Rays cast over each sensor's opening angle."""
-    contact_tolerance: float = 0.002
-    """A step ends in contact when the robot's surface is closer than this to an obstacle, metres."""
-
-    def validate(self, path: str) -> None:
-        _check(self.step_time > 0, f"{path}.step_time", f"must be > 0, got {self.step_time}")
-        _check(self.speed > 0, f"{path}.speed", f"must be > 0, got {self.speed}")
-        _check(self.turn_speed > 0, f"{path}.turn_speed", f"must be > 0, got {self.turn_speed}")
-        _check(self.sensor_noise >= 0, f"{path}.sensor_noise", f"must be >= 0, got {self.sensor_noise}")
-        _check(self.rays_per_sensor >= 1, f"{path}.rays_per_sensor", f"must be >= 1, got {self.rays_per_sensor}")
-        _check(self.contact_tolerance >= 0, f"{path}.contact_tolerance", "must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -70,8 +46,10 @@ class EnvConfig:
     """Khepera: reward per metre driven forward (0 = the paper's reward, collisions only)."""
     collision_ends_episode: bool = False
     """Khepera: end the episode at the first collision (the paper does not)."""
-    khepera: KheperaConfig = field(default_factory=KheperaConfig)
-    """Khepera physics and sensors."""
+    khepera: KheperaParams = field(default_factory=KheperaParams)
+    """Khepera physics, sensors and reward details (``somtd.envs.khepera.KheperaParams``, every field
+    documented there). ``forward_reward`` and ``collision_ends_episode`` above override the fields of the same
+    name."""
 
     def validate(self, path: str) -> None:
         _check(self.num_envs >= 1, f"{path}.num_envs", f"must be >= 1, got {self.num_envs}")
@@ -302,8 +280,12 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
         if key not in names:
             raise ConfigError(f"{sub}: unknown key (expected one of {', '.join(sorted(names))})")
         kwargs[key] = _coerce(value, hints[key], sub)
-    obj = cls(**kwargs)
-    obj.validate(path)
+    try:
+        obj = cls(**kwargs)
+    except (TypeError, ValueError) as exc:  # a section's own __post_init__ checks (e.g. KheperaParams)
+        raise ConfigError(f"{path or '<root>'}: {exc}") from None
+    if hasattr(obj, "validate"):
+        obj.validate(path)
     return obj
 
 

@@ -74,13 +74,15 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
         return GridWorld(grid_map, num_agents, e.num_envs, e.max_steps, seeds, device=device)
     if e.name == "khepera":
         from somtd.envs.khepera import ArenaError, KheperaEnv, load_arena
-        from somtd.envs.khepera import params_from_config
 
         try:
             arena = load_arena(e.arena)
         except ArenaError as exc:
             raise ConfigError(f"env.arena: {exc}") from None
-        return KheperaEnv(arena, params_from_config(e), num_agents, e.num_envs, e.max_steps, seeds, device=device)
+        params = dataclasses.replace(
+            e.khepera, forward_reward=e.forward_reward, collision_ends_episode=e.collision_ends_episode
+        )
+        return KheperaEnv(arena, params, num_agents, e.num_envs, e.max_steps, seeds, device=device)
     if ":" in e.name:
         mod_name, _, cls_name = e.name.partition(":")
         try:

@@ -57,14 +57,14 @@ class LoopState:
 
 
 def _env_state_to_dict(env: Any, state: Any) -> dict[str, Any]:
-    if hasattr(env, "state_dict"):
-        return env.state_dict(state)
+    if hasattr(env, "get_state"):  # envs whose state lives partly outside tensors (pymunk spaces)
+        return env.get_state(state)
     return {f.name: getattr(state, f.name) for f in dataclasses.fields(state)}
 
 
 def _env_state_from_dict(env: Any, template: Any, d: dict[str, Any]) -> Any:
-    if hasattr(env, "load_state_dict"):
-        return env.load_state_dict(d)
+    if hasattr(env, "set_state"):
+        return env.set_state(d)
     return type(template)(**d)
 
 
