@@ -200,21 +200,29 @@ def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
 
 
 def khepera_frames(env: Any, rec: EpisodeRecord, agent: int) -> list[np.ndarray]:
-    """Frames of a Khepera episode: the env's own renderer where it has one (``render_rgb(pose, ...)``),
-    else the top-down trajectory so far, one frame per step."""
-    renderer = getattr(env, "render_rgb", None)
-    frames = []
+    """Frames [H, W, 3] uint8 of a Khepera episode, one per pose: the env's own top-down rgb_array renderer
+    (``somtd.envs.khepera.gym_env.render_world``, robot with its sensor rays) with the path so far drawn in,
+    or, without it, ``viz.khepera_trajectory_image`` of the path so far."""
+    try:
+        from somtd.envs.khepera.gym_env import render_world
+    except ImportError:
+        render_world = None
+    poses = np.asarray(rec.poses, dtype=np.float64)  # [T+1, 3]
     radius = getattr(getattr(env, "params", None), "body_radius", 0.0275)
-    for t in range(len(rec.poses)):
-        if renderer is not None:
-            frames.append(
-                np.asarray(renderer(np.asarray(rec.poses[t]), trail=np.asarray(rec.poses[: t + 1])))
+    frames = []
+    for t in range(len(poses)):
+        if render_world is not None:
+            px_per_m = 400.0
+            img = np.array(render_world(env, poses[t], px_per_m=px_per_m))  # [H, W, 3]
+            _draw_trail(
+                img, poses[: t + 1, :2], np.asarray(rec.collided[: t + 1]), px_per_m, env.arena.size[1]
             )
+            frames.append(img)
         else:
             frames.append(
                 viz.khepera_trajectory_image(
                     env.arena,
-                    rec.poses[: t + 1],
+                    poses[: t + 1],
                     rec.collided[: t + 1],
                     radius,
                     title=f"agent {agent}, step {t}",
@@ -222,6 +230,20 @@ def khepera_frames(env: Any, rec: EpisodeRecord, agent: int) -> list[np.ndarray]
                 )
             )
     return frames
+
+
+def _draw_trail(
+    img: np.ndarray, xy: np.ndarray, collided: np.ndarray, px_per_m: float, height_m: float
+) -> None:
+    """Mark the path so far (blue dots, red where a step ended in contact) into ``img`` in place, in
+    ``render_world``'s pixel frame (10 px padding, y up)."""
+    pad = 10
+    h_px = int(round(height_m * px_per_m)) + 2 * pad
+    cols = np.rint(pad + xy[:, 0] * px_per_m).astype(int)  # [T]
+    rows = np.rint(h_px - pad - xy[:, 1] * px_per_m).astype(int)  # [T]
+    for r, c, hit in zip(rows, cols, collided, strict=True):
+        r0, r1, c0, c1 = max(r - 1, 0), min(r + 2, img.shape[0]), max(c - 1, 0), min(c + 2, img.shape[1])
+        img[r0:r1, c0:c1] = (220, 30, 30) if hit else (40, 90, 200)
 
 
 def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out: Path) -> list[Path]:

@@ -77,23 +77,28 @@ def figure_to_array(fig: Figure) -> np.ndarray:
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()  # [H, W, 3]
 
 
-def save_png(image: np.ndarray | Figure, path: str | Path) -> Path:
-    """Write an HWC uint8 image (or a figure) as an optimised PNG; returns the path."""
-    from PIL import Image
-
+def save_png(image: np.ndarray | Figure, path: str | Path, max_bytes: int | None = 100_000) -> Path:
+    """Write an HWC uint8 image (or a figure) as an optimised PNG; returns the path. An RGB encoding larger
+    than ``max_bytes`` is written as a 256-colour palette PNG instead (None: never)."""
     arr = figure_to_array(image) if isinstance(image, Figure) else np.asarray(image)  # [H, W, 3]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(arr.astype(np.uint8)).save(path, format="PNG", optimize=True)
+    path.write_bytes(png_bytes(arr, max_bytes))
     return path
 
 
-def png_bytes(image: np.ndarray) -> bytes:
-    """The PNG encoding of an HWC uint8 image (to check its size, or to embed it)."""
+def png_bytes(image: np.ndarray, max_bytes: int | None = None) -> bytes:
+    """The PNG encoding of an HWC uint8 image (palette-quantised if the RGB one exceeds ``max_bytes``)."""
     from PIL import Image
 
+    img = Image.fromarray(np.asarray(image).astype(np.uint8))
     buf = io.BytesIO()
-    Image.fromarray(np.asarray(image).astype(np.uint8)).save(buf, format="PNG", optimize=True)
+    img.save(buf, format="PNG", optimize=True)
+    if max_bytes is not None and buf.tell() > max_bytes:
+        buf = io.BytesIO()
+        img.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+            buf, format="PNG", optimize=True
+        )
     return buf.getvalue()
 
 
@@ -476,7 +481,7 @@ def khepera_prototypes_figure(
     n = rows * cols
     idx = np.arange(n)
     centres = np.stack((idx % cols, -(idx // cols)), axis=-1).astype(np.float64)  # [N, 2]
-    radius = 0.22
+    radius, wedge = 0.17, 0.33  # body radius and full wedge length, in map-cell units
     if cell_inches is None:
         cell_inches = min(0.5, 6.0 / max(rows, cols))
     fig = new_figure(cols * cell_inches + 1.0, rows * cell_inches + (0.5 if title else 0.2), dpi=dpi)
@@ -488,14 +493,24 @@ def khepera_prototypes_figure(
         cmap=VALUE_CMAP,
         norm=norm,
         edgecolor="black",
-        linewidths=0.3,
+        linewidths=0.0 if n > 400 else 0.3,
         zorder=2,
     )
     bodies.set_array(v)
     ax.add_collection(bodies)
-    tris = robot_glyph_polygons(w, centres, radius, wedge_length=0.3)  # [N, S, 3, 2]
+    # each sensor: a faint full-range wedge (where it looks) and a red one as long as its reading
+    # (big maps: no faint wedges and no anti-aliasing, which keeps the PNG small)
+    big = n > 400
+    if not big:
+        full = robot_glyph_polygons(np.ones_like(w), centres, radius, wedge_length=wedge)  # [N, S, 3, 2]
+        ax.add_collection(
+            PolyCollection(full.reshape(-1, 3, 2), facecolors="#e6e6e6", edgecolors="none", zorder=1)
+        )
+    tris = robot_glyph_polygons(w, centres, radius, wedge_length=wedge)  # [N, S, 3, 2]
     ax.add_collection(
-        PolyCollection(tris.reshape(-1, 3, 2), facecolors="#d62728", edgecolors="none", alpha=0.9, zorder=3)
+        PolyCollection(
+            tris.reshape(-1, 3, 2), facecolors="#d62728", edgecolors="none", antialiased=not big, zorder=3
+        )
     )
     # a heading tick so forward is readable even when every reading is 0
     ax.add_collection(

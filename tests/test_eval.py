@@ -12,8 +12,9 @@ import torch
 from somtd.cli import main as train_main
 from somtd.evaluate import greedy_episodes, main
 
+REPO = Path(__file__).resolve().parent.parent
 TINY = [
-    "--config", "configs/gridworld.yaml",
+    "--config", str(REPO / "configs/gridworld.yaml"),
     "--set", "env.map=tiny5",
     "--set", "episodes=20",
     "--set", "agent.som.rows=4",
