@@ -14,7 +14,7 @@ agent:
   learner: td0_model   # TD(0) value iteration with a one-step model look-ahead
   value: som
   readout: soft        # 'winner' is the paper's readout; see docs/results/gridworld.md
-  soft_width: 1.0
+  soft_width: 0.6        # soft readout width in prototype spacings (tuned: docs/results/gridworld.md)
   gamma: 1.0
   epsilon: 0.0         # optimistic init (0 with costs of -1) explores systematically
   value_init: 0.0
@@ -35,7 +35,7 @@ pretrain:              # phase 1: pre-classification on every free cell
 online:                # phase 2: value learning (eq. 7) and map refinement (eq. 3)
   sigma: 0.5
   eta: 0.0
-  eta2: 0.5
+  eta2: 1.0
   refine: false
 
 logging:

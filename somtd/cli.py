@@ -26,7 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="somtd-train",
         description="Train SOM value-function agents (TD(0) with a model) from a YAML config.",
     )
-    p.add_argument("--config", help="YAML config file")
+    p.add_argument("--config", help="YAML config file, or the name of a built-in config (see --list-configs)")
     p.add_argument(
         "--set",
         dest="overrides",
@@ -41,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: 1 on CPU)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar or final table")
+    p.add_argument("--list-configs", action="store_true", help="list the built-in configs and exit")
+    p.add_argument("--print-config", action="store_true", help="print the resolved config (YAML) and exit")
     return p
 
 
@@ -60,7 +62,7 @@ def _resolve(args: argparse.Namespace) -> tuple[Config, Path, bool]:
     if not args.config:
         raise CliError("the following arguments are required: --config (or --resume RUN_DIR)")
     cfg = load_config(args.config, args.overrides)
-    name = args.run_name or f"{Path(args.config).stem}_{time.strftime('%Y%m%d-%H%M%S')}"
+    name = args.run_name or f"{Path(str(args.config)).stem}_{time.strftime('%Y%m%d-%H%M%S')}"
     if not name or "/" in name or name in (".", ".."):
         raise CliError(f"--run-name {name!r}: must be a plain directory name")
     run_dir = Path(args.logdir) / name
@@ -92,6 +94,19 @@ def main(argv: list[str] | None = None) -> int:
             raise CliError(f"--threads: must be >= 1, got {args.threads}")
         if args.device == "cuda" and not torch.cuda.is_available():
             raise CliError("--device cuda: CUDA is not available on this machine")
+        if args.list_configs:
+            from somtd.config import builtin_configs, describe_config
+
+            for name, path in builtin_configs().items():
+                print(f"{name:<24} {describe_config(path)}")
+            return 0
+        if args.print_config:
+            if not args.config:
+                raise CliError("--print-config needs --config")
+            from somtd.config import dump_config
+
+            print(dump_config(load_config(args.config, args.overrides)), end="")
+            return 0
         cfg, run_dir, resume = _resolve(args)
         threads = args.threads or (1 if args.device == "cpu" else torch.get_num_threads())
         torch.set_num_threads(threads)

@@ -100,7 +100,7 @@ class AgentConfig:
     """Initial value of every neuron / table entry (0 with costs of -1 is optimistic: systematic exploration)."""
     readout: str = "soft"
     """SOM readout: ``winner`` (the paper) or ``soft`` (normalised Gaussian over prototype distances)."""
-    soft_width: float = 1.0
+    soft_width: float = 0.6
     """Width of the soft readout, in units of the mean spacing of grid-adjacent prototypes."""
     table_alpha: float = 1.0
     """Step size of the look-up table (1 reproduces the paper's eq. 5)."""
@@ -332,6 +332,35 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
             node, cls = nxt, tp
 
 
+def builtin_configs() -> dict[str, Path]:
+    """The configs shipped inside the package (the repository's top-level ``configs/``), by file name."""
+    from importlib.resources import files
+
+    root = Path(str(files("somtd") / "configs"))
+    return {p.name: p for p in sorted(root.glob("*.yaml"))} if root.is_dir() else {}
+
+
+def describe_config(path: Path) -> str:
+    """First comment line of a config file: its one-line description."""
+    for line in path.read_text().splitlines():
+        if line.startswith("#"):
+            return line.lstrip("# ").strip()
+    return ""
+
+
+def resolve_config_path(name_or_path: str | Path) -> Path:
+    """A path that exists wins; otherwise a built-in config by name (``khepera.yaml`` or ``khepera``)."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    shipped = builtin_configs()
+    key = p.name if p.name.endswith(".yaml") else p.name + ".yaml"
+    if p.parent == Path(".") and key in shipped:  # bare names only: a path with a directory must exist
+        return shipped[key]
+    names = ", ".join(shipped) or "none"
+    raise ConfigError(f"{name_or_path}: config file not found (built-in configs: {names})")
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Parse a YAML config file into a dict; errors name the file and line."""
     p = Path(path)
@@ -353,7 +382,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
 
 def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Read a YAML file (or start from the defaults), apply ``--set`` overrides, validate."""
-    data = read_yaml(path) if path is not None else {}
+    data = read_yaml(resolve_config_path(path)) if path is not None else {}
     for assignment in overrides:
         apply_override(data, assignment)
     return config_from_dict(data)
