@@ -1,0 +1,70 @@
+"""somtd-eval on a (tiny) Khepera run: reproduces the training's greedy rollout, renders trajectory and GIF."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("somtd.envs.khepera")
+pytest.importorskip("pymunk")
+
+from somtd.api import load  # noqa: E402
+from somtd.cli import main as train_main  # noqa: E402
+from somtd.evaluate import evaluate, main  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    logdir = tmp_path_factory.mktemp("kh")
+    argv = [
+        "--config", str(REPO / "configs/khepera.yaml"),
+        "--set", "episodes=3",
+        "--set", "env.max_steps=20",
+        "--set", "agent.som.rows=4",
+        "--set", "agent.som.cols=4",
+        "--set", "pretrain.sample=200",
+        "--set", "pretrain.epochs=5",
+        "--set", "logging.tensorboard=false",
+        "--quiet", "--logdir", str(logdir), "--run-name", "kh",
+    ]  # fmt: skip
+    assert train_main(argv) == 0
+    return logdir / "kh"
+
+
+def test_eval_with_training_seed_reproduces_summary(run: Path) -> None:
+    summary = json.loads((run / "summary.json").read_text())["agents"][0]
+    res = evaluate(run, episodes=1, seed=0)  # seed 0 = the training seed: same start pose as greedy_rollout
+    rec = res.records[0][0]
+    assert rec.ret == pytest.approx(summary["greedy_return"])
+    assert rec.collisions == summary["greedy_collisions"]
+    assert rec.length == 20 and not rec.terminated
+    assert np.asarray(rec.poses).shape == (21, 3) and len(rec.collided) == 21
+
+
+def test_eval_fresh_seeds_png_and_gif(run: Path, tmp_path: Path, capsys) -> None:
+    assert main([str(run), "--episodes", "2", "--out", str(tmp_path / "t.png")]) == 0
+    assert "khepera office" in capsys.readouterr().out
+    assert 0 < (tmp_path / "t.png").stat().st_size < 100_000
+    assert main([str(run), "--render", "gif", "--out", str(tmp_path / "t.gif"), "--set", "env.arena=empty"]) == 0
+    from PIL import Image
+
+    with Image.open(tmp_path / "t.gif") as im:
+        assert im.n_frames == 21
+
+
+def test_load_act_needs_a_prediction(run: Path) -> None:
+    a = load(run)[0]
+    assert isinstance(a.value(np.zeros(8)), float)
+    with pytest.raises(ValueError, match="next_obs"):
+        a.act(np.zeros(8))
+    # an obstacle right in front after "forward", free after the turns: with a trained map either is fine,
+    # but the choice must be the argmax of the look-ahead
+    nxt = np.zeros((3, 8))
+    nxt[2, 2:4] = 1.0
+    q = a.q(nxt)
+    assert q[a.act(next_obs=nxt)] == q.max()
