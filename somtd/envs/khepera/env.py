@@ -8,10 +8,10 @@ paper) and do not end at a collision unless ``collision_ends_episode``.
 
 State and side effects: ``KheperaState`` holds the poses and counters; the physics lives in pymunk Spaces
 inside the env (``physics.py``). ``step`` writes the state's poses into pymunk, steps it and reads the poses
-back, so it *mutates the Spaces*; stepping the same state again reproduces the motion (pymunk's contact caches
-aside). ``model`` and ``representative_states`` never touch pymunk. ``get_state``/``set_state`` convert a
-state to and from a dict of tensors for checkpoints (poses and counters are the whole state; velocities are
-zeroed every step).
+back, so it *mutates the Spaces*; stepping the same state again reproduces the motion exactly without contact,
+and to < 0.1 mm while pushing against something (pymunk's warm-start impulses, see ``physics.py``). ``model``
+and ``representative_states`` never touch pymunk. ``get_state``/``set_state`` convert a state to and from a
+dict of tensors for checkpoints (poses and counters are the whole state; velocities are zeroed every step).
 
 Randomness (``somtd.rng``): start poses use ``STREAM_RESET`` with counter = 64 * (the world's episode number)
 + retry, sensor noise ``STREAM_NOISE`` with counter = 2 * clock (+1 for auto-reset observations), the
@@ -30,13 +30,14 @@ from ...rng import STREAM_NOISE, STREAM_RESET, STREAM_SAMPLE, normal, uniform
 from .. import base
 from .arena import Arena, load_arena
 from .geometry import ArenaGeometry
-from .physics import PhysicsWorlds, active_reach
+from .physics import PhysicsWorlds
 from .robot import (
     NUM_ACTIONS,
     NUM_SENSORS,
     SENSOR_MAX,
     KheperaParams,
     action_deltas,
+    active_reach,
     apply_deltas,
     response,
 )
@@ -98,6 +99,7 @@ class KheperaEnv:
         self._deltas = action_deltas(self.params)  # [K, 3] body-frame move of each action
         self._moving = np.flatnonzero(np.abs(self._deltas[:, :2]).max(axis=1) > 0.0)  # actions that translate
         self._reach = active_reach(self.params)
+        assert self.geometry.near_margin > self._reach  # activation decided on exact clearances
 
     # ------------------------------------------------------------------ helpers
     def _out(self, x: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
@@ -204,7 +206,7 @@ class KheperaEnv:
         heading = np.cos(pose0[..., 2]), np.sin(pose0[..., 2])  # [A, E] x2
         forward = np.maximum(disp[..., 0] * heading[0] + disp[..., 1] * heading[1], 0.0)  # [A, E]
         clearance = self._clearance(pose1)  # [A, E]
-        self.physics.flush_bias(clearance < 0.0)  # no pending pymunk correction survives the step
+        self.physics.flush_bias(clearance < 0.0)  # no pending pymunk overlap correction survives the step
         collision = clearance < p.contact_tolerance  # [A, E]
         next_obs = self._noise(self._readings(pose1), 2 * clock) / SENSOR_MAX  # [A, E, 8]
         reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]

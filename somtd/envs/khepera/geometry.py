@@ -9,8 +9,10 @@ The geometry is the same for every world of one arena, so it is preprocessed onc
   query expands the (pose, sensor) pairs into (pose, sensor, candidate) triples (CSR), intersects the J rays
   of each triple with its candidate, and reduces with ``np.minimum.reduceat``. Most sensors of most poses have
   no candidate, so the work is a small fraction of dense casting (every ray x every primitive).
-* Clearance. Per cell, the boxes and circles within reach (body radius + ``NEAR_MARGIN``) are listed; the four
-  border walls are computed directly. Clearance beyond ``NEAR_MARGIN`` is reported as "at least" that.
+* Clearance. Per cell, the boxes and circles within reach (body radius + ``near_margin``) are listed; the four
+  border walls are computed directly. Clearance beyond ``near_margin`` is reported as "at least" that.
+  ``near_margin`` = max(``NEAR_MARGIN``, the pymunk activation reach + 1 cm), so the decision "far enough to
+  move kinematically" is always taken on exact clearances.
 
 Ray/surface semantics follow pymunk's ``segment_query`` so that the reference implementation agrees: box edges
 are one-sided (a ray only hits an edge whose outside it starts on, as for pymunk's ``Poly``), circles are hit
@@ -27,10 +29,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .arena import Arena
-from .robot import KheperaParams, SensorRays, response, sensor_rays
+from .robot import KheperaParams, SensorRays, active_reach, response, sensor_rays
 
 NEAR_MARGIN = 0.03
-"""Clearance (body surface to obstacle) below which ``clearance`` is exact; beyond it, only a lower bound."""
+"""Minimum clearance (body surface to obstacle) below which ``clearance`` is exact; beyond, a lower bound."""
 _FAR = 1e9
 
 
@@ -39,6 +41,15 @@ class _CSR:
     offsets: np.ndarray  # [n_keys + 1] int64
     ids: np.ndarray  # [nnz] int64
     counts: np.ndarray  # [n_keys] int64
+
+    @staticmethod
+    def from_pairs(keys: np.ndarray, ids: np.ndarray, n_keys: int) -> _CSR:
+        """CSR rows from (key, id) pairs [nnz] (ids in ascending order within each key, as listed)."""
+        order = np.argsort(keys, kind="stable")  # [nnz]
+        counts = np.bincount(keys, minlength=n_keys).astype(np.int64)  # [n_keys]
+        offsets = np.zeros(n_keys + 1, dtype=np.int64)  # [n_keys + 1]
+        np.cumsum(counts, out=offsets[1:])
+        return _CSR(offsets=offsets, ids=ids[order].astype(np.int64), counts=counts)
 
     @staticmethod
     def from_mask(mask: np.ndarray) -> _CSR:
@@ -85,6 +96,7 @@ class ArenaGeometry:
         self.rays: SensorRays = sensor_rays(params)
         w, h = arena.size
         self.width, self.height = w, h
+        self.near_margin = max(NEAR_MARGIN, active_reach(params) + 0.01)
         # --- oriented one-sided segments for ray casting: border walls (normals inward), box edges (outward)
         p0, p1, nrm = [], [], []
         for a, b, n in (((0, 0), (w, 0), (0, 1)), ((w, 0), (w, h), (-1, 0)), ((w, h), (0, h), (0, -1)),
@@ -170,26 +182,40 @@ class ArenaGeometry:
 
     def _build_ray_tables(self, centers: np.ndarray, half_diag: float) -> None:
         disk_c, disk_r = self._fan_disks()  # [Bh, K, 2], [Bh, K]
-        qx = centers[:, None, None, 0] + disk_c[None, :, :, 0]  # [NC, Bh, K]
-        qy = centers[:, None, None, 1] + disk_c[None, :, :, 1]  # [NC, Bh, K]
-        reach = np.broadcast_to(disk_r[None] + half_diag, qx.shape).ravel()  # [NK]
-        qx, qy = qx.ravel(), qy.ravel()  # [NK], [NK]
-        ns = self.num_segments
-        seg_mask = np.zeros((qx.shape[0], ns), dtype=bool)  # [NK, S]
-        for i in range(ns):
-            d = _point_segment_distance(qx, qy, self.seg_p0[i, 0], self.seg_p0[i, 1], self.seg_p1[i, 0],
-                                        self.seg_p1[i, 1])  # [NK]
-            seg_mask[:, i] = d <= reach
-        nc = self.circ_r.shape[0]
-        circ_mask = np.zeros((qx.shape[0], nc), dtype=bool)  # [NK, C]
-        for i in range(nc):
-            d = np.hypot(qx - self.circ_c[i, 0], qy - self.circ_c[i, 1]) - self.circ_r[i]  # [NK]
-            circ_mask[:, i] = d <= reach
-        self.ray_seg = _CSR.from_mask(seg_mask)
-        self.ray_circ = _CSR.from_mask(circ_mask)
+        dx, dy = disk_c[..., 0].ravel(), disk_c[..., 1].ravel()  # [BK], [BK]
+        reach = (disk_r + half_diag).ravel()  # [BK]
+        bk = dx.shape[0]
+        # a primitive can only be listed for cells within this distance of it (cheap per-cell prefilter)
+        grow = float(np.hypot(dx, dy).max() + reach.max()) + 1e-9
+
+        def pairs(lo: np.ndarray, hi: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray]:
+            """(key, primitive) pairs for primitives with bounding boxes lo/hi [P, 2] and exact ``dist``."""
+            keys, prims = [], []
+            for i in range(lo.shape[0]):
+                near = np.flatnonzero((centers[:, 0] >= lo[i, 0] - grow) & (centers[:, 0] <= hi[i, 0] + grow)
+                                      & (centers[:, 1] >= lo[i, 1] - grow) & (centers[:, 1] <= hi[i, 1] + grow))
+                qx = centers[near, 0][:, None] + dx[None, :]  # [n, BK]
+                qy = centers[near, 1][:, None] + dy[None, :]  # [n, BK]
+                hit = dist(i, qx, qy) <= reach[None, :]  # [n, BK]
+                cell, j = np.nonzero(hit)  # [h], [h]
+                keys.append(near[cell] * bk + j)
+                prims.append(np.full(cell.shape[0], i, dtype=np.int64))
+            if not keys:
+                return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            return np.concatenate(keys), np.concatenate(prims)
+
+        n_keys = centers.shape[0] * bk
+        p0, p1 = self.seg_p0[: self.num_segments], self.seg_p1[: self.num_segments]  # [S, 2]
+        k, i = pairs(np.minimum(p0, p1), np.maximum(p0, p1), lambda i, qx, qy: _point_segment_distance(
+            qx, qy, p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
+        self.ray_seg = _CSR.from_pairs(k, i, n_keys)
+        cc, cr = self.circ_c, self.circ_r  # [C, 2], [C]
+        k, i = pairs(cc - cr[:, None], cc + cr[:, None],
+                     lambda i, qx, qy: np.hypot(qx - cc[i, 0], qy - cc[i, 1]) - cr[i])
+        self.ray_circ = _CSR.from_pairs(k, i, n_keys)
 
     def _build_near_tables(self, centers: np.ndarray, half_diag: float) -> None:
-        reach = self.params.body_radius + NEAR_MARGIN + half_diag
+        reach = self.params.body_radius + self.near_margin + half_diag
         nb = self.box_c.shape[0]
         box_mask = np.zeros((centers.shape[0], nb), dtype=bool)  # [NC, B]
         for i in range(nb):
@@ -286,8 +312,8 @@ class ArenaGeometry:
     def clearance(self, xy: np.ndarray) -> np.ndarray:
         """Gap between the robot body at centres [Q, 2] and the nearest wall or block, metres [Q].
 
-        Negative when overlapping. Exact when below ``NEAR_MARGIN`` (for walls always); otherwise a lower
-        bound of at least ``NEAR_MARGIN``.
+        Negative when overlapping. Exact when below ``near_margin`` (for walls always); otherwise a lower
+        bound of at least ``near_margin``.
         """
         x, y = xy[:, 0], xy[:, 1]  # [Q]
         d = np.minimum(np.minimum(x, self.width - x), np.minimum(y, self.height - y))  # [Q]

@@ -39,10 +39,13 @@ a solo run with seed k (the solver's contact ordering depends on the Space's con
 per Space), not per body (0.5-2 us per attribute access). An idle body with its joints costs ~0.2 us per
 substep.
 
-``step`` mutates the Spaces. The state that matters is the poses, which are written into pymunk at the start
-of every step (velocities zeroed), so stepping from a saved pose reproduces the same motion; the only hidden
-state is pymunk's contact caches (warm-started impulses, pending overlap correction), which affect contacts
-only.
+``step`` mutates the Spaces. What matters is the poses: they are written into pymunk at the start of every step
+(velocities zeroed) and the pending overlap correction is dropped after contacts (``flush_bias``), so a step
+without contact depends on the pose alone, exactly. The one hidden state left is pymunk's warm start: the
+drive joints and contacts begin each solve from the impulses accumulated in the previous step, which pymunk
+offers no way to save or reset. It only matters while a robot is pushing against something; measured, a
+checkpoint resumed in a fresh env then drifts from the original run by < 0.1 mm over 40 steps (free robots
+match to 1e-12).
 """
 
 from __future__ import annotations
@@ -64,21 +67,6 @@ WALL_RADIUS = 0.01
 """Border walls are pymunk Segments of this radius, centred outside the desk so the inner face is the edge."""
 WORLD_GAP = 1.0
 """Metres between tiled worlds (>> sensor range + robot)."""
-ACTIVE_MARGIN = 0.005
-"""Extra clearance (metres) beyond one step's travel and the contact tolerance below which a world is
-simulated."""
-
-
-def active_reach(params: KheperaParams) -> float:
-    """Clearance below which a world must be simulated by pymunk this step: the robot could touch something.
-
-    Any point of the robot moves at most |v| * step_duration (arc length >= chord) in a step, so a robot whose
-    clearance exceeds that plus the contact tolerance (plus a margin) cannot touch anything during the step,
-    and pymunk would move it exactly along the kinematic path.
-    """
-    v, _ = params.action_twist()  # [K]
-    return float(np.abs(v).max()) * params.step_duration + params.contact_tolerance + ACTIVE_MARGIN
-
 _BF = pb.BodyFields
 _FIELDS = _BF.POSITION | _BF.ANGLE | _BF.VELOCITY | _BF.ANGULAR_VELOCITY
 _VEL_FIELDS = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
@@ -141,6 +129,7 @@ class PhysicsWorlds:
             space.iterations = p.solver_iterations
             space.collision_slop = p.collision_slop
             space.collision_bias = p.collision_bias
+            space.collision_persistence = 1  # cache only contacts that touched in the latest substep
             space.gravity = (0.0, 0.0)
             for i in range(num_envs):
                 add_static_arena(space, arena, (float(self.offsets[i, 0]), float(self.offsets[i, 1])))
@@ -204,10 +193,11 @@ class PhysicsWorlds:
     def flush_bias(self, mask: np.ndarray) -> None:
         """Drop the pending overlap correction (pymunk's ``v_bias``) of the robots in ``mask`` [A, E].
 
-        pymunk applies the position correction solved in one step during the next step's integration; that
-        is state the env's pose does not carry (and it survives removal from the Space and auto-reset
-        teleports). The env calls this for every robot that ends a step overlapping (only those can carry
-        any), so the next step depends on the pose alone.
+        pymunk applies the position correction solved for an overlap during the next step's integration.
+        That is state the env's pose does not carry, and it survives removal from the Space and auto-reset
+        teleports (a robot reset out of a contact would jump on its next simulated step). Only robots that end
+        a step overlapping can carry it; the env calls this for those. ``cpBodyUpdatePosition(body, 0)``
+        zeroes ``v_bias`` without moving the body.
         """
         for a, e in zip(*np.nonzero(mask & self.in_space), strict=True):
             _update_position(self._ptrs[a][e], 0.0)  # p += (v + v_bias) * 0, then v_bias = 0

@@ -58,7 +58,8 @@ class KheperaParams:
     """Seconds of simulated time per env step (the control period)."""
     physics_substeps: int = 4
     """pymunk steps per env step (plus one priming step, see ``physics.py``): each moves at most 2.5 mm by
-    default, a tenth of the body radius."""
+    default, a tenth of the body radius. Must keep a substep's travel within a quarter of the radius (so the
+    robot's centre can never pass a surface and tunnel); the worst overlap is about one substep's travel."""
     solver_iterations: int = 10
     """pymunk ``Space.iterations``."""
     collision_slop: float = 1e-4
@@ -122,6 +123,14 @@ class KheperaParams:
             raise ValueError(f"collision_bias must be in (0, 1), got {self.collision_bias}")
         if not 0.0 <= self.sensor_inset < self.body_radius:
             raise ValueError("sensor_inset must be in [0, body_radius)")
+        v, _ = self.action_twist()  # [K]
+        travel = float(np.abs(v).max()) * self.step_duration / self.physics_substeps
+        if travel > self.body_radius / 4:
+            raise ValueError(
+                f"a physics substep moves the robot {1000 * travel:.1f} mm, more than a quarter of its "
+                f"radius; raise physics_substeps to at least "
+                f"{math.ceil(float(np.abs(v).max()) * self.step_duration / (self.body_radius / 4))}"
+            )
         for (vl, vr) in self.wheel_speeds:
             if max(abs(vl), abs(vr)) > self.max_wheel_speed:
                 raise ValueError(
@@ -149,6 +158,21 @@ class KheperaParams:
         v = 0.5 * (ws[:, 0] + ws[:, 1])  # [K]
         w = (ws[:, 1] - ws[:, 0]) / self.wheel_base  # [K]
         return v, w
+
+
+ACTIVE_MARGIN = 0.005
+"""Clearance margin (metres) beyond one step's travel + contact tolerance for simulating a world."""
+
+
+def active_reach(params: KheperaParams) -> float:
+    """Clearance below which a world must be simulated by pymunk this step: the robot could touch something.
+
+    Any point of the robot moves at most |v| * step_duration (arc length >= chord) in a step, so a robot whose
+    clearance exceeds that plus the contact tolerance (plus a margin) cannot touch anything during the step,
+    and pymunk would move it exactly along the kinematic path.
+    """
+    v, _ = params.action_twist()  # [K]
+    return float(np.abs(v).max()) * params.step_duration + params.contact_tolerance + ACTIVE_MARGIN
 
 
 def wrap_angle(theta: np.ndarray) -> np.ndarray:
