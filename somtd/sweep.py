@@ -111,13 +111,18 @@ def key_type(key: str) -> Any:
 
 
 def _check_key(flag: str, spec: str, key: str) -> Any:
-    try:
-        tp = key_type(key)
-    except ConfigError as exc:
-        raise SweepError(f"{flag} {spec}: {exc}") from None
-    if key in FORBIDDEN_KEYS:
-        raise SweepError(f"{flag} {spec}: {key} cannot be swept; {FORBIDDEN_KEYS[key]}")
-    return tp
+    """Check a swept key; ``a+b`` links keys of one type that take the same value (square maps)."""
+    types = []
+    for part in key.split("+"):
+        try:
+            types.append(key_type(part.strip()))
+        except ConfigError as exc:
+            raise SweepError(f"{flag} {spec}: {exc}") from None
+        if part.strip() in FORBIDDEN_KEYS:
+            raise SweepError(f"{flag} {spec}: {part} cannot be swept; {FORBIDDEN_KEYS[part.strip()]}")
+    if len(set(types)) != 1:
+        raise SweepError(f"{flag} {spec}: linked keys {key} have different types")
+    return types[0]
 
 
 def _yaml_value(flag: str, spec: str, key: str, raw: str) -> Any:
@@ -176,9 +181,7 @@ def parse_search(spec: str) -> SearchDim:
         parts = [p.strip() for p in raw.split(",")]
         if len(parts) < 2 or any(p == "" for p in parts):
             raise SweepError(f"--search {spec}: {key}: expected LOW:HIGH[:log] or a list of choices A,B")
-        return SearchDim(
-            key, "categorical", choices=tuple(_yaml_value("--search", spec, key, p) for p in parts)
-        )
+        return SearchDim(key, "categorical", choices=tuple(_yaml_value("--search", spec, key, p) for p in parts))
     parts = [p.strip() for p in raw.split(":")]
     log = False
     if len(parts) == 3 and parts[2] == "log":
@@ -205,15 +208,16 @@ def parse_search(spec: str) -> SearchDim:
 
 
 def set_key(data: dict[str, Any], key: str, value: Any) -> None:
-    """Set ``a.b.c`` in a raw config dict in place (the key was checked by ``key_type``)."""
-    *parents, last = key.split(".")
-    node = data
-    for p in parents:
-        nxt = node.get(p)
-        if not isinstance(nxt, dict):
-            nxt = node[p] = {}
-        node = nxt
-    node[last] = value
+    """Set ``a.b.c`` (or each of linked ``a.b+a.c``) in a raw config dict in place (keys checked before)."""
+    for one in key.split("+"):
+        *parents, last = one.strip().split(".")
+        node = data
+        for p in parents:
+            nxt = node.get(p)
+            if not isinstance(nxt, dict):
+                nxt = node[p] = {}
+            node = nxt
+        node[last] = value
 
 
 def member_config(base: dict[str, Any], params: dict[str, Any], seed_index: int = 0) -> Config:
@@ -621,9 +625,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Hyperparameter sweeps of somtd configs, run as batched populations (grid or Optuna).",
     )
     p.add_argument("--config", help="base YAML config (required)")
-    p.add_argument(
-        "--grid", action="append", default=[], metavar="KEY=V1,V2,...", help="grid values (repeatable)"
-    )
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...", help="grid values (repeatable)")
     p.add_argument(
         "--search",
         action="append",
@@ -631,17 +633,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=LOW:HIGH[:log]",
         help="Optuna search range, or KEY=A,B,C for a categorical key (repeatable)",
     )
-    p.add_argument(
-        "--seeds", type=int, default=None, help="seeds per configuration, seed + j (default: agents)"
-    )
+    p.add_argument("--seeds", type=int, default=None, help="seeds per configuration, seed + j (default: agents)")
     p.add_argument(
         "--objective",
-        default="episodes_to_optimal",
-        help=f"one of {', '.join(OBJECTIVES)} (default: %(default)s)",
+        default=None,
+        help=f"one of {', '.join(OBJECTIVES)} (default: episodes_to_optimal)",
     )
-    p.add_argument(
-        "--trials", type=int, default=None, help="--search: the study's total trials over all workers"
-    )
+    p.add_argument("--trials", type=int, default=None, help="--search: the study's total trials over all workers")
     p.add_argument(
         "--batch",
         type=int,
@@ -649,12 +647,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="--search: trials asked at once and trained as one population (default 8); "
         "--grid: the most members per population (default: all)",
     )
-    p.add_argument(
-        "--storage", default=None, help="Optuna storage: sqlite:///F, postgresql://..., journal:PATH"
-    )
-    p.add_argument(
-        "--study", default=None, help="Optuna study name (default: --run-name, else the config stem)"
-    )
+    p.add_argument("--storage", default=None, help="Optuna storage: sqlite:///F, postgresql://..., journal:PATH")
+    p.add_argument("--study", default=None, help="Optuna study name (default: --run-name, else the config stem)")
     p.add_argument("--sampler-seed", type=int, default=None, help="seed of Optuna's TPE sampler")
     p.add_argument(
         "--set",
@@ -685,10 +679,51 @@ class _Plan:
     dims: list[SearchDim] = field(default_factory=list)
 
 
+SWEEP_SECTION = ("grid", "search", "seeds", "objective", "trials", "batch")
+
+
+def _sweep_section(base: dict[str, Any], args: argparse.Namespace) -> tuple[list, list]:
+    """Pop the optional ``sweep:`` section of the base YAML: defaults for the flags (the flags win; any --grid or
+    --search replaces the file's whole space). Returns the file's (grid, search dims)."""
+    sec = base.pop("sweep", None)
+    if sec is None:
+        return [], []
+    if not isinstance(sec, dict):
+        raise SweepError("sweep: expected a mapping (grid, search, seeds, objective, trials, batch)")
+    for k in sec:
+        if k not in SWEEP_SECTION:
+            raise SweepError(f"sweep.{k}: unknown key (expected one of {', '.join(SWEEP_SECTION)})")
+    for k in ("seeds", "objective", "trials", "batch"):
+        if k in sec and getattr(args, k) is None:
+            v = sec[k]
+            if (k == "objective") != isinstance(v, str) or isinstance(v, bool):
+                raise SweepError(f"sweep.{k}: expected {'a name' if k == 'objective' else 'an int'}, got {v!r}")
+            setattr(args, k, v)
+    grid, dims = [], []
+    if args.grid or args.search:
+        return grid, dims
+    for key, values in (sec.get("grid") or {}).items():
+        _check_key("sweep.grid", str(key), str(key))
+        if not isinstance(values, list) or not values:
+            raise SweepError(f"sweep.grid.{key}: expected a list of values, e.g. [0.25, 0.5]")
+        grid.append((str(key), values))
+    for key, spec in (sec.get("search") or {}).items():
+        if isinstance(spec, list):  # categorical: a list of choices
+            _check_key("sweep.search", str(key), str(key))
+            dims.append(SearchDim(str(key), "categorical", choices=tuple(spec)))
+        else:  # "LOW:HIGH[:log]"
+            dims.append(parse_search(f"{key}={spec}"))
+    return grid, dims
+
+
 def _plan(args: argparse.Namespace) -> _Plan:
     if not args.config:
         raise SweepError("the following arguments are required: --config")
-    if bool(args.grid) == bool(args.search):
+    base = read_yaml(args.config)
+    file_grid, file_dims = _sweep_section(base, args)
+    if args.objective is None:
+        args.objective = "episodes_to_optimal"
+    if bool(args.grid or file_grid) == bool(args.search or file_dims):
         raise SweepError("give either --grid KEY=V1,V2,... or --search KEY=LOW:HIGH (with --trials N)")
     if args.objective not in OBJECTIVES:
         raise SweepError(f"--objective {args.objective}: unknown; expected one of {', '.join(OBJECTIVES)}")
@@ -700,25 +735,22 @@ def _plan(args: argparse.Namespace) -> _Plan:
     ):
         if v is not None and v < 1:
             raise SweepError(f"{flag}: must be >= 1, got {v}")
-    if args.grid and (args.trials is not None or args.storage or args.study):
+    grid = [parse_grid(s) for s in args.grid] or file_grid
+    dims = [parse_search(s) for s in args.search] or file_dims
+    if grid and (args.trials is not None or args.storage or args.study):
         raise SweepError("--trials, --storage and --study go with --search, not --grid")
-    if args.search and args.trials is None:
+    if dims and args.trials is None:
         raise SweepError("--search needs --trials N (the study's total number of trials)")
-    base = read_yaml(args.config)
     for assignment in args.overrides:
         apply_override(base, assignment)
     base_cfg = config_from_dict(copy.deepcopy(base))
     seeds = args.seeds or base_cfg.agents
-    grid = [parse_grid(s) for s in args.grid]
-    dims = [parse_search(s) for s in args.search]
     keys = [k for k, _ in grid] + [d.key for d in dims]
     dup = {k for k in keys if keys.count(k) > 1}
     if dup:
         raise SweepError(f"{'--grid' if grid else '--search'}: key {sorted(dup)[0]} given twice")
     # every value must make a valid config: check each grid value and each search bound up front
-    for flag, key, values in [("--grid", k, v) for k, v in grid] + [
-        ("--search", d.key, d.corners()) for d in dims
-    ]:
+    for flag, key, values in [("--grid", k, v) for k, v in grid] + [("--search", d.key, d.corners()) for d in dims]:
         for v in values:
             try:
                 member_config(base, {key: v})

@@ -133,9 +133,7 @@ def test_cli_episodes_csv_equals_solo_runs(base_yaml: Path, tmp_path: Path):
     sweep = read_csv(d / "sweep.csv")
     assert len(sweep) == 8
     for row in sweep:
-        cfg = load_config(
-            base_yaml, [f"online.sigma={row['online.sigma']}", f"agent.som.rows={row['agent.som.rows']}"]
-        )
+        cfg = load_config(base_yaml, [f"online.sigma={row['online.sigma']}", f"agent.som.rows={row['agent.som.rows']}"])
         cfg = dataclasses.replace(cfg, seed=int(row["seed"]))
         rows, entry = solo(cfg)
         mine = [
@@ -337,3 +335,43 @@ def test_null_objective_scores_worst_not_missing():
         assert res.objective == TINY["env"]["max_steps"] + 1
     assert OBJECTIVES["return_last10"].worst(members[0].cfg) == -math.inf
     assert torch.get_num_threads() == 1
+
+
+# -- the sweep: section and linked keys --------------------------------------------------------------------------
+
+
+def test_repo_sweep_config_expands_to_160_members_in_4_populations(tmp_path: Path, capsys):
+    from somtd.sweep import _plan, build_parser
+
+    repo = Path(__file__).resolve().parents[1]
+    args = build_parser().parse_args(["--config", str(repo / "configs/sweep_gridworld.yaml")])
+    args.argv = []
+    plan = _plan(args)
+    assert plan.seeds == 10 and plan.objective.name == "episodes_to_optimal"
+    members = make_members(expand_grid(plan.grid), plan.base, plan.seeds)
+    assert len(members) == 160
+    groups = group_members(members)
+    assert [len(g) for g in groups] == [40] * 4
+    assert {(m.cfg.agent.som.rows, m.cfg.agent.som.cols) for m in members} == {(6, 6), (8, 8), (10, 10), (12, 12)}
+    assert {m.cfg.seed for m in members} == set(range(10))
+    assert "sweep" not in plan.base  # the base (and best.yaml) stay plain somtd-train configs
+
+
+def test_sweep_section_flags_override_and_linked_keys(tmp_path: Path):
+    cfg = {**TINY, "sweep": {"seeds": 3, "grid": {"agent.som.rows+agent.som.cols": [2, 3]}}}
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    assert main(["--config", str(p), "--logdir", str(tmp_path), "--run-name", "a", "--quiet"]) == 0
+    rows = read_csv(tmp_path / "a" / "sweep.csv")
+    assert len(rows) == 6 and rows[0]["agent.som.rows+agent.som.cols"] == "2"
+    best = yaml.safe_load((tmp_path / "a" / "best.yaml").read_text())
+    assert best["agent"]["som"]["rows"] == best["agent"]["som"]["cols"] and "sweep" not in best
+    # flags win: --seeds overrides, --grid replaces the file's grid
+    argv = ["--config", str(p), "--seeds", "1", "--grid", "online.sigma=0.5,1"]
+    assert main([*argv, "--logdir", str(tmp_path), "--run-name", "b", "--quiet"]) == 0
+    rows = read_csv(tmp_path / "b" / "sweep.csv")
+    assert len(rows) == 2 and "online.sigma" in rows[0] and "agent.som.rows+agent.som.cols" not in rows[0]
+    p.write_text(yaml.safe_dump({**TINY, "sweep": {"grids": {}}}))
+    assert main(["--config", str(p), "--logdir", str(tmp_path), "--quiet"]) == 2
+    with pytest.raises(SweepError, match="different types"):
+        parse_grid("agent.som.rows+online.sigma=1,2")
