@@ -93,11 +93,13 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
     raise ConfigError(f"env.name: unknown env {e.name!r}; expected gridworld, khepera or module:Class")
 
 
-def pretrain_som(cfgs: list[Config], env: BatchedEnv, seeds: torch.Tensor) -> torch.Tensor:
-    """Phase 1 (section 4): pre-classify a map per agent on the env's representative states. [A, N, D]."""
+def pretrain_som(
+    cfgs: list[Config], env: BatchedEnv, seeds: torch.Tensor, samples: torch.Tensor
+) -> torch.Tensor:
+    """Phase 1 (section 4): pre-classify a map per agent on ``samples`` [A, M, D], the env's representative
+    states. Returns the prototypes [A, N, D]."""
     c0 = cfgs[0]
     som, pre = c0.agent.som, c0.pretrain
-    samples = env.representative_states(pre.sample)  # [A, M, D]
     dev = samples.device
     n = som.rows * som.cols
     if som.init == "sample":
@@ -134,6 +136,7 @@ class Population:
     value: Any  # ValueFunction | None (random policy)
     learner: Any  # Learner
     episodes: torch.Tensor  # [A] long: episode budget per agent
+    samples: torch.Tensor | None = None  # [A, M, D] the pre-classification sample (SOM value maps)
 
     @property
     def num_agents(self) -> int:
@@ -154,6 +157,7 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
     seeds = torch.tensor([c.seed for c in cfgs], dtype=torch.int64, device=device)  # [A]
     env = build_env(c0, a, seeds, device)
     value: Any = None
+    samples = None
     if c0.agent.learner != "random":
         if c0.agent.value == "table":
             if env.num_states is None:
@@ -165,7 +169,8 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
                 alpha=_per_agent(cfgs, "agent.table_alpha", device),
             )
         else:
-            w = pretrain_som(cfgs, env, seeds)  # [A, N, D]
+            samples = env.representative_states(c0.pretrain.sample)  # [A, M, D]
+            w = pretrain_som(cfgs, env, seeds, samples)  # [A, N, D]
             value = SomValueMap(
                 w,
                 c0.agent.som.rows,
@@ -191,7 +196,9 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
             bootstrap_truncated=c0.agent.bootstrap_truncated,
         )
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
-    return Population(cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes)
+    return Population(
+        cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes, samples=samples
+    )
 
 
 def solo_configs(cfg: Config) -> list[Config]:

@@ -185,9 +185,12 @@ def greedy_rollout(pop: Population, max_steps: int | None = None) -> dict[str, l
         "return": [0.0] * a,
         "collisions": [0.0] * a,
         "path": [[o] for o in obs[:, 0].tolist()],
+        "poses": [[] for _ in range(a)],  # envs with a pose (Khepera): pose before each step
+        "collision_steps": [[] for _ in range(a)],
     }
     for t in range(cap):
         actions = pop.learner.act(env, state, obs, t, greedy=True)  # [A, 1]
+        poses = state.pose[:, 0].tolist() if hasattr(state, "pose") else None
         res = env.step(state, actions)
         rew = res.reward[:, 0].tolist()
         term = res.terminated[:, 0].tolist()
@@ -200,6 +203,9 @@ def greedy_rollout(pop: Population, max_steps: int | None = None) -> dict[str, l
             out["return"][k] += rew[k]
             out["collisions"][k] += float(col[k])
             out["path"][k].append(nxt[k])
+            if poses is not None:
+                out["poses"][k].append(poses[k])
+                out["collision_steps"][k].append(bool(col[k]))
             if term[k]:
                 out["length"][k] = t + 1
                 running[k] = False
@@ -301,8 +307,39 @@ def summarise(pop: Population, rows: list[list[Any]], greedy: dict[str, list[Any
     return {"shortest_path": shortest, "agents": agents}
 
 
+def map_quality(pop: Population) -> dict[str, list[float]]:
+    """Quantization and topographic error [A] of each agent's SOM on its pre-classification sample."""
+    value = pop.value
+    if pop.samples is None or not hasattr(value, "w"):
+        return {}
+    from somtd.som import quantization_error, topographic_error
+
+    return {
+        "quantization_error": quantization_error(pop.samples, value.w).tolist(),
+        "topographic_error": topographic_error(pop.samples, value.w, value.coords).tolist(),
+    }
+
+
+def _pictures(pop: Population, k: int, greedy: dict[str, list[Any]]) -> dict[str, Any]:
+    from somtd import viz
+
+    env, title = pop.env, f"agent {k}"
+    if hasattr(env, "grid_map"):
+        return viz.gridworld_images(env, pop.value, agent=k, path_obs=greedy["path"][k], title=title)
+    if hasattr(env, "arena"):
+        poses = greedy["poses"][k] or None
+        cols = greedy["collision_steps"][k] or None
+        return viz.khepera_images(env, pop.value, agent=k, poses=poses, collisions=cols, title=title)
+    return {}
+
+
 class TensorBoardLog:
-    """One TensorBoard run per agent (``agent_XXX/``), tags grouped CleanRL-style."""
+    """One TensorBoard run per agent (``agent_XXX/``), tags grouped CleanRL-style.
+
+    Pictures (``images/...``) go to the first ``max_image_agents`` agents only: rendering costs ~0.1 s each.
+    """
+
+    max_image_agents = 4
 
     def __init__(self, run_dir: Path, num_agents: int, purge_steps: list[int] | None = None) -> None:
         from torch.utils.tensorboard import SummaryWriter
@@ -325,6 +362,25 @@ class TensorBoardLog:
         w.add_scalar("charts/SPS", sps, ep)
         if td_error is not None:
             w.add_scalar("losses/td_error", td_error, ep)
+
+    def evaluation(self, pop: Population, steps: list[int], images: bool) -> None:
+        """Greedy evaluation (``eval/greedy_return``, ``eval/collisions``), map quality (``som/...``) and, with
+        ``images``, pictures of what was learned, for every agent at its current episode count."""
+        if pop.value is None:
+            return
+        greedy = greedy_rollout(pop)
+        quality = map_quality(pop)
+        for k, w in enumerate(self.writers):
+            w.add_scalar("eval/greedy_return", greedy["return"][k], steps[k])
+            w.add_scalar("eval/collisions", greedy["collisions"][k], steps[k])
+            if greedy["length"][k] is not None:
+                w.add_scalar("eval/greedy_length", greedy["length"][k], steps[k])
+            for name, vals in quality.items():
+                w.add_scalar(f"som/{name}", vals[k], steps[k])
+        if images:
+            for k, w in enumerate(self.writers[: self.max_image_agents]):
+                for tag, img in _pictures(pop, k, greedy).items():
+                    w.add_image(f"images/{tag}", img, steps[k], dataformats="HWC")
 
     def hparams(self, cfgs: list[Config], summary: dict[str, Any]) -> None:
         from torch.utils.tensorboard.summary import hparams
@@ -476,6 +532,9 @@ def run_training(
     step0 = ls.step
     every = cfg.logging.checkpoint_every
     last_ckpt = [int(ls.episodes_done.min())]
+    last_eval = [int(ls.episodes_done.min())]
+    if tb is not None and not resume and pop.value is not None and cfg.logging.eval_every:
+        tb.evaluation(pop, [0] * pop.num_agents, images=bool(cfg.logging.image_every))
 
     def on_episodes(new_rows: list[list[Any]]) -> None:
         secs = time.perf_counter() - t0
@@ -494,6 +553,13 @@ def run_training(
         if every and done_min // every > last_ckpt[0] // every:
             last_ckpt[0] = done_min
             _checkpoint()
+        if tb is not None and done_min > last_eval[0]:
+            eval_k, image_k = cfg.logging.eval_every, cfg.logging.image_every
+            do_eval = eval_k and done_min // eval_k > last_eval[0] // eval_k
+            do_images = image_k and done_min // image_k > last_eval[0] // image_k
+            last_eval[0] = done_min
+            if do_eval or do_images:
+                tb.evaluation(pop, ls.episodes_done.tolist(), images=bool(do_images))
 
     def _checkpoint() -> None:
         save_checkpoint(run_dir / "checkpoint.pt", pop, ls, ls.elapsed + time.perf_counter() - t0)
