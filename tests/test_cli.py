@@ -145,3 +145,19 @@ def test_corrupt_checkpoint_is_one_line_exit_2(tmp_path, capsys):
     (run / "checkpoint.pt").write_bytes(b"not a checkpoint")
     line = _bad(tmp_path, capsys, ["--resume", str(run), "--quiet"])
     assert "checkpoint" in line
+
+
+def test_images_and_eval_curves_are_in_the_event_files(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = _train(tmp_path, "img", "--set", "logging.image_every=3", "--set", "logging.eval_every=3")
+    acc = EventAccumulator(str(run / "agent_000"), size_guidance={"images": 0})
+    acc.Reload()
+    assert {"images/value", "images/neurons"} <= set(acc.Tags()["images"])
+    assert [e.step for e in acc.Images("images/value")] == [0, 3, 6]
+    img = acc.Images("images/neurons")[-1]
+    assert img.width > 100 and img.height > 100 and img.encoded_image_string[:4] == b"\x89PNG"
+    for tag in ("eval/greedy_return", "som/quantization_error", "som/topographic_error"):
+        assert [e.step for e in acc.Scalars(tag)] == [0, 3, 6], tag
+    summary = json.loads((run / "summary.json").read_text())
+    assert acc.Scalars("eval/greedy_return")[-1].value == summary["agents"][0]["greedy_return"]
