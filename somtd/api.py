@@ -23,6 +23,7 @@ raises ``RunLoadError`` with a one-line message.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,9 +50,7 @@ class RunLoadError(ValueError):
     """A run directory that cannot be loaded; the message is one line naming the file and the problem."""
 
 
-def read_run_config(
-    run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()
-) -> tuple[Config, Config]:
+def read_run_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> tuple[Config, Config]:
     """(trained config, config with ``overrides`` applied) of a run; structural overrides are refused."""
     run_dir = Path(run_dir)
     path = run_dir / "config.yaml"
@@ -91,9 +90,7 @@ def read_checkpoint(run_dir: str | Path, trained: Config) -> dict[str, Any]:
     if not isinstance(payload, dict) or payload.get("version") != CHECKPOINT_VERSION:
         raise RunLoadError(f"{path}: not a somtd checkpoint of version {CHECKPOINT_VERSION}")
     if payload.get("config") != config_to_dict(solo_configs(trained)[0]):
-        raise RunLoadError(
-            f"{path}: checkpoint was written for a different config than {Path(run_dir)}/config.yaml"
-        )
+        raise RunLoadError(f"{path}: checkpoint was written for a different config than {Path(run_dir)}/config.yaml")
     if not isinstance(payload.get("value"), dict):
         raise RunLoadError(f"{path}: checkpoint has no value function")
     return payload
@@ -139,9 +136,7 @@ def load_population(
             pop.value.load_state_dict({k: v.to(pop.seeds.device) for k, v in payload["value"].items()})
         except (KeyError, ValueError, RuntimeError, AttributeError) as exc:
             msg = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
-            raise RunLoadError(
-                f"{Path(run_dir) / 'checkpoint.pt'}: value function does not fit: {msg}"
-            ) from None
+            raise RunLoadError(f"{Path(run_dir) / 'checkpoint.pt'}: value function does not fit: {msg}") from None
     return LoadedRun(run_dir=Path(run_dir), trained_config=trained, config=cfg, pop=pop, payload=payload)
 
 
@@ -181,9 +176,7 @@ class TrainedAgent:
         """V(obs) for obs [..., D] (numpy or torch). Returns a float for one observation, else numpy [...]."""
         o = _as_tensor(obs, self._agents.device)  # [..., D]
         if o.shape[-1] != self._agents.obs_dim:
-            raise ValueError(
-                f"observations must have {self._agents.obs_dim} features, got shape {tuple(o.shape)}"
-            )
+            raise ValueError(f"observations must have {self._agents.obs_dim} features, got shape {tuple(o.shape)}")
         v = self._values(o).cpu().numpy()  # [...]
         return float(v) if v.ndim == 0 else v
 
@@ -224,11 +217,7 @@ class TrainedAgent:
             state = self._agents.state_from_obs(obs)
             return int(self.act_state(state)[0])
         q = self.q(next_obs, 0.0 if reward is None else reward, False if terminated is None else terminated)
-        ok = (
-            np.ones(q.shape, dtype=bool)
-            if valid is None
-            else np.broadcast_to(np.asarray(valid, dtype=bool), q.shape)
-        )
+        ok = np.ones(q.shape, dtype=bool) if valid is None else np.broadcast_to(np.asarray(valid, dtype=bool), q.shape)
         return int(np.argmax(np.where(ok, q, -np.inf)))
 
     def act_state(self, state: Any) -> np.ndarray:
@@ -256,9 +245,7 @@ class TrainedAgents:
         self.env = loaded.pop.env
         self.value_fn = loaded.pop.value
         if self.value_fn is None:
-            raise RunLoadError(
-                f"{loaded.run_dir}: the run used the random policy and learned no value function"
-            )
+            raise RunLoadError(f"{loaded.run_dir}: the run used the random policy and learned no value function")
         self.device = loaded.pop.seeds.device
         self.obs_dim = int(self.env.obs_dim)
         self.num_agents = loaded.pop.num_agents
@@ -271,7 +258,7 @@ class TrainedAgents:
             raise IndexError(f"agent {k} out of range (the run has {self.num_agents})")
         return TrainedAgent(self, k % self.num_agents)
 
-    def __iter__(self):  # noqa: ANN204
+    def __iter__(self) -> Iterator[TrainedAgent]:
         return (self[k] for k in range(self.num_agents))
 
     def value(self, obs: Any) -> np.ndarray:

@@ -26,6 +26,7 @@ Every error is one line ``somtd-eval: error: ...`` and exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import sys
 from dataclasses import dataclass, field
@@ -69,18 +70,29 @@ class EpisodeRecord:
 
 def _poses(state: Any) -> np.ndarray | None:
     pose = getattr(state, "pose", None)
-    return (
-        pose.detach().cpu().numpy().astype(np.float64) if isinstance(pose, torch.Tensor) else None
-    )  # [A, E, 3]
+    return pose.detach().cpu().numpy().astype(np.float64) if isinstance(pose, torch.Tensor) else None  # [A, E, 3]
 
 
-def greedy_episodes(pop: Any, max_steps: int | None = None) -> list[list[EpisodeRecord]]:
-    """One greedy episode in every env of ``pop`` (no learning); returns records [A][E].
+def fresh_env(pop: Any, num_envs: int = 1, seed: int | None = None) -> Any:
+    """A new env like ``pop``'s (same config) with ``num_envs`` envs per agent and env seeds ``seed + k``
+    (default: the population's seeds), so an evaluation does not touch the training env."""
+    from somtd.population import build_env
+
+    c0 = pop.cfgs[0]
+    cfg = dataclasses.replace(c0, env=dataclasses.replace(c0.env, num_envs=num_envs))
+    seeds = pop.seeds if seed is None else seed + torch.arange(pop.num_agents, device=pop.seeds.device)  # [A]
+    return build_env(cfg, pop.num_agents, seeds, pop.seeds.device)
+
+
+def greedy_episodes(pop: Any, max_steps: int | None = None, env: Any = None) -> list[list[EpisodeRecord]]:
+    """One greedy episode in every env of ``env`` (default ``pop.env``) with ``pop``'s value function, no
+    learning; returns records [A][E].
 
     Env e of agent a runs until its first episode ends (terminal or truncated at ``max_steps``, default the
-    env's cap); the batch keeps stepping until all have ended.
+    env's cap); the batch keeps stepping until all have ended. During training pass ``env=fresh_env(pop)``.
     """
-    env, learner = pop.env, pop.learner
+    env = pop.env if env is None else env
+    learner = pop.learner
     cap = max_steps or env.max_steps
     state, obs = env.reset()
     a_n, e_n = obs.shape[0], obs.shape[1]  # A, E
@@ -214,9 +226,7 @@ def khepera_frames(env: Any, rec: EpisodeRecord, agent: int) -> list[np.ndarray]
         if render_world is not None:
             px_per_m = 400.0
             img = np.array(render_world(env, poses[t], px_per_m=px_per_m))  # [H, W, 3]
-            _draw_trail(
-                img, poses[: t + 1, :2], np.asarray(rec.collided[: t + 1]), px_per_m, env.arena.size[1]
-            )
+            _draw_trail(img, poses[: t + 1, :2], np.asarray(rec.collided[: t + 1]), px_per_m, env.arena.size[1])
             frames.append(img)
         else:
             frames.append(
@@ -232,9 +242,7 @@ def khepera_frames(env: Any, rec: EpisodeRecord, agent: int) -> list[np.ndarray]
     return frames
 
 
-def _draw_trail(
-    img: np.ndarray, xy: np.ndarray, collided: np.ndarray, px_per_m: float, height_m: float
-) -> None:
+def _draw_trail(img: np.ndarray, xy: np.ndarray, collided: np.ndarray, px_per_m: float, height_m: float) -> None:
     """Mark the path so far (blue dots, red where a step ended in contact) into ``img`` in place, in
     ``render_world``'s pixel frame (10 px padding, y up)."""
     pad = 10
@@ -266,9 +274,7 @@ def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out
             status = f"goal in {rec.length} moves" if rec.terminated else f"no goal after {rec.length} moves"
             title = f"{loaded.run_dir.name} agent {k} on {gm.name}: {status}"
             if kind == "png":
-                img = viz.gridworld_value_image(
-                    np.asarray(gm.walls), vals[k], path_rc, gm.start, gm.goal, title
-                )
+                img = viz.gridworld_value_image(np.asarray(gm.walls), vals[k], path_rc, gm.start, gm.goal, title)
                 written.append(viz.save_png(img, paths[k]))
             else:
                 frames = viz.gridworld_path_frames(np.asarray(gm.walls), vals[k], path_rc)
@@ -330,9 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="png",
         help="what to write of each agent's first episode (default png)",
     )
-    p.add_argument(
-        "--out", help="output file (default RUN_DIR/eval.<ext>; one per agent with several agents)"
-    )
+    p.add_argument("--out", help="output file (default RUN_DIR/eval.<ext>; one per agent with several agents)")
     p.add_argument(
         "--set",
         dest="overrides",
@@ -356,9 +360,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         if args.device == "cuda" and not torch.cuda.is_available():
             raise EvalError("--device cuda: CUDA is not available on this machine")
-        result = evaluate(
-            args.run_dir, args.episodes, args.overrides, args.seed, args.render, args.out, args.device
-        )
+        result = evaluate(args.run_dir, args.episodes, args.overrides, args.seed, args.render, args.out, args.device)
     except (EvalError, RunLoadError) as exc:
         print(f"somtd-eval: error: {exc}", file=sys.stderr)
         return 2

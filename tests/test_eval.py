@@ -6,6 +6,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -81,6 +82,26 @@ def test_greedy_episodes_records_paths(run: Path) -> None:
             assert r.terminated and r.length == summary["agents"][k]["greedy_length"]
             assert len(r.obs) == r.length + 1
             assert r.obs[0] == [0.0, 0.0] and r.obs[-1] == [1.0, 1.0]  # start and goal of tiny5
+
+
+def test_fresh_env_and_act_state(run: Path) -> None:
+    from somtd.api import load
+    from somtd.evaluate import fresh_env
+
+    agents = load(run)
+    env = fresh_env(agents.pop, num_envs=3)
+    assert env is not agents.env and env.num_envs == 3
+    recs = greedy_episodes(agents.pop, env=env)
+    assert len(recs) == 2 and len(recs[0]) == 3
+    state, obs = env.reset()
+    for k, a in enumerate(agents):
+        assert (a.act_state(state) == a.act(obs[k, 0])).all()
+    # the greedy path is what act() follows cell by cell
+    a = agents[0]
+    for here, there in zip(recs[0][0].obs[:-1], recs[0][0].obs[1:], strict=True):
+        step = np.array(env.grid_map.walls.shape) - 1
+        move = np.rint((np.array(there) - np.array(here)) * step).astype(int)
+        assert tuple(move) == ((-1, 0), (0, 1), (1, 0), (0, -1))[a.act(here)]
 
 
 def test_eval_gif_and_other_map(run: Path, tmp_path: Path, capsys) -> None:
