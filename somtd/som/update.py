@@ -104,6 +104,8 @@ def _online_loop(
 
     Works on a transposed copy [A, D, N]: with N innermost, ``x - w`` and the update broadcast along
     contiguous rows and the squared distance is a tiny matmul (ones [A, 1, D] @ (x - w)^2), ~1-2 us each.
+    The update is ``lerp_`` (reads and writes w once, no x - w buffer), so a step makes 7 passes over
+    [A, D, N] memory, which is what bounds large populations.
     """
     fn = get_neighbourhood(neighbourhood)
     a, m, d = x.shape
@@ -113,7 +115,6 @@ def _online_loop(
     wt = w.transpose(1, 2).contiguous()  # [A, D, N]  working copy
     x = x.to(device=w.device, dtype=w.dtype)  # [A, M, D]
     grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
-    diff = torch.empty_like(wt)  # [A, D, N]  x - w
     sq = torch.empty_like(wt)  # [A, D, N]  (x - w)^2
     ones = wt.new_ones((a, 1, d))  # [A, 1, D]
     dist = wt.new_empty((a, 1, n))  # [A, 1, N]  squared distances, eq. 1
@@ -140,8 +141,7 @@ def _online_loop(
         if mask is not None:
             mk = mask.to(device=w.device, dtype=w.dtype).t().unsqueeze(-1).unbind(0)  # M x [A, 1]
         for i in range(m):
-            torch.sub(xs[i], wt, out=diff)  # [A, D, N]
-            torch.mul(diff, diff, out=sq)  # [A, D, N]
+            torch.sub(xs[i], wt, out=sq).square_()  # [A, D, N]  (x - w)^2
             torch.bmm(ones, sq, out=dist)  # [A, 1, N]
             c = dist2.argmin(-1)  # [A]  winner (lowest index on ties)
             if a > 1:
@@ -149,7 +149,7 @@ def _online_loop(
             torch.index_select(table, 0, c, out=step2)  # [A, N]
             if mk is not None:
                 step2.mul_(mk[i])  # [A, N]
-            wt.addcmul_(diff, step)  # [A, D, N]  eq. 3
+            wt.lerp_(xs[i], step)  # [A, D, N]  eq. 3: w + eta h (x - w)
         return wt.transpose(1, 2).contiguous()  # [A, N, D]
 
     sig = _per_sample(sigma, a, m, w)  # [A, M]
@@ -161,26 +161,24 @@ def _online_loop(
         coef = (-0.5 / (sig * sig)).t().unsqueeze(-1).unbind(0)  # M x [A, 1]
         log_eta = torch.log(et).t().unsqueeze(-1).unbind(0)  # M x [A, 1]
         for i in range(m):
-            torch.sub(xs[i], wt, out=diff)  # [A, D, N]
-            torch.mul(diff, diff, out=sq)  # [A, D, N]
+            torch.sub(xs[i], wt, out=sq).square_()  # [A, D, N]  (x - w)^2
             torch.bmm(ones, sq, out=dist)  # [A, 1, N]
             c = dist2.argmin(-1)  # [A]
             torch.index_select(grid_d2, 0, c, out=row)  # [A, N]
             torch.addcmul(log_eta[i], row, coef[i], out=step2)  # [A, N]  log(eta * h)
             torch.nn.functional.threshold_(step2, _LOG_H_TINY, -math.inf).exp_()  # [A, N]  eta * h, eq. 2
-            wt.addcmul_(diff, step)  # [A, D, N]  eq. 3
+            wt.lerp_(xs[i], step)  # [A, D, N]  eq. 3: w + eta h (x - w)
         return wt.transpose(1, 2).contiguous()  # [A, N, D]
     sigs = sig.t().unsqueeze(-1).unbind(0)  # M x [A, 1]
     etas = et.t().unsqueeze(-1).unbind(0)  # M x [A, 1]
     for i in range(m):
-        torch.sub(xs[i], wt, out=diff)  # [A, D, N]
-        torch.mul(diff, diff, out=sq)  # [A, D, N]
+        torch.sub(xs[i], wt, out=sq).square_()  # [A, D, N]  (x - w)^2
         torch.bmm(ones, sq, out=dist)  # [A, 1, N]
         c = dist2.argmin(-1)  # [A]
         torch.index_select(grid_d2, 0, c, out=row)  # [A, N]
         torch.mul(fn(row, sigs[i]), etas[i], out=step2)  # [A, N]  eta * h
         step2.masked_fill_(step2.abs() < _H_TINY, 0.0)  # [A, N]
-        wt.addcmul_(diff, step)  # [A, D, N]  eq. 3
+        wt.lerp_(xs[i], step)  # [A, D, N]  eq. 3: w + eta h (x - w)
     return wt.transpose(1, 2).contiguous()  # [A, N, D]
 
 
