@@ -531,6 +531,16 @@ def _atomic_write(path: Path, text: str) -> None:
 # -- Optuna storage and study --------------------------------------------------------------------------------
 
 
+def safe_url(url: str | None) -> str | None:
+    """The storage URL with any password masked, for meta.json and error messages."""
+    if url is None or "://" not in url or "@" not in url:
+        return url
+    scheme, rest = url.split("://", 1)
+    cred, _, host = rest.rpartition("@")
+    user = cred.split(":", 1)[0]
+    return f"{scheme}://{user}{':***' if ':' in cred else ''}@{host}"
+
+
 def _importable(name: str) -> bool:
     import importlib.util
 
@@ -677,6 +687,9 @@ class _Plan:
     sweep_dir: Path
     grid: list[tuple[str, list[Any]]] = field(default_factory=list)
     dims: list[SearchDim] = field(default_factory=list)
+    study_name: str | None = None
+    resumed: bool = False  # --search re-run into its existing sweep directory: earlier rows are kept
+    prior: dict[str, list[str]] = field(default_factory=dict)  # file name -> earlier csv lines (no header)
 
 
 SWEEP_SECTION = ("grid", "search", "seeds", "objective", "trials", "batch")
@@ -760,32 +773,78 @@ def _plan(args: argparse.Namespace) -> _Plan:
     if not name or "/" in name or name in (".", ".."):
         raise SweepError(f"--run-name {name!r}: must be a plain directory name")
     sweep_dir = Path(args.logdir) / name
+    plan = _Plan(args, base, base_cfg, OBJECTIVES[args.objective], seeds, keys, sweep_dir, grid, dims)
+    if dims:
+        plan.study_name = args.study or args.run_name or f"{Path(args.config).stem}_sweep"
     if sweep_dir.exists():
-        raise SweepError(f"sweep directory {sweep_dir} already exists (pick another --run-name)")
-    return _Plan(args, base, base_cfg, OBJECTIVES[args.objective], seeds, keys, sweep_dir, grid, dims)
+        if not _can_resume_dir(plan):
+            raise SweepError(f"sweep directory {sweep_dir} already exists (pick another --run-name)")
+        plan.resumed = True
+        for fname in ("sweep.csv", "episodes.csv"):
+            f = sweep_dir / fname
+            plan.prior[fname] = f.read_text().splitlines()[1:] if f.is_file() else []
+    return plan
 
 
-def _start_dir(plan: _Plan, extra: dict[str, Any]) -> None:
+def _can_resume_dir(plan: _Plan) -> bool:
+    """A --search with a persistent storage may re-run into its own sweep directory (same study and keys)."""
+    if not plan.dims or not plan.args.storage:
+        return False
+    try:
+        meta = json.loads((plan.sweep_dir / "meta.json").read_text())
+        head = (plan.sweep_dir / "sweep.csv").read_text().splitlines()[0].split(",")
+    except (OSError, ValueError, IndexError):
+        return False
+    return meta.get("mode") == "search" and meta.get("study") == plan.study_name and head[3:-7] == plan.keys
+
+
+def _start_dir(plan: _Plan, extra: dict[str, Any]) -> Any:
+    """Create (or, for a resumed --search, reopen and lock) the sweep directory; write config.yaml, meta.json."""
     from somtd.train import _git_commit, _versions
 
-    plan.sweep_dir.mkdir(parents=True, exist_ok=False)
+    try:
+        plan.sweep_dir.mkdir(parents=True, exist_ok=plan.resumed)
+    except FileExistsError:
+        raise SweepError(f"sweep directory {plan.sweep_dir} already exists (pick another --run-name)") from None
+    lock = _lock_dir(plan) if plan.dims else None
     _atomic_write(plan.sweep_dir / "config.yaml", dump_config(plan.base_cfg))
     meta = {
         **_versions(),
         "git_commit": _git_commit(),
-        "argv": plan.args.argv,
+        "argv": [safe_url(a) if "://" in a else a for a in plan.args.argv],
         "objective": plan.objective.name,
         "direction": plan.objective.direction,
         "seeds": plan.seeds,
         "start_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "resumed": plan.resumed,
         **extra,
     }
     _atomic_write(plan.sweep_dir / "meta.json", json.dumps(meta, indent=2, default=str))
+    return lock
 
 
 def _write_outputs(plan: _Plan, results: list[MemberResult]) -> None:
-    _atomic_write(plan.sweep_dir / "sweep.csv", sweep_csv(results, plan.keys))
-    _atomic_write(plan.sweep_dir / "episodes.csv", member_episodes_csv(results))
+    for fname, text in (("sweep.csv", sweep_csv(results, plan.keys)), ("episodes.csv", member_episodes_csv(results))):
+        head, *rows = text.splitlines()
+        _atomic_write(plan.sweep_dir / fname, "\n".join([head, *plan.prior.get(fname, []), *rows]) + "\n")
+
+
+def _lock_dir(plan: _Plan) -> Any:
+    """Hold an exclusive lock on the sweep directory while this process writes it (released when it exits)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    f = open(plan.sweep_dir / ".lock", "w")  # noqa: SIM115 - held for the process's run
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        raise SweepError(
+            f"sweep directory {plan.sweep_dir} is in use by another worker; give each worker on one machine its "
+            "own --run-name"
+        ) from None
+    return f
 
 
 class _Interrupt:
@@ -870,7 +929,7 @@ def run_search(plan: _Plan, stop: _Interrupt, inject: Any = None) -> int:
 
     args = plan.args
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study_name = args.study or args.run_name or f"{Path(args.config).stem}_sweep"
+    study_name = plan.study_name
     sampler = optuna.samplers.TPESampler(seed=args.sampler_seed, constant_liar=True)
     for attempt in range(4):
         try:
@@ -891,7 +950,7 @@ def run_search(plan: _Plan, stop: _Interrupt, inject: Any = None) -> int:
                 time.sleep(0.5 * (attempt + 1) + 0.1 * (os.getpid() % 5))
                 continue
             raise SweepError(
-                f"--storage {args.storage}: cannot open study {study_name!r}: "
+                f"--storage {safe_url(args.storage)}: cannot open study {study_name!r}: "
                 f"{exc.__class__.__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
             ) from None
     fp = study_fingerprint(plan.base, plan.dims, plan.objective, plan.seeds)
@@ -904,7 +963,8 @@ def run_search(plan: _Plan, stop: _Interrupt, inject: Any = None) -> int:
             f"--study {study_name}: the stored study differs in {', '.join(diff)} "
             "(use the same base config, --search, --objective and --seeds, or another --study)"
         )
-    _start_dir(plan, {"mode": "search", "study": study_name, "storage": args.storage, "trials": args.trials})
+    meta = {"mode": "search", "study": study_name, "storage": safe_url(args.storage), "trials": args.trials}
+    lock = _start_dir(plan, meta)  # noqa: F841 - the directory lock is held until this function returns
     batch = args.batch or 8
     results: list[MemberResult] = []
     enabled = getattr(storage, "is_heartbeat_enabled", None)
@@ -921,7 +981,8 @@ def run_search(plan: _Plan, stop: _Interrupt, inject: Any = None) -> int:
             for t in trials:
                 beat(t._trial_id)
         configs = [dict(t.params) for t in trials]
-        members = make_members(configs, plan.base, plan.seeds, [t.number for t in trials], start=len(results))
+        start = len(plan.prior.get("sweep.csv", [])) + len(results)
+        members = make_members(configs, plan.base, plan.seeds, [t.number for t in trials], start=start)
         if not args.quiet:
             done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
             print(

@@ -96,11 +96,15 @@ def test_journal_resume_interrupt_and_total_trials(base_yaml: Path, tmp_path: Pa
     assert states(s) == {"COMPLETE": 2, "FAIL": 2}  # interrupted trials are told FAIL, not left RUNNING
     rows = read_csv(tmp_path / "a" / "sweep.csv")
     assert {r["status"] for r in rows if r["trial"] in ("2", "3")} == {"interrupted"}
-    # re-running resumes: only the missing 2 trials are asked
-    assert main([*argv, "--run-name", "b"]) == 0
+    # re-running the same command resumes the study (only the missing 2 trials are asked) into the same
+    # sweep directory, keeping its earlier rows
+    assert main([*argv, "--run-name", "a"]) == 0
     s = load(storage, "s")
     assert states(s) == {"COMPLETE": 4, "FAIL": 2}
-    assert len(read_csv(tmp_path / "b" / "sweep.csv")) == 2
+    rows = read_csv(tmp_path / "a" / "sweep.csv")
+    assert [r["member"] for r in rows] == ["0", "1", "2", "3", "4", "5"]
+    assert [r["status"] for r in rows[4:]] == ["ok", "ok"] and {r["trial"] for r in rows[4:]} == {"4", "5"}
+    assert {e["member"] for e in read_csv(tmp_path / "a" / "episodes.csv")} == {"0", "1", "4", "5"}
     # the study is complete: a third run asks nothing
     assert main([*argv, "--run-name", "c"]) == 0
     assert read_csv(tmp_path / "c" / "sweep.csv") == []
@@ -108,6 +112,21 @@ def test_journal_resume_interrupt_and_total_trials(base_yaml: Path, tmp_path: Pa
     # and a different search space on the same study is refused
     bad = [a if a != "agent.som.rows=2:4" else "agent.som.rows=2:5" for a in argv]
     assert main([*bad, "--run-name", "d"]) == 2
+    # a grid run never reuses a directory
+    assert (
+        main(
+            ["--config", str(base_yaml), "--grid", "online.sigma=1,2", "--logdir", str(tmp_path)] + ["--run-name", "a"]
+        )
+        == 2
+    )
+
+
+def test_safe_url_masks_passwords():
+    from somtd.sweep import safe_url
+
+    assert safe_url("postgresql://u:secret@db.example:5432/x") == "postgresql://u:***@db.example:5432/x"
+    assert safe_url("postgresql://u@h/x") == "postgresql://u@h/x"
+    assert safe_url("journal:/tmp/j.log") == "journal:/tmp/j.log"
 
 
 def _worker(base_yaml: Path, logdir: Path, name: str, storage: str, trials: int, env=None) -> Any:
@@ -233,3 +252,16 @@ def test_unreachable_postgresql_is_one_line(base_yaml: Path, tmp_path: Path, cap
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("somtd-sweep: error: --storage postgresql://")
+
+
+def test_a_sweep_directory_in_use_is_refused(base_yaml: Path, tmp_path: Path, capsys):
+    import fcntl
+
+    journal = tmp_path / "j.log"
+    argv = ["--config", str(base_yaml), *SEARCH, "--trials", "1", "--quiet", "--storage", f"journal:{journal}"]
+    argv += ["--study", "l", "--logdir", str(tmp_path), "--run-name", "busy"]
+    assert main(argv) == 0
+    with open(tmp_path / "busy" / ".lock", "w") as held:  # another worker holds the directory
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX)
+        assert main([*argv, "--trials", "2"]) == 2
+    assert "in use by another worker" in capsys.readouterr().err
