@@ -5,8 +5,9 @@ goal in the last cell; the cells left of the start are a dead end that optimisti
 Actions: 0 left, 1 right (a move off either end is not allowed). Every move costs -1; the goal is terminal, so
 the optimal return is -(L - 1 - start). Observation: the position scaled to [0, 1], D = 1.
 
-Train it with ``somtd-train --config configs/gridworld.yaml --set env.name=tests.my_env:Corridor`` (the
-module's package must be importable: run from the repository root, or install your own module).
+Train it from the repository root with
+``PYTHONPATH=. somtd-train --config configs/gridworld.yaml --set env.name=tests.my_env:Corridor`` (the module
+must be importable; console scripts do not put the current directory on ``sys.path``).
 """
 
 from __future__ import annotations
