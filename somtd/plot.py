@@ -124,9 +124,7 @@ def plot_runs(
     if metric not in METRICS:
         raise PlotError(f"--metric: unknown {metric!r}; expected one of {', '.join(METRICS)}")
     if labels is not None and len(labels) != len(run_dirs):
-        raise PlotError(
-            f"--label: {len(labels)} labels for {len(run_dirs)} runs (give one per run, in order)"
-        )
+        raise PlotError(f"--label: {len(labels)} labels for {len(run_dirs)} runs (give one per run, in order)")
     if smooth_window < 1:
         raise PlotError(f"--smooth: must be >= 1, got {smooth_window}")
     if band not in ("iqr", "minmax", "none"):
@@ -182,9 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="legend names, one per run in order (default the run directories' names)",
     )
-    p.add_argument(
-        "--band", choices=("iqr", "minmax", "none"), default="iqr", help="spread over agents (default iqr)"
-    )
+    p.add_argument("--band", choices=("iqr", "minmax", "none"), default="iqr", help="spread over agents (default iqr)")
     p.add_argument("--title", default=None)
     return p
 

@@ -111,9 +111,7 @@ def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 10.0) 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     imgs = [Image.fromarray(np.asarray(f).astype(np.uint8)) for f in frames]
-    imgs[0].save(
-        path, format="GIF", save_all=True, append_images=imgs[1:], duration=max(1, int(1000 / fps)), loop=0
-    )
+    imgs[0].save(path, format="GIF", save_all=True, append_images=imgs[1:], duration=max(1, int(1000 / fps)), loop=0)
     return path
 
 
@@ -160,16 +158,12 @@ def _draw_path(ax: Any, path_rc: np.ndarray | None, start: Any, goal: Any) -> No
         ax.plot(p[-1, 1], p[-1, 0], "o", color=PATH_COLOUR, ms=4, zorder=6)
     if start is not None:
         ax.plot(start[1], start[0], "s", mfc="white", mec="black", ms=10, zorder=7)
-        ax.annotate(
-            "S", (start[1], start[0]), ha="center", va="center", fontsize=7, fontweight="bold", zorder=8
-        )
+        ax.annotate("S", (start[1], start[0]), ha="center", va="center", fontsize=7, fontweight="bold", zorder=8)
     if goal is not None:
         ax.plot(goal[1], goal[0], "*", mfc="gold", mec="black", ms=12, zorder=7)
 
 
-def _grid_figure(
-    h: int, w: int, title: str | None, dpi: int, colorbar: bool = True
-) -> tuple[Figure, Any, Any]:
+def _grid_figure(h: int, w: int, title: str | None, dpi: int, colorbar: bool = True) -> tuple[Figure, Any, Any]:
     """Figure, grid axes (equal aspect, about 3.2 inches across) and colour-bar axes, laid out in inches."""
     aw = 3.2 if w >= h else 3.2 * w / h  # axes width, inches
     ah = aw * h / w  # axes height
@@ -283,9 +277,7 @@ def gridworld_neurons_figure(
     ax.add_collection(LineCollection(segs, colors="#303030", linewidths=0.9, zorder=4))
     if neuron_values is not None:
         nv = np.asarray(_numpy(neuron_values), dtype=np.float64).reshape(-1)  # [N]
-        sc = ax.scatter(
-            xy[:, 0], xy[:, 1], c=nv, cmap=VALUE_CMAP, s=22, edgecolors="black", linewidths=0.5, zorder=5
-        )
+        sc = ax.scatter(xy[:, 0], xy[:, 1], c=nv, cmap=VALUE_CMAP, s=22, edgecolors="black", linewidths=0.5, zorder=5)
         cb = fig.colorbar(sc, cax=cax)
         cb.set_label("neuron value v")
         cb.ax.tick_params(labelsize=7)
@@ -311,9 +303,7 @@ def gridworld_neurons_image(
     dpi: int = DPI,
 ) -> np.ndarray:
     """``gridworld_neurons_figure`` rendered: [H, W, 3] uint8."""
-    fig = gridworld_neurons_figure(
-        walls, prototypes, rows, cols, neuron_values, path, start, goal, title, dpi
-    )
+    fig = gridworld_neurons_figure(walls, prototypes, rows, cols, neuron_values, path, start, goal, title, dpi)
     return figure_to_array(fig)
 
 
@@ -386,9 +376,7 @@ def khepera_trajectory_figure(
     ax.plot(p[:, 0], p[:, 1], color="#1f77b4", lw=1.2, zorder=3)
     for pose, filled in ((p[0], False), (p[-1], True)):
         ax.add_patch(
-            CirclePatch(
-                (pose[0], pose[1]), body_radius, fill=filled, fc="#1f77b4", ec="#0b3d66", alpha=0.8, zorder=4
-            )
+            CirclePatch((pose[0], pose[1]), body_radius, fill=filled, fc="#1f77b4", ec="#0b3d66", alpha=0.8, zorder=4)
         )
         ax.plot(
             [pose[0], pose[0] + body_radius * math.cos(pose[2])],
@@ -503,20 +491,14 @@ def khepera_prototypes_figure(
     big = n > 400
     if not big:
         full = robot_glyph_polygons(np.ones_like(w), centres, radius, wedge_length=wedge)  # [N, S, 3, 2]
-        ax.add_collection(
-            PolyCollection(full.reshape(-1, 3, 2), facecolors="#e6e6e6", edgecolors="none", zorder=1)
-        )
+        ax.add_collection(PolyCollection(full.reshape(-1, 3, 2), facecolors="#e6e6e6", edgecolors="none", zorder=1))
     tris = robot_glyph_polygons(w, centres, radius, wedge_length=wedge)  # [N, S, 3, 2]
     ax.add_collection(
-        PolyCollection(
-            tris.reshape(-1, 3, 2), facecolors="#d62728", edgecolors="none", antialiased=not big, zorder=3
-        )
+        PolyCollection(tris.reshape(-1, 3, 2), facecolors="#d62728", edgecolors="none", antialiased=not big, zorder=3)
     )
     # a heading tick so forward is readable even when every reading is 0
     ax.add_collection(
-        LineCollection(
-            np.stack((centres, centres + [0, radius]), axis=1), colors="white", linewidths=0.6, zorder=4
-        )
+        LineCollection(np.stack((centres, centres + [0, radius]), axis=1), colors="white", linewidths=0.6, zorder=4)
     )
     ax.set_xlim(-0.6, cols - 0.4)
     ax.set_ylim(-(rows - 1) - 0.6, 0.6)
@@ -541,9 +523,7 @@ def khepera_prototypes_image(
     cell_inches: float | None = None,
 ) -> np.ndarray:
     """``khepera_prototypes_figure`` rendered: [H, W, 3] uint8."""
-    return figure_to_array(
-        khepera_prototypes_figure(prototypes, neuron_values, rows, cols, title, dpi, cell_inches)
-    )
+    return figure_to_array(khepera_prototypes_figure(prototypes, neuron_values, rows, cols, title, dpi, cell_inches))
 
 
 # -- convenience: straight from a population's env and value function --------------------------------------
@@ -577,15 +557,11 @@ def gridworld_images(
     gm = env.grid_map
     walls = np.asarray(gm.walls)  # [H, W]
     path = obs_to_cells(path_obs, gm.height, gm.width) if path_obs is not None else None  # [L, 2]
-    out = {
-        "value": gridworld_value_image(walls, cell_values(env, value)[agent], path, gm.start, gm.goal, title)
-    }
+    out = {"value": gridworld_value_image(walls, cell_values(env, value)[agent], path, gm.start, gm.goal, title)}
     if hasattr(value, "w") and value.w.shape[-1] == 2:
         w = value.w[agent].detach().cpu().numpy()  # [N, 2]
         v = value.v[agent].detach().cpu().numpy()  # [N]
-        out["neurons"] = gridworld_neurons_image(
-            walls, w, value.rows, value.cols, v, path, gm.start, gm.goal, title
-        )
+        out["neurons"] = gridworld_neurons_image(walls, w, value.rows, value.cols, v, path, gm.start, gm.goal, title)
     return out
 
 

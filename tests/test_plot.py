@@ -35,10 +35,7 @@ def runs(tmp_path: Path) -> list[Path]:
 
 def test_plot_writes_png_with_one_line_per_run(runs: list[Path], tmp_path: Path, capsys) -> None:
     out = tmp_path / "fig3.png"
-    assert (
-        main([*map(str, runs), "--out", str(out), "--label", "SOM 10x10", "table", "one", "--smooth", "3"])
-        == 0
-    )
+    assert main([*map(str, runs), "--out", str(out), "--label", "SOM 10x10", "table", "one", "--smooth", "3"]) == 0
     assert out.is_file() and 0 < out.stat().st_size < 100_000
     assert "wrote" in capsys.readouterr().out
 

@@ -30,9 +30,7 @@ def paper17() -> GridWorld:
 
 def test_gridworld_value_image(paper17: GridWorld, tmp_path: Path) -> None:
     gm = paper17.grid_map
-    values = -np.nan_to_num(
-        np.array(gm.distances_to_goal(), dtype=float), nan=0.0
-    )  # [H, W] V* as a test input
+    values = -np.nan_to_num(np.array(gm.distances_to_goal(), dtype=float), nan=0.0)  # [H, W] V* as a test input
     path = np.array([[0, 0], [0, 1], [0, 2], [0, 3], [1, 3]], dtype=float)
     img = viz.gridworld_value_image(gm.walls, values, path, gm.start, gm.goal, title="V*")
     _has_content(img)
@@ -160,9 +158,7 @@ def test_robot_glyph_geometry() -> None:
     apex = tris[1, 2, 0] - [5.0, 0.0]
     assert apex[0] < 0 and apex[1] > 0.15
     tip = (tris[1, 2, 1] + tris[1, 2, 2]) / 2 - tris[1, 2, 0]
-    assert tip[0] == pytest.approx(0.0, abs=1e-9) and tip[1] == pytest.approx(
-        0.5 * math.cos(math.radians(12))
-    )
+    assert tip[0] == pytest.approx(0.0, abs=1e-9) and tip[1] == pytest.approx(0.5 * math.cos(math.radians(12)))
     # sensors 6 and 7 (back) point down
     back = (tris[:, 6:, 1] + tris[:, 6:, 2]) / 2 - tris[:, 6:, 0]
     assert (back[..., 1] <= 0).all()
