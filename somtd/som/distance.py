@@ -13,6 +13,7 @@ bounded in memory on GPU); ``chunk=None`` picks the rows per block per device.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 # Elements of the [A, chunk, N] score block per chunk: ~1 MiB of float32 keeps it in a CPU core's L2 cache;
@@ -81,26 +82,37 @@ def w_operand(w: torch.Tensor, w_sq: torch.Tensor | None = None) -> torch.Tensor
     return torch.cat((-2.0 * w, w_sq.unsqueeze(-1).to(w.dtype)), dim=-1).transpose(1, 2)  # [A, D+1, N]
 
 
+def row_argmin(score: torch.Tensor) -> torch.Tensor:
+    """Index of the minimum along the last dim (first one on ties), [..., N] -> [...] long.
+
+    On CPU this calls numpy's argmin on a zero-copy view: torch's CPU min / argmin reductions (2.13) are
+    5-30x slower than numpy's SIMD argmin on these shapes (e.g. 188 us vs 6 us for [64, 900]), and the winner
+    search is the hot spot of every SOM rule. Same semantics (first index of the minimum; NaN counts as the
+    minimum). Elsewhere (CUDA) it is ``torch.argmin``.
+    """
+    if score.device.type == "cpu" and score.dtype in (torch.float32, torch.float64):
+        return torch.from_numpy(np.argmin(score.detach().numpy(), axis=-1))  # [...]
+    return score.argmin(-1)  # [...]
+
+
 def argmin_scores(
-    xa: torch.Tensor, wa_t: torch.Tensor, chunk: int | None = None
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Winners from augmented operands: (index [A, M] long, ||w||^2 - 2 x.w at the winner [A, M]).
+    xa: torch.Tensor, wa_t: torch.Tensor, chunk: int | None = None, values: bool = True
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Winners from augmented operands: (index [A, M] long, ||w||^2 - 2 x.w at the winner [A, M] or None).
 
     ``xa`` [A, M, D+1] from ``x_operand`` (a row of zeros is allowed: a dropped sample), ``wa_t`` [A, D+1, N]
-    from ``w_operand``. Ties go to the lowest index.
+    from ``w_operand``. Ties go to the lowest index. ``values=False`` skips gathering the winning scores.
     """
     a, m, _ = xa.shape
     n = wa_t.shape[-1]
-    blocks = _blocks(xa, n, chunk)
-    if len(blocks) == 1:
-        score = torch.bmm(xa, wa_t)  # [A, M, N]  ||w||^2 - 2 x.w
-        val, idx = score.min(dim=-1)  # [A, M], [A, M]  (min with indices beats argmin ~3x on CPU)
-        return idx, val
     idx = torch.empty((a, m), dtype=torch.long, device=xa.device)  # [A, M]
-    val = torch.empty((a, m), dtype=xa.dtype, device=xa.device)  # [A, M]
-    for ab, sb in blocks:
-        score = torch.bmm(xa[ab, sb], wa_t[ab])  # [a, m, N]
-        torch.min(score, dim=-1, out=(val[ab, sb], idx[ab, sb]))  # [a, m]
+    val = torch.empty((a, m), dtype=xa.dtype, device=xa.device) if values else None  # [A, M]
+    for ab, sb in _blocks(xa, n, chunk):
+        score = torch.bmm(xa[ab, sb], wa_t[ab])  # [a, m, N]  ||w||^2 - 2 x.w
+        i = row_argmin(score)  # [a, m]
+        idx[ab, sb] = i
+        if val is not None:
+            val[ab, sb] = score.gather(-1, i.unsqueeze(-1)).squeeze(-1)  # [a, m]
     return idx, val
 
 

@@ -32,7 +32,7 @@ import math
 import torch
 
 from somtd import rng
-from somtd.som.distance import argmin_scores, w_operand, x_operand
+from somtd.som.distance import argmin_scores, row_argmin, w_operand, x_operand
 from somtd.som.neighbourhood import get_neighbourhood
 from somtd.som.schedules import decay
 
@@ -123,6 +123,15 @@ def _online_loop(
     step2 = step.view(a, n)  # [A, N]
     row = wt.new_empty((a, n))  # [A, N]  |n_c - n_i|^2
     xs = x.unsqueeze(-1).unbind(1)  # M x [A, D, 1]
+    if dist2.device.type == "cpu" and dist2.dtype in (torch.float32, torch.float64):
+        # numpy's argmin on a zero-copy view of the distance buffer (see distance.row_argmin): 0.7 us vs 5 us.
+        dist_np = dist2.numpy()  # [A, N], shares memory with dist
+
+        def argmin(_: torch.Tensor) -> torch.Tensor:
+            return torch.from_numpy(dist_np.argmin(-1))  # [A]
+
+    else:
+        argmin = row_argmin
 
     use_table = (
         allow_table
@@ -143,7 +152,7 @@ def _online_loop(
         for i in range(m):
             torch.sub(xs[i], wt, out=sq).square_()  # [A, D, N]  (x - w)^2
             torch.bmm(ones, sq, out=dist)  # [A, 1, N]
-            c = dist2.argmin(-1)  # [A]  winner (lowest index on ties)
+            c = argmin(dist2)  # [A]  winner (lowest index on ties)
             if a > 1:
                 c = c + offs  # [A]  row in the stacked table
             torch.index_select(table, 0, c, out=step2)  # [A, N]
@@ -163,7 +172,7 @@ def _online_loop(
         for i in range(m):
             torch.sub(xs[i], wt, out=sq).square_()  # [A, D, N]  (x - w)^2
             torch.bmm(ones, sq, out=dist)  # [A, 1, N]
-            c = dist2.argmin(-1)  # [A]
+            c = argmin(dist2)  # [A]
             torch.index_select(grid_d2, 0, c, out=row)  # [A, N]
             torch.addcmul(log_eta[i], row, coef[i], out=step2)  # [A, N]  log(eta * h)
             torch.nn.functional.threshold_(step2, _LOG_H_TINY, -math.inf).exp_()  # [A, N]  eta * h, eq. 2
@@ -174,7 +183,7 @@ def _online_loop(
     for i in range(m):
         torch.sub(xs[i], wt, out=sq).square_()  # [A, D, N]  (x - w)^2
         torch.bmm(ones, sq, out=dist)  # [A, 1, N]
-        c = dist2.argmin(-1)  # [A]
+        c = argmin(dist2)  # [A]
         torch.index_select(grid_d2, 0, c, out=row)  # [A, N]
         torch.mul(fn(row, sigs[i]), etas[i], out=step2)  # [A, N]  eta * h
         step2.masked_fill_(step2.abs() < _H_TINY, 0.0)  # [A, N]
@@ -263,7 +272,7 @@ def _batch_map(
     """One batch-map epoch on prepared inputs xa [A, M, D+1] (``_batch_inputs``) and grid_d2 on w's device."""
     a, m, k = xa.shape
     n, d = w.shape[1], k - 1
-    win, _ = argmin_scores(xa, w_operand(w))  # [A, M]
+    win, _ = argmin_scores(xa, w_operand(w), values=False)  # [A, M]
     if _is_per_map(sigma):
         # A float sigma goes through the same [A, 1, 1] tensor as a per-map one (bit-identical results).
         sig = _per_map(sigma, a, w)  # [A, 1, 1]
