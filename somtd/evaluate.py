@@ -136,6 +136,30 @@ def greedy_episodes(pop: Any, max_steps: int | None = None, env: Any = None) -> 
     return recs
 
 
+def agent_images(pop: Any, env: Any = None, max_steps: int | None = None) -> list[dict[str, np.ndarray]]:
+    """TensorBoard pictures of every agent of ``pop``, from one greedy episode on ``env`` (default: a fresh
+    one-world env, ``fresh_env(pop)``): per agent a dict tag -> [H, W, 3] uint8 image.
+
+    Gridworld: ``value`` (heatmap + greedy path), ``neurons`` (SOM in grid space). Khepera: ``prototypes``
+    (figure 5, SOM maps), ``trajectory`` (the greedy episode). Other envs: an empty dict. Runs no learning and
+    draws no random numbers (greedy ties go to the lowest index), so training stays reproducible.
+    """
+    if pop.value is None:
+        return [{} for _ in range(pop.num_agents)]
+    env = fresh_env(pop) if env is None else env
+    if not (_is_gridworld(env) or _is_khepera(env)):
+        return [{} for _ in range(pop.num_agents)]
+    recs = greedy_episodes(pop, max_steps, env=env)  # [A][E]
+    out = []
+    for k in range(pop.num_agents):
+        r = recs[k][0]
+        if _is_gridworld(env):
+            out.append(viz.gridworld_images(env, pop.value, k, path_obs=r.obs))
+        else:
+            out.append(viz.khepera_images(env, pop.value, k, poses=r.poses, collisions=r.collided))
+    return out
+
+
 @dataclass
 class EvalResult:
     run: LoadedRun

@@ -191,3 +191,18 @@ def test_bad_inputs_exit_2(run: Path, argv: list[str], capsys) -> None:
 def test_mp4_without_ffmpeg_is_a_clear_error(run: Path, tmp_path: Path, capsys) -> None:
     assert main([str(run), "--render", "mp4", "--out", str(tmp_path / "x.mp4")]) == 2
     assert "imageio-ffmpeg" in _one_error_line(capsys)
+
+
+def test_agent_images_for_tensorboard(run: Path, tmp_path: Path) -> None:
+    from torch.utils.tensorboard import SummaryWriter
+
+    from somtd.api import load_population
+    from somtd.evaluate import agent_images
+
+    pop = load_population(run).pop
+    imgs = agent_images(pop)
+    assert len(imgs) == 2 and all(set(d) == {"value", "neurons"} for d in imgs)
+    with SummaryWriter(str(tmp_path)) as w:
+        for tag, img in imgs[0].items():
+            assert img.dtype == np.uint8 and img.shape[2] == 3
+            w.add_image(f"images/{tag}", img, 20, dataformats="HWC")

@@ -68,3 +68,12 @@ def test_load_act_needs_a_prediction(run: Path) -> None:
     nxt[2, 2:4] = 1.0
     q = a.q(nxt)
     assert q[a.act(next_obs=nxt)] == q.max()
+
+
+def test_agent_images(run: Path) -> None:
+    from somtd.api import load_population
+    from somtd.evaluate import agent_images
+
+    (imgs,) = agent_images(load_population(run).pop)
+    assert set(imgs) == {"prototypes", "trajectory"}
+    assert all(img.dtype == np.uint8 and img.ndim == 3 for img in imgs.values())
