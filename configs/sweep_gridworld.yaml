@@ -1,18 +1,11 @@
-# Sweep of the paper's gridworld (section 5.1): SOM size x online sigma, 10 seeds per configuration.
-# Run:   somtd-sweep --config configs/sweep_gridworld.yaml
-#        (4 sizes x 4 sigmas x 10 seeds = 160 members in 4 populations of 40, one per map size)
-# Then:  somtd-train --config runs/<run-name>/best.yaml    (the best configuration, all 10 seeds)
-# The `sweep:` section is read by somtd-sweep only; any --grid / --search on the command line replaces its
-# grid, and --seeds / --objective override it. Everything else is an ordinary somtd-train config.
-sweep:
-  seeds: 10                      # seed_j = seed + j
-  objective: episodes_to_optimal # first episode whose return is the optimum (-52); never = episodes + 1
-  grid:
-    agent.som.rows+agent.som.cols: [6, 8, 10, 12]   # linked keys: square maps 6x6 .. 12x12
-    online.sigma: [0.25, 0.5, 1.0, 2.0]
-
+# Base config of the gridworld sweep (paper section 5.1): SOM size x online sigma, 10 seeds per configuration.
+# Sweep (4 sizes x 4 sigmas x 10 seeds = 160 members, in 4 populations of 40, one per map size):
+#   somtd-sweep --config configs/sweep_gridworld.yaml --grid agent.som.rows+agent.som.cols=6,8,10,12 --grid online.sigma=0.25,0.5,1,2 --seeds 10
+# then rerun the winner (all 10 seeds):  somtd-train --config runs/<run-name>/best.yaml
+# As a plain config it trains the 10x10 map's 10 seeds: somtd-train --config configs/sweep_gridworld.yaml
 seed: 0
 episodes: 100
+agents: 10             # seeds; somtd-sweep's --seeds defaults to this
 
 env:
   name: gridworld

@@ -340,12 +340,20 @@ def test_null_objective_scores_worst_not_missing():
 # -- the sweep: section and linked keys --------------------------------------------------------------------------
 
 
-def test_repo_sweep_config_expands_to_160_members_in_4_populations(tmp_path: Path, capsys):
+def test_repo_sweep_config_and_its_documented_command(tmp_path: Path):
+    import shlex
+
+    from somtd.config import load_config as load
     from somtd.sweep import _plan, build_parser
 
     repo = Path(__file__).resolve().parents[1]
-    args = build_parser().parse_args(["--config", str(repo / "configs/sweep_gridworld.yaml")])
-    args.argv = []
+    path = repo / "configs/sweep_gridworld.yaml"
+    assert load(path).agents == 10  # a plain somtd-train config too
+    (line,) = [ln for ln in path.read_text().splitlines() if ln.startswith("#   somtd-sweep ")]
+    argv = shlex.split(line[len("#   somtd-sweep ") :])
+    argv[argv.index("--config") + 1] = str(path)
+    args = build_parser().parse_args(argv)
+    args.argv = argv
     plan = _plan(args)
     assert plan.seeds == 10 and plan.objective.name == "episodes_to_optimal"
     members = make_members(expand_grid(plan.grid), plan.base, plan.seeds)
@@ -353,8 +361,8 @@ def test_repo_sweep_config_expands_to_160_members_in_4_populations(tmp_path: Pat
     groups = group_members(members)
     assert [len(g) for g in groups] == [40] * 4
     assert {(m.cfg.agent.som.rows, m.cfg.agent.som.cols) for m in members} == {(6, 6), (8, 8), (10, 10), (12, 12)}
+    assert {m.cfg.online.sigma for m in members} == {0.25, 0.5, 1.0, 2.0}
     assert {m.cfg.seed for m in members} == set(range(10))
-    assert "sweep" not in plan.base  # the base (and best.yaml) stay plain somtd-train configs
 
 
 def test_sweep_section_flags_override_and_linked_keys(tmp_path: Path):
