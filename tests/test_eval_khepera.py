@@ -77,3 +77,17 @@ def test_agent_images(run: Path) -> None:
     (imgs,) = agent_images(load_population(run).pop)
     assert set(imgs) == {"prototypes", "trajectory"}
     assert all(img.dtype == np.uint8 and img.ndim == 3 for img in imgs.values())
+
+
+def test_export_khepera(run: Path, tmp_path: Path) -> None:
+    from somtd.export import main as export_main
+
+    assert export_main([str(run), "--out", str(tmp_path / "k.npz")]) == 0
+    p = np.load(tmp_path / "k.npz")
+    assert p["w"].shape == (16, 8) and str(p["readout"]) == "winner"
+    assert "IR" in str(p["obs_meaning"]) and list(p["action_names"]) == ["turn left", "turn right", "forward"]
+    assert not bool(p["model_reward"])  # configs/khepera.yaml: the look-ahead compares values alone
+    a = load(run)[0]
+    obs = np.random.default_rng(0).random((10, 8))
+    d2 = ((obs[:, None] - p["w"][None]) ** 2).sum(-1)
+    np.testing.assert_allclose(p["v"][d2.argmin(-1)], a.value(obs), atol=1e-6)
