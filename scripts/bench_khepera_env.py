@@ -47,15 +47,19 @@ def bench(arena: str, worlds: int, steps: int, ref_steps: int, params: KheperaPa
     for i in range(n_ref):
         pose0 = state.pose.numpy()  # [A, E, 3]
         pred, _ = env.predict_poses(pose0)  # [A, E, K, 3]
-        pose1 = env.physics.step(pose0, acts[i].numpy())  # [A, E, 3]
+        pose1, _ = env.physics.step(pose0, acts[i].numpy())  # [A, E, 3]
         for e in range(worlds):
             q = np.concatenate([pose1[0, e][None], pred[0, e]], axis=0)  # [4, 3]
             env.reference_sensor_values(q, agent=0, world=e)
         state.pose = torch.from_numpy(pose1)
     t_ref = (time.perf_counter() - t0) * steps / n_ref
     rs = worlds * steps
-    return {"step": rs / t_step, "model": rs / t_model, "step+model": rs / (t_step + t_model),
-            "reference": rs / t_ref}
+    return {
+        "step": rs / t_step,
+        "model": rs / t_model,
+        "step+model": rs / (t_step + t_model),
+        "reference": rs / t_ref,
+    }
 
 
 def main() -> None:
@@ -71,9 +75,11 @@ def main() -> None:
     print(f"{'worlds':>7} {'step':>10} {'model':>10} {'step+model':>11} {'reference':>10} {'speed-up':>9}")
     for w in args.worlds:
         r = bench(args.arena, w, args.steps, args.ref_steps, params)
-        print(f"{w:>7} {r['step']:>10.0f} {r['model']:>10.0f} {r['step+model']:>11.0f} "
-              f"{r['reference']:>10.0f} "
-              f"{r['step+model'] / r['reference']:>8.1f}x")
+        print(
+            f"{w:>7} {r['step']:>10.0f} {r['model']:>10.0f} {r['step+model']:>11.0f} "
+            f"{r['reference']:>10.0f} "
+            f"{r['step+model'] / r['reference']:>8.1f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -99,7 +99,8 @@ def test_free_motion_is_exact_kinematics(turn_forward):
     v, w = params.action_twist()  # [K], [K]
     for _ in range(20):
         act = rng.integers(0, 3, (2, 5))  # [A, E]
-        new = phys.step(pose, act)  # [A, E, 3]
+        new, kinematic = phys.step(pose, act)  # [A, E, 3], [A, E]
+        assert kinematic.all()  # nothing touched: snapped to the kinematic pose
         exact = kinematic_pose(pose, v[act], w[act], params.step_duration)  # [A, E, 3]
         fast = apply_deltas(pose, action_deltas(params)[act])  # [A, E, 3]
         assert np.abs(new - exact).max() < 1e-12

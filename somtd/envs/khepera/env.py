@@ -21,6 +21,7 @@ on seeds[a].
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,6 +100,7 @@ class KheperaEnv:
         self._deltas = action_deltas(self.params)  # [K, 3] body-frame move of each action
         self._moving = np.flatnonzero(np.abs(self._deltas[:, :2]).max(axis=1) > 0.0)  # actions that translate
         self._reach = active_reach(self.params)
+        self._model_cache: tuple | None = None  # see _cached_model
         assert self.geometry.near_margin > self._reach  # activation decided on exact clearances
 
     # ------------------------------------------------------------------ helpers
@@ -150,6 +152,13 @@ class KheperaEnv:
             return state.clearance.numpy()  # [A, E]
         return self._clearance(state.pose.numpy())  # [A, E]
 
+    def _cached_model(self, state: KheperaState) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The last ``model`` result (poses, clearances, readings) if it was computed for this very state."""
+        c = self._model_cache
+        if c is None or c[0]() is not state or c[1] is not state.pose or c[2] != state.pose._version:
+            return None
+        return c[3], c[4], c[5]
+
     # ------------------------------------------------------------------ protocol
     def reset(self) -> tuple[KheperaState, torch.Tensor]:
         """Start episode 0 in every world; returns (state, obs [A, E, 8])."""
@@ -199,16 +208,33 @@ class KheperaEnv:
         # only robots that could touch something this step are simulated by pymunk; others move kinematically
         clear0 = self._state_clearance(state)  # [A, E]
         active = clear0 < self._reach  # [A, E]
-        pose1 = self.physics.step(pose0, act, active)  # [A, E, 3]
+        pose1, kinematic = self.physics.step(pose0, act, active)  # [A, E, 3], [A, E]
+        cached = self._cached_model(state)
+        if cached is None:  # no look-ahead of this state: evaluate every world
+            clearance = self._clearance(pose1)  # [A, E]
+            values = self._readings(pose1)  # [A, E, 8]
+        else:
+            # a robot that moved exactly kinematically (far from everything, or simulated without touching
+            # anything) is at the model's predicted pose: reuse the model's clearance and readings there
+            # (bitwise what recomputing gives); evaluate only the robots that had a contact
+            pred, pred_clear, pred_values = cached  # [A, E, K, 3], [A, E, K], [A, E, K, 8]
+            aa, ee = np.indices(act.shape)  # [A, E] each
+            kinematic &= pred_clear[aa, ee, act] >= 0.0  # (a pushed-out prediction is not the kinematic pose)
+            contact = ~kinematic  # [A, E]
+            pose1[kinematic] = pred[aa, ee, act][kinematic]
+            clearance = pred_clear[aa, ee, act]  # [A, E]
+            values = pred_values[aa, ee, act]  # [A, E, 8]
+            if contact.any():
+                clearance[contact] = self._clearance(pose1[contact])  # [n]
+                values[contact] = self._readings(pose1[contact])  # [n, 8]
         clock = state.clock + 1
         disp = pose1[..., :2] - pose0[..., :2]  # [A, E, 2]
         distance = np.hypot(disp[..., 0], disp[..., 1])  # [A, E]
         heading = np.cos(pose0[..., 2]), np.sin(pose0[..., 2])  # [A, E] x2
         forward = np.maximum(disp[..., 0] * heading[0] + disp[..., 1] * heading[1], 0.0)  # [A, E]
-        clearance = self._clearance(pose1)  # [A, E]
         self.physics.flush_bias(clearance < 0.0)  # no pending pymunk overlap correction survives the step
         collision = clearance < p.contact_tolerance  # [A, E]
-        next_obs = self._noise(self._readings(pose1), 2 * clock) / SENSOR_MAX  # [A, E, 8]
+        next_obs = self._noise(values, 2 * clock) / SENSOR_MAX  # [A, E, 8]
         reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]
         t = state.t.numpy() + 1  # [A, E]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E]
@@ -280,6 +306,7 @@ class KheperaEnv:
         forward = np.maximum(disp[..., 0] * c + disp[..., 1] * s, 0.0)  # [A, E, K]
         reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E, K]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E, K]
+        self._model_cache = (weakref.ref(state), state.pose, state.pose._version, pred, clearance, values)
         return KheperaModelPrediction(
             next_obs=self._out(values / SENSOR_MAX), reward=self._out(reward),
             terminated=self._out(terminated, torch.bool),

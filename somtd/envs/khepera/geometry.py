@@ -139,9 +139,11 @@ class ArenaGeometry:
                                   self.seg_len])  # [7, S+1]
         self._circ_tab = np.stack([self.circ_c[:, 0], self.circ_c[:, 1], self.circ_r**2])  # [3, C]
         r = self.rays
-        tab = np.stack([r.origin[..., 0], r.origin[..., 1], r.direction[..., 0], r.direction[..., 1],
-                        r.length])  # [5, K, J]
-        self._ray_tab = np.ascontiguousarray(tab.transpose(0, 2, 1))  # [5, J, K]
+        if not np.allclose(r.origin, r.origin[:, :1, :]):
+            raise ValueError("the rays of one sensor must share their origin")
+        self._org = np.ascontiguousarray(r.origin[:, 0, :].T)  # [2, K] sensor origins, body frame
+        self._dir = np.ascontiguousarray(r.direction.transpose(2, 1, 0))  # [2, J, K] ray directions
+        self._len_jk = np.ascontiguousarray(r.length.T)  # [J, K] cast lengths
         self._k_range = np.arange(r.t_rim.shape[0])[None, :]  # [1, K]
         # --- culling grid
         g = params.grid_cell
@@ -252,9 +254,10 @@ class ArenaGeometry:
     def ray_hits(self, pose: np.ndarray) -> np.ndarray:
         """Distance along each ray to the first surface hit, [Q, K, J] (inf where nothing is in range).
 
-        Distances are from the ray start (inside the rim); see ``sensor_values`` for the reading. The
-        candidate primitives are moved into each pose's body frame (per triple), where the rays are constants;
-        arrays are laid out [J, T] so every numpy loop runs over the long triple axis.
+        Distances are from the ray start (inside the rim); see ``sensor_values`` for the reading. Candidate
+        primitives are moved into each pose's body frame (per triple), where a sensor's rays share one origin:
+        the origin terms are per triple [T], only the direction terms per ray [J, T]. The range check is done
+        once after the min-reduction. Arrays are laid out [J, T] so numpy's loops run over the long axis.
         """
         q = pose.shape[0]
         kk, jj = self.rays.t_rim.shape
@@ -275,34 +278,48 @@ class ArenaGeometry:
                 qi = row // kk  # [T]
                 ki = row - qi * kk  # [T]
                 cq, sq, xq, yq = c[qi], s[qi], x[qi], y[qi]  # [T] each
-                ox, oy, ux, uy, lmax = self._ray_tab.take(ki, axis=2)  # [J, T] each (body frame)
+                ox, oy = self._org.take(ki, axis=1)  # [T] each: the sensor's ray origin, body frame
+                ux, uy = self._dir.take(ki, axis=2)  # [J, T] each: ray directions, body frame
                 if kind == 0:
                     nx, ny, cn, tx, ty, ct, ln = self._seg_tab.take(cand, axis=1)  # [T] each
-                    nbx, nby = cq * nx + sq * ny, cq * ny - sq * nx  # [T] normal in the body frame
-                    cnb = cn - (nx * xq + ny * yq)  # [T] n . (p0 - x)
-                    tbx, tby = cq * tx + sq * ty, cq * ty - sq * tx  # [T] tangent in the body frame
-                    ctb = ct - (tx * xq + ty * yq)  # [T] t . (p0 - x)
-                    un = ux * nbx + uy * nby  # [J, T]
-                    tt = (ox * nbx + oy * nby - cnb) / (-un)  # [J, T] distance to the edge's line
-                    along = ox * tbx + oy * tby - ctb + tt * (ux * tbx + uy * tby)  # [J, T] where on the edge
-                    # one-sided: moving against the outward normal (so the start is outside when tt >= 0)
-                    ok = (un < 0.0) & (tt >= 0.0) & (tt <= lmax) & (along >= 0.0) & (along <= ln)  # [J, T]
+                    nbx, nby = cq * nx + sq * ny, cq * ny - sq * nx  # [T] edge normal, body frame
+                    tbx, tby = cq * tx + sq * ty, cq * ty - sq * tx  # [T] edge tangent, body frame
+                    dn = ox * nbx + oy * nby - (cn - (nx * xq + ny * yq))  # [T] origin's height over the edge
+                    da = ox * tbx + oy * tby - (ct - (tx * xq + ty * yq))  # [T] origin's place along it
+                    dn = np.where(dn >= 0.0, dn, np.nan)  # [T] one-sided: behind the edge never hits
+                    tt = ux * nbx  # [J, T]
+                    tt += uy * nby  # [J, T] u . n
+                    np.divide(dn, tt, out=tt)
+                    np.negative(tt, out=tt)  # [J, T] distance to the edge's line, dn / -(u . n)
+                    along = ux * tbx  # [J, T]
+                    along += uy * tby  # [J, T] u . t
+                    along *= tt
+                    along += da  # [J, T] where the ray meets the line, along the edge
+                    ok = tt >= 0.0  # [J, T] (u . n < 0: moving against the outward normal)
+                    ok &= along >= 0.0
+                    ok &= along <= ln
                 else:
                     cx, cy, r2 = self._circ_tab.take(cand, axis=1)  # [T] each
                     dx0, dy0 = cx - xq, cy - yq  # [T]
-                    dx = ox - (cq * dx0 + sq * dy0)  # [J, T] ray start minus centre, body frame
-                    dy = oy - (cq * dy0 - sq * dx0)  # [J, T]
-                    b = dx * ux + dy * uy  # [J, T]
-                    cc = dx * dx + dy * dy - r2  # [J, T] > 0 outside the circle
-                    disc = b * b - cc  # [J, T]
-                    tt = -b - np.sqrt(disc)  # [J, T]
-                    ok = (cc >= 0.0) & (disc >= 0.0) & (tt >= 0.0) & (tt <= lmax)  # [J, T]
+                    dx = ox - (cq * dx0 + sq * dy0)  # [T] ray origin minus centre, body frame
+                    dy = oy - (cq * dy0 - sq * dx0)  # [T]
+                    cc = dx * dx + dy * dy - r2  # [T] > 0: origin outside the circle
+                    b = ux * dx  # [J, T]
+                    b += uy * dy  # [J, T]
+                    disc = b * b  # [J, T]
+                    disc -= np.where(cc >= 0.0, cc, np.inf)  # [J, T] from inside: -inf, no hit
+                    tt = np.sqrt(disc)  # [J, T]
+                    tt += b
+                    np.negative(tt, out=tt)  # [J, T] -b - sqrt(disc): the entry point
+                    ok = tt >= 0.0  # [J, T]
                 tmin = np.minimum.reduceat(np.where(ok, tt, np.inf), gstart, axis=1)  # [J, G]
                 if kind == 0:
                     out[:, grow] = tmin
                 else:
                     out[:, grow] = np.minimum(out[:, grow], tmin)  # [J, G]
-        return out.reshape(jj, q, kk).transpose(1, 2, 0)  # [Q, K, J]
+        out = out.reshape(jj, q, kk)  # [J, Q, K]
+        out[out > self._len_jk[:, None, :]] = np.inf  # beyond the cast length: nothing in range
+        return out.transpose(1, 2, 0)  # [Q, K, J]
 
     def sensor_values(self, pose: np.ndarray) -> np.ndarray:
         """Noise-free IR readings [Q, K] in [0, 1023] at poses [Q, 3]: mean over each sensor's rays."""

@@ -61,6 +61,8 @@ from .arena import Arena
 from .robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose, wrap_angle
 
 _update_position = _lib.cpBodyUpdatePosition
+SNAP = 1e-12
+"""A simulated pose within this (metres, radians) of the kinematic one is snapped to it (free motion)."""
 CAT_STATIC = 0b01
 CAT_ROBOT = 0b10
 WALL_RADIUS = 0.01
@@ -202,17 +204,22 @@ class PhysicsWorlds:
         for a, e in zip(*np.nonzero(mask & self.in_space), strict=True):
             _update_position(self._ptrs[a][e], 0.0)  # p += (v + v_bias) * 0, then v_bias = 0
 
-    def step(self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+    def step(self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None) -> (
+        tuple[np.ndarray, np.ndarray]
+    ):
         """Advance every world one env step from ``pose`` [A, E, 3] (local coordinates) under ``actions``
         [A, E].
 
         ``active`` [A, E] bool selects the worlds simulated by pymunk (default all); the others move by the
-        exact kinematics. Returns the new poses [A, E, 3] (heading wrapped).
+        exact kinematics. A simulated robot whose result agrees with the kinematics to ``SNAP`` (it touched
+        nothing: pymunk then only adds rounding) is snapped to the kinematic pose. Returns the new poses
+        [A, E, 3] (heading wrapped) and ``kinematic`` [A, E] bool: the pose is exactly the kinematic one.
         """
         p = self.params
         n = p.physics_substeps
         dt = p.step_duration / n
         out = apply_deltas(pose, self.deltas[actions])  # [A, E, 3] kinematic successor of every world
+        kinematic = np.ones(actions.shape, dtype=bool)  # [A, E]
         if active is None:
             active = np.ones(actions.shape, dtype=bool)  # [A, E]
         v_act, w_act = p.action_twist()  # [K], [K]
@@ -223,8 +230,9 @@ class PhysicsWorlds:
                 continue
             arr, sbuf = self._set[a]
             pw = pose[a, worlds]  # [Ea, 3]
-            v = v_act[actions[a, worlds]]  # [Ea]
-            w = w_act[actions[a, worlds]]  # [Ea]
+            on = active[a, worlds]  # [Ea] idle robots in the Space get no command
+            v = np.where(on, v_act[actions[a, worlds]], 0.0)  # [Ea]
+            w = np.where(on, w_act[actions[a, worlds]], 0.0)  # [Ea]
             arcs = bool(np.any((v != 0.0) & (w != 0.0)))
             if arcs:  # chord velocities of the exact arc, per substep
                 path = np.stack([kinematic_pose(pw, v, w, i * dt) for i in range(n + 1)])  # [n+1, Ea, 3]
@@ -256,10 +264,15 @@ class PhysicsWorlds:
             self._get_buf.clear()
             pb.get_space_bodies(space, pb.BodyFields.POSITION | pb.BodyFields.ANGLE, self._get_buf)
             res = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64).reshape(-1, 3)  # [NB, 3]
-            out[a, worlds, 0] = res[rr, 0] - self.offsets[worlds, 0]
-            out[a, worlds, 1] = res[rr, 1] - self.offsets[worlds, 1]
-            out[a, worlds, 2] = wrap_angle(res[rr, 2])
-        return out  # [A, E, 3]
+            sim, rs = worlds[on], rr[on]  # [Es], [Es]
+            got = np.stack([res[rs, 0] - self.offsets[sim, 0], res[rs, 1] - self.offsets[sim, 1],
+                            wrap_angle(res[rs, 2])], axis=1)  # [Es, 3]
+            dev = np.abs(got - out[a, sim])  # [Es, 3]
+            dev[:, 2] = np.minimum(dev[:, 2], 2.0 * math.pi - dev[:, 2])  # heading across the wrap
+            moved = dev.max(axis=1) > SNAP  # [Es] the physics did something: a contact
+            out[a, sim[moved]] = got[moved]
+            kinematic[a, sim[moved]] = False
+        return out, kinematic  # [A, E, 3], [A, E]
 
     def reference_ray_hits(self, agent: int, world: int, pose: np.ndarray, rays) -> np.ndarray:
         """Reference sensor rays: pymunk ``Space.segment_query_first`` one ray at a time.
