@@ -225,8 +225,8 @@ def online_epoch(
 ) -> torch.Tensor:
     """The paper's sequential rule over x [A, M, D] in the given order (sample 0 first), batched over A maps.
 
-    ``sigma``/``eta``: float, [A] or [A, M] (per-sample values, e.g. from a per-sample schedule); ``mask`` [A,
-    M] bool skips samples. Returns new w [A, N, D].
+    ``sigma``/``eta``: float, [A] or [A, M] (per-sample values, e.g. from a per-sample schedule);
+    ``mask`` [A, M] bool skips samples. Returns new w [A, N, D].
     """
     return _online_loop(w, x, grid_d2, sigma, eta, neighbourhood, mask, allow_table=True)
 
@@ -381,14 +381,12 @@ def train_offline(
     if per == "epoch":
         # All epochs' values at once: t = epoch, T = epochs - 1.
         t_e = torch.arange(epochs, device=w.device).unsqueeze(0)  # [1, E]
-        sig_e = decay(
-            schedule, _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end), t_e, epochs - 1
-        )
-        eta_e = None  # [A or 1, E] each
+        s0, s1 = _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end)  # [A, 1] or []
+        sig_e = decay(schedule, s0, s1, t_e, epochs - 1)  # [A or 1, E]
+        eta_e = None
         if mode == "online":
-            eta_e = decay(
-                schedule, _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end), t_e, epochs - 1
-            )
+            e0, e1 = _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end)  # [A, 1] or []
+            eta_e = decay(schedule, e0, e1, t_e, epochs - 1)  # [A or 1, E]
     steps = torch.arange(m, device=w.device, dtype=torch.float64).unsqueeze(0)  # [1, M]
     xa = _batch_inputs(x, w, mask) if mode == "batch" else None  # [A, M, D+1]; order-free, never shuffled
     for e in range(epochs):
@@ -398,12 +396,12 @@ def train_offline(
         else:
             t = steps + e * m  # [1, M]
             T = epochs * m - 1
-            sig = decay(schedule, _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end), t, T)
-            sig = sig.to(w.dtype).expand(a, m)  # [A, M]
+            s0, s1 = _unsqueeze_per_map(sigma_start), _unsqueeze_per_map(sigma_end)  # [A, 1] or []
+            sig = decay(schedule, s0, s1, t, T).to(w.dtype).expand(a, m)  # [A, M]
             eta = None
             if mode == "online":
-                eta = decay(schedule, _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end), t, T)
-                eta = eta.to(w.dtype).expand(a, m)  # [A, M]
+                e0, e1 = _unsqueeze_per_map(eta_start), _unsqueeze_per_map(eta_end)  # [A, 1] or []
+                eta = decay(schedule, e0, e1, t, T).to(w.dtype).expand(a, m)  # [A, M]
         if mode == "batch":
             w = _batch_map(w, xa, grid_d2, sig, neighbourhood)  # [A, N, D]
             continue
