@@ -59,9 +59,6 @@ class Objective:
     worst: Callable[[Config], float]
     """Score of a member whose metric is null (e.g. never optimal) or that failed: worse than any real one."""
 
-    def better(self, a: float, b: float) -> bool:
-        return a < b if self.direction == "minimize" else a > b
-
 
 OBJECTIVES: dict[str, Objective] = {
     o.name: o
@@ -658,7 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--grid: the most members per population (default: all)",
     )
     p.add_argument("--storage", default=None, help="Optuna storage: sqlite:///F, postgresql://..., journal:PATH")
-    p.add_argument("--study", default=None, help="Optuna study name (default: --run-name, else the config stem)")
+    p.add_argument("--study", default=None, help="Optuna study name (default: <config stem>_sweep)")
     p.add_argument("--sampler-seed", type=int, default=None, help="seed of Optuna's TPE sampler")
     p.add_argument(
         "--set",
@@ -775,7 +772,8 @@ def _plan(args: argparse.Namespace) -> _Plan:
     sweep_dir = Path(args.logdir) / name
     plan = _Plan(args, base, base_cfg, OBJECTIVES[args.objective], seeds, keys, sweep_dir, grid, dims)
     if dims:
-        plan.study_name = args.study or args.run_name or f"{Path(args.config).stem}_sweep"
+        # not the run name: workers with their own --run-name must land in one study by default
+        plan.study_name = args.study or f"{Path(args.config).stem}_sweep"
     if sweep_dir.exists():
         if not _can_resume_dir(plan):
             raise SweepError(f"sweep directory {sweep_dir} already exists (pick another --run-name)")

@@ -70,7 +70,7 @@ def test_search_in_memory_batches_seeds_and_best(base_yaml: Path, tmp_path: Path
         assert r["status"] == "ok"
     # table: one line per trial, best first, mean over the 2 seeds
     out = capsys.readouterr().out.splitlines()
-    assert out[0].startswith("study m: 5 complete trials")
+    assert out[0].startswith("study base_sweep: 5 complete trials")
     mean = {t: sum(float(r["objective"]) for r in rows if r["trial"] == t) / 2 for t in "01234"}
     best_trial = out[2].split()[1]
     assert mean[best_trial] == min(mean.values())
