@@ -1,6 +1,6 @@
 """Pictures of what was learned: arrays in, RGB images (``[H, W, 3]`` uint8 numpy, HWC) out.
 
-Pure rendering with matplotlib's Agg canvas (no display, no pyplot global state, safe in threads). Every
+Pure rendering with matplotlib's Agg canvas (no display needed, no pyplot global state). Every
 ``*_image`` function returns an HWC uint8 array, ready for
 ``SummaryWriter.add_image(tag, img, step, dataformats="HWC")`` and for ``save_png(img, path)``; the matching
 ``*_figure`` function returns the matplotlib ``Figure`` for further styling.
