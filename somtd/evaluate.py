@@ -15,8 +15,8 @@ kind, learner, number of agents, env name) are refused.
 Rendering (``--render``, default png) of each agent's first episode, to ``--out`` (default
 ``RUN_DIR/eval.<ext>``; with several agents, one file per agent: ``eval_agent000.png``, ...):
 
-- gridworld ``png``: the value heatmap with the greedy path (``viz.gridworld_value_image``); ``gif``: the
-  agent walking the path over the heatmap;
+- gridworld ``png``: the value heatmap with the greedy path (``viz.gridworld_value_image``); ``gif`` (or
+  ``mp4``): the agent walking the path over the heatmap;
 - Khepera ``png``: the top-down trajectory with collisions marked; ``gif``/``mp4``: frames of the episode
   (mp4 needs ``imageio-ffmpeg``; without it ``--render mp4`` is an error, use gif).
 
@@ -226,6 +226,8 @@ def _is_khepera(env: Any) -> bool:
 def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
     import imageio_ffmpeg
 
+    # yuv420p (what players expect) needs even sides: pad by one row / column where odd
+    frames = [np.pad(f, ((0, f.shape[0] % 2), (0, f.shape[1] % 2), (0, 0)), mode="edge") for f in frames]
     h, w = frames[0].shape[:2]
     path.parent.mkdir(parents=True, exist_ok=True)
     writer = imageio_ffmpeg.write_frames(str(path), (w, h), fps=fps, macro_block_size=1)
@@ -288,8 +290,6 @@ def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out
             "--render mp4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg); or use --render gif"
         )
     if _is_gridworld(env):
-        if kind == "mp4":
-            raise EvalError("--render mp4 is for the Khepera; the gridworld renders png or gif")
         gm = env.grid_map
         vals = viz.cell_values(env, value)  # [A, H, W]
         for k, recs in enumerate(records):
@@ -302,7 +302,11 @@ def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out
                 written.append(viz.save_png(img, paths[k]))
             else:
                 frames = viz.gridworld_path_frames(np.asarray(gm.walls), vals[k], path_rc)
-                written.append(viz.save_gif(frames, paths[k], fps=8))
+                if kind == "gif":
+                    written.append(viz.save_gif(frames, paths[k], fps=8))
+                else:
+                    _write_mp4(frames, paths[k], fps=8)
+                    written.append(paths[k])
         return written
     if _is_khepera(env):
         radius = getattr(env.params, "body_radius", 0.0275)

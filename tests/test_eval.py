@@ -206,3 +206,13 @@ def test_agent_images_for_tensorboard(run: Path, tmp_path: Path) -> None:
         for tag, img in imgs[0].items():
             assert img.dtype == np.uint8 and img.shape[2] == 3
             w.add_image(f"images/{tag}", img, 20, dataformats="HWC")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("imageio_ffmpeg") is None, reason="imageio-ffmpeg not installed")
+def test_mp4_with_ffmpeg(run: Path, tmp_path: Path) -> None:
+    import imageio_ffmpeg
+
+    assert main([str(run), "--render", "mp4", "--out", str(tmp_path / "x.mp4")]) == 0
+    frames = imageio_ffmpeg.read_frames(str(tmp_path / "x_agent000.mp4"))
+    meta = next(frames)
+    assert meta["size"][0] % 2 == 0 and sum(1 for _ in frames) == 15  # start + 14 moves on tiny5
