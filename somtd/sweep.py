@@ -978,39 +978,47 @@ def run_search(plan: _Plan, stop: _Interrupt, inject: Any = None) -> int:
         if beat is not None:
             for t in trials:
                 beat(t._trial_id)
-        configs = [dict(t.params) for t in trials]
-        start = len(plan.prior.get("sweep.csv", [])) + len(results)
-        members = make_members(configs, plan.base, plan.seeds, [t.number for t in trials], start=start)
-        if not args.quiet:
-            done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
-            print(
-                f"somtd-sweep: trials {', '.join(str(t.number) for t in trials)} ({len(members)} members); "
-                f"{done}/{args.trials} complete",
-                file=sys.stderr,
+        told: set[int] = set()
+        try:
+            configs = [dict(t.params) for t in trials]
+            start = len(plan.prior.get("sweep.csv", [])) + len(results)
+            members = make_members(configs, plan.base, plan.seeds, [t.number for t in trials], start=start)
+            if not args.quiet:
+                done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+                print(
+                    f"somtd-sweep: trials {', '.join(str(t.number) for t in trials)} ({len(members)} members); "
+                    f"{done}/{args.trials} complete",
+                    file=sys.stderr,
+                )
+            batch_results = run_members(
+                members,
+                plan.objective,
+                device=args.device,
+                sweep_dir=plan.sweep_dir,
+                tensorboard=plan.base_cfg.logging.tensorboard,
+                should_stop=lambda: stop.hit,
+                progress=not args.quiet,
+                inject=inject,
+                heartbeat=(lambda ts=trials: [beat(t._trial_id) for t in ts]) if beat is not None else None,
             )
-        batch_results = run_members(
-            members,
-            plan.objective,
-            device=args.device,
-            sweep_dir=plan.sweep_dir,
-            tensorboard=plan.base_cfg.logging.tensorboard,
-            should_stop=lambda: stop.hit,
-            progress=not args.quiet,
-            inject=inject,
-            heartbeat=(lambda ts=trials: [beat(t._trial_id) for t in ts]) if beat is not None else None,
-        )
-        results.extend(batch_results)
-        for t in trials:
-            mine = [r for r in batch_results if r.member.trial == t.number]
-            if any(r.status == "interrupted" for r in mine):
-                t.set_user_attr("interrupted", True)
-                study.tell(t, state=TrialState.FAIL)  # not counted: a re-run asks it again
-                continue
-            vals = [float(r.objective) for r in mine]
-            t.set_user_attr("objectives", vals)
-            t.set_user_attr("seeds", [r.member.cfg.seed for r in mine])
-            t.set_user_attr("failed", sum(r.status == "failed" for r in mine))
-            study.tell(t, sum(vals) / len(vals))
+            results.extend(batch_results)
+            for t in trials:
+                mine = [r for r in batch_results if r.member.trial == t.number]
+                if any(r.status == "interrupted" for r in mine):
+                    t.set_user_attr("interrupted", True)
+                    study.tell(t, state=TrialState.FAIL)  # not counted: a re-run asks it again
+                    told.add(t.number)
+                    continue
+                vals = [float(r.objective) for r in mine]
+                t.set_user_attr("objectives", vals)
+                t.set_user_attr("seeds", [r.member.cfg.seed for r in mine])
+                t.set_user_attr("failed", sum(r.status == "failed" for r in mine))
+                study.tell(t, sum(vals) / len(vals))
+                told.add(t.number)
+        finally:  # an error mid-batch must not leave trials RUNNING in a shared study
+            for t in trials:
+                if t.number not in told:
+                    study.tell(t, state=TrialState.FAIL)
         _write_outputs(plan, results)
     _write_outputs(plan, results)
     ranked = rank(_trial_stats(study), plan.objective)

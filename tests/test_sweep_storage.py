@@ -265,3 +265,20 @@ def test_a_sweep_directory_in_use_is_refused(base_yaml: Path, tmp_path: Path, ca
         fcntl.flock(held.fileno(), fcntl.LOCK_EX)
         assert main([*argv, "--trials", "2"]) == 2
     assert "in use by another worker" in capsys.readouterr().err
+
+
+def test_an_error_mid_batch_leaves_no_trial_running(base_yaml: Path, tmp_path: Path):
+    journal = tmp_path / "e.log"
+    argv = ["--config", str(base_yaml), *SEARCH, "--trials", "4", "--batch", "2", "--quiet"]
+    argv += ["--storage", f"journal:{journal}", "--study", "e", "--logdir", str(tmp_path), "--run-name", "e"]
+
+    def boom(pop, group):
+        raise RuntimeError("bug in training")
+
+    with pytest.raises(RuntimeError, match="bug in training"):
+        main(argv, _inject=boom)
+    from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+    assert states(load(JournalStorage(JournalFileBackend(str(journal))), "e")) == {"FAIL": 2}
+    assert main([*argv[:-1], "e2"]) == 0  # the next run asks all 4
+    assert states(load(JournalStorage(JournalFileBackend(str(journal))), "e")) == {"FAIL": 2, "COMPLETE": 4}
