@@ -5,8 +5,8 @@ Why not ``torch.Generator``: a population of A agents must behave, agent for age
 one shared generator would couple the agents. A counter-based stream gives agent ``a`` the same numbers whatever
 else is in the batch, costs a few integer tensor ops, and needs no state to checkpoint beyond the counters.
 
-The hash is MurmurHash3's 32-bit finaliser, chained over the key parts (Boost-style hash_combine). All arithmetic
-stays below 2**63 in int64 (multiplies are split into 16-bit halves), so it is exact and identical on CPU and
+The hash is SplitMix64 (the seeding generator of Java's SplittableRandom and xoshiro) in wrapping int64
+arithmetic, checked bit for bit against a pure-Python reference in the tests, so it is identical on CPU and
 CUDA. Streams are small integers that name the consumer (exploration, tie-breaking, resets, ...); ``counter`` is
 usually the global step, which is the same for every agent of a population.
 """
@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import torch
 
-_M32 = 0xFFFFFFFF
+_M64 = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
+_C1 = 0xBF58476D1CE4E5B9
+_C2 = 0x94D049BB133111EB
 
 # Named streams, so two consumers never share random numbers by accident.
 STREAM_EXPLORE = 1
@@ -29,23 +32,27 @@ STREAM_SAMPLE = 8
 STREAM_ENV = 9
 
 
-def _mul32(h: torch.Tensor, c: int) -> torch.Tensor:
-    """(h * c) mod 2**32 for h in [0, 2**32), without int64 overflow."""
-    lo, hi = c & 0xFFFF, (c >> 16) & 0xFFFF
-    return (h * lo + (((h * hi) & 0xFFFF) << 16)) & _M32
+def _signed(x: int) -> int:
+    """A 64-bit pattern as the int64 value torch stores."""
+    x &= _M64
+    return x - (1 << 64) if x >= 1 << 63 else x
 
 
-def _fmix32(h: torch.Tensor) -> torch.Tensor:
-    h = h ^ (h >> 16)
-    h = _mul32(h, 0x85EBCA6B)
-    h = h ^ (h >> 13)
-    h = _mul32(h, 0xC2B2AE35)
-    return h ^ (h >> 16)
+def splitmix64(x: int) -> int:
+    """SplitMix64 (Steele, Lea, Flood 2014) on Python ints: the reference the tensor version must equal."""
+    x = (x + _GOLDEN) & _M64
+    x = ((x ^ (x >> 30)) * _C1) & _M64
+    x = ((x ^ (x >> 27)) * _C2) & _M64
+    return x ^ (x >> 31)
 
 
-def _combine(h: torch.Tensor, x: torch.Tensor | int) -> torch.Tensor:
-    x = (x & _M32) if isinstance(x, torch.Tensor) else torch.as_tensor(x & _M32, dtype=torch.int64, device=h.device)
-    return _fmix32(h ^ ((x + 0x9E3779B9 + ((h << 6) & _M32) + (h >> 2)) & _M32))
+def _mix64(z: torch.Tensor) -> torch.Tensor:
+    """SplitMix64's finaliser on int64 tensors: multiplies wrap mod 2**64, right shifts are made logical."""
+    z = z ^ ((z >> 30) & ((1 << 34) - 1))
+    z = z * _signed(_C1)
+    z = z ^ ((z >> 27) & ((1 << 37) - 1))
+    z = z * _signed(_C2)
+    return z ^ ((z >> 31) & ((1 << 33) - 1))
 
 
 def random_bits(
@@ -53,22 +60,26 @@ def random_bits(
 ) -> torch.Tensor:
     """Uniform 32-bit integers (int64 in [0, 2**32)) of shape ``[A, *shape]``.
 
-    ``seeds`` is [A] int64; ``counter`` an int or a tensor broadcastable to ``[A, *shape]``.
-    Element ``[a, i...]`` depends only on (seeds[a], stream, counter, flat index i).
+    ``seeds`` is [A] int64; ``counter`` an int or an int tensor broadcastable to ``[A, *shape]``.
+    Element ``[a, i...]`` depends only on (seeds[a], stream, counter, flat index i): it is the top half of
+    SplitMix64 at position i of the sequence whose state is mix(seed * golden + mix(mix(stream) ^ counter)).
+    An int counter is mixed in Python, so a call costs about a dozen tensor ops whatever A is.
     """
     seeds = seeds.to(torch.int64)  # [A]
     a = seeds.shape[0]
+    lead = seeds.view(a, *([1] * len(shape)))  # [A, 1, ...]
+    if isinstance(counter, torch.Tensor):
+        key = _mix64((counter.to(torch.int64) ^ _signed(splitmix64(stream))) + _signed(_GOLDEN))  # [A, ...]
+        h = _mix64(lead * _signed(_GOLDEN) + key)  # [A, ...]
+    else:
+        key = _signed(splitmix64(splitmix64(stream) ^ (counter & _M64)))
+        h = _mix64(lead * _signed(_GOLDEN) + key)  # [A, 1, ...]
     numel = 1
-    for s in shape:
-        numel *= s
-    h = _fmix32((seeds & _M32) ^ ((seeds >> 32) & _M32))  # [A]
-    h = _combine(h, stream)  # [A]
-    h = h.view(a, *([1] * len(shape)))  # [A, 1, ...]
-    h = _combine(h, counter)  # [A, 1.., ] or [A, *shape]
-    idx = torch.arange(numel, dtype=torch.int64, device=seeds.device).view(*shape) if shape else torch.zeros(
-        (), dtype=torch.int64, device=seeds.device
-    )  # [*shape]
-    return _combine(h.expand(a, *shape), idx.unsqueeze(0))  # [A, *shape]
+    for d in shape:
+        numel *= d
+    idx = torch.arange(1, numel + 1, dtype=torch.int64, device=seeds.device).view(shape)  # [*shape]
+    z = _mix64(h + idx * _signed(_GOLDEN))  # [A, *shape]
+    return (z >> 32) & 0xFFFFFFFF  # [A, *shape]
 
 
 def uniform(seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:

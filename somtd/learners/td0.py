@@ -37,9 +37,13 @@ def epsilon_greedy(
     best = (q == q.amax(dim=-1, keepdim=True)) & valid  # [A, E, K]
     if greedy:
         return first_true(best)  # [A, E]
-    a_greedy = rng.choose_masked(seeds, rng.STREAM_TIEBREAK, step, best)  # [A, E]
-    explore = rng.uniform(seeds, rng.STREAM_EXPLORE, step, tuple(q.shape[1:2])) < epsilon.view(-1, 1)  # [A, E]
-    a_random = rng.choose_masked(seeds, rng.STREAM_EXPLORE_ACTION, step, valid)  # [A, E]
+    e, k = q.shape[1], q.shape[2]  # E, K
+    # one draw per step serves tie-breaking, the exploration coin and the random action
+    u = rng.uniform(seeds, rng.STREAM_EXPLORE, step, (e, 2 * k + 1))  # [A, E, 2K+1]
+    neg = torch.full_like(q, -1.0)  # [A, E, K]
+    a_greedy = torch.where(best, u[..., :k], neg).argmax(dim=-1)  # [A, E]
+    a_random = torch.where(valid, u[..., k : 2 * k], neg).argmax(dim=-1)  # [A, E]
+    explore = u[..., 2 * k] < epsilon.view(-1, 1)  # [A, E]
     return torch.where(explore, a_random, a_greedy)  # [A, E]
 
 
