@@ -350,63 +350,51 @@ class ArenaGeometry:
             d[grow] = np.minimum(d[grow], np.minimum.reduceat(sd, gstart))  # [G]
         return d - self.params.body_radius  # [Q]
 
-    def push_out(self, xy: np.ndarray, iterations: int = 4) -> np.ndarray:
-        """Move overlapping robot centres [Q, 2] out of the geometry along the nearest surface normal.
+    def push_out(self, xy: np.ndarray, iterations: int = 1) -> np.ndarray:
+        """Move overlapping robot centres [Q, 2] out of the walls and blocks.
 
-        An approximation of the physics' contact response for the look-ahead model: a robot driven into a flat
-        wall ends touching it, one driven at an angle slides along it (frictionless contact). Uses all
-        primitives (the caller passes only the few overlapping poses).
+        An approximation of the physics' contact response for the look-ahead model: a robot driven into a
+        flat wall ends touching it, one driven at an angle slides along it (frictionless contact). Each pass
+        clamps the centre into the desk (exact for the walls) and moves it out of every overlapping block or
+        circle along that primitive's surface normal (summed, Jacobi style). One pass by default: a robot
+        wedged between two blocks may keep a small overlap (it is a collision either way).
         """
         p = xy.copy()  # [Q, 2]
         r = self.params.body_radius
-        todo = np.arange(p.shape[0])  # [Q'] poses still overlapping
         for _ in range(iterations):
-            sd, nrm = self._nearest(p[todo])  # [Q'], [Q', 2]
-            pen = r - sd  # [Q']
-            keep = pen > 1e-12  # [Q']
-            if not keep.any():
+            np.clip(p[:, 0], r, self.width - r, out=p[:, 0])
+            np.clip(p[:, 1], r, self.height - r, out=p[:, 1])
+            push = np.zeros_like(p)  # [Q, 2]
+            cells = self.cell_index(p[:, 0], p[:, 1])  # [Q]
+            row, cand, _, _ = self.near_box.expand(cells)  # [T], [T]
+            if row.shape[0]:
+                c, s = self.box_cos[cand], self.box_sin[cand]  # [T]
+                rx, ry = p[row, 0] - self.box_c[cand, 0], p[row, 1] - self.box_c[cand, 1]  # [T]
+                lx, ly = rx * c + ry * s, -rx * s + ry * c  # [T] box frame
+                ex = np.abs(lx) - self.box_half[cand, 0]  # [T]
+                ey = np.abs(ly) - self.box_half[cand, 1]  # [T]
+                ox, oy = np.maximum(ex, 0.0), np.maximum(ey, 0.0)  # [T]
+                out_d = np.hypot(ox, oy)  # [T]
+                inside = out_d == 0.0  # [T]
+                sd = np.where(inside, np.maximum(ex, ey), out_d)  # [T] signed distance
+                safe = np.where(inside, 1.0, out_d)  # [T]
+                gx = np.where(inside, (ex >= ey) * 1.0, ox / safe) * np.where(lx < 0, -1.0, 1.0)  # [T]
+                gy = np.where(inside, (ex < ey) * 1.0, oy / safe) * np.where(ly < 0, -1.0, 1.0)  # [T]
+                pen = np.maximum(r - sd, 0.0)  # [T]
+                np.add.at(push, row, np.stack([pen * (gx * c - gy * s), pen * (gx * s + gy * c)], axis=1))
+            row, cand, _, _ = self.near_circ.expand(cells)  # [T], [T]
+            if row.shape[0]:
+                dx, dy = p[row, 0] - self.circ_c[cand, 0], p[row, 1] - self.circ_c[cand, 1]  # [T]
+                dist = np.hypot(dx, dy)  # [T]
+                safe = np.where(dist > 0.0, dist, 1.0)  # [T]
+                pen = np.maximum(r + self.circ_r[cand] - dist, 0.0) / safe  # [T]
+                np.add.at(push, row, np.stack([pen * np.where(dist > 0, dx, 1.0), pen * dy], axis=1))
+            if not push.any():
                 break
-            todo, pen, nrm = todo[keep], pen[keep], nrm[keep]  # [Q''] ...
-            p[todo] += (pen + 1e-12)[:, None] * nrm  # [Q'', 2]
+            p += push
+        np.clip(p[:, 0], r, self.width - r, out=p[:, 0])
+        np.clip(p[:, 1], r, self.height - r, out=p[:, 1])
         return p  # [Q, 2]
-
-    def _nearest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance [Q] of centres [Q, 2] to the nearest surface and the outward unit normal [Q, 2]."""
-        x, y = p[:, 0], p[:, 1]  # [Q]
-        cands = [x, self.width - x, y, self.height - y]
-        normals = [np.array([1.0, 0.0]), np.array([-1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, -1.0])]
-        sd = np.stack(cands, axis=1)  # [Q, 4]
-        nrm = np.broadcast_to(np.stack(normals)[None], (p.shape[0], 4, 2))  # [Q, 4, 2]
-        sds, nrms = [sd], [nrm]
-        if self.box_c.shape[0]:
-            rx = x[:, None] - self.box_c[None, :, 0]  # [Q, B]
-            ry = y[:, None] - self.box_c[None, :, 1]  # [Q, B]
-            c, s = self.box_cos[None], self.box_sin[None]  # [1, B]
-            lx, ly = rx * c + ry * s, -rx * s + ry * c  # [Q, B]
-            ex = np.abs(lx) - self.box_half[None, :, 0]  # [Q, B]
-            ey = np.abs(ly) - self.box_half[None, :, 1]  # [Q, B]
-            ox, oy = np.maximum(ex, 0.0), np.maximum(ey, 0.0)  # [Q, B]
-            out_d = np.hypot(ox, oy)  # [Q, B]
-            inside = out_d == 0.0  # [Q, B]
-            # gradient in the box frame: outside -> towards the point; inside -> the nearest face
-            gx = np.where(inside, np.where(ex > ey, 1.0, 0.0), ox / np.where(inside, 1.0, out_d))  # [Q, B]
-            gy = np.where(inside, np.where(ex > ey, 0.0, 1.0), oy / np.where(inside, 1.0, out_d))  # [Q, B]
-            gx, gy = gx * np.sign(lx + (lx == 0)), gy * np.sign(ly + (ly == 0))  # [Q, B]
-            wx, wy = gx * c - gy * s, gx * s + gy * c  # [Q, B]
-            sds.append(out_d + np.minimum(np.maximum(ex, ey), 0.0))  # [Q, B]
-            nrms.append(np.stack([wx, wy], axis=-1))  # [Q, B, 2]
-        if self.circ_c.shape[0]:
-            dx = x[:, None] - self.circ_c[None, :, 0]  # [Q, C]
-            dy = y[:, None] - self.circ_c[None, :, 1]  # [Q, C]
-            dist = np.hypot(dx, dy)  # [Q, C]
-            safe = np.where(dist > 0, dist, 1.0)  # [Q, C]
-            sds.append(dist - self.circ_r[None])  # [Q, C]
-            nrms.append(np.stack([np.where(dist > 0, dx / safe, 1.0), dy / safe], axis=-1))  # [Q, C, 2]
-        sd_all = np.concatenate(sds, axis=1)  # [Q, P]
-        n_all = np.concatenate(nrms, axis=1)  # [Q, P, 2]
-        best = sd_all.argmin(axis=1)  # [Q]
-        idx = np.arange(p.shape[0])  # [Q]
-        return sd_all[idx, best], n_all[idx, best]  # [Q], [Q, 2]
 
     def sample_free_poses(self, u: np.ndarray, margin: float, region: tuple[float, float, float, float]) -> (
         tuple[np.ndarray, np.ndarray]

@@ -99,9 +99,11 @@ def add_static_arena(space: pymunk.Space, arena: Arena, offset: tuple[float, flo
 class PhysicsWorlds:
     """The pymunk side of ``KheperaEnv``: A Spaces x E tiled worlds, stepped in bulk.
 
-    Only worlds flagged ``active`` (robot near a wall or block) are simulated; their robot, control body and
-    joints are added to the Space when they become active and removed when they stop being so. Inactive worlds
-    move by the exact kinematics, which is what pymunk would produce without a contact (to rounding).
+    Only worlds flagged ``active`` (robot near a wall or block) are simulated. Every robot (body, shape and
+    kinematic control body) stays in its Space for good, so the bulk-access row order never changes; an
+    inactive robot is parked in the empty gap beside its world with its two drive joints removed, where it
+    costs little per substep and touches nothing. Inactive worlds move by the exact kinematics, which is what
+    pymunk would produce without a contact (to rounding).
     """
 
     def __init__(self, arena: Arena, params: KheperaParams, num_agents: int, num_envs: int):
@@ -112,14 +114,16 @@ class PhysicsWorlds:
         e = np.arange(num_envs)  # [E]
         off = np.stack([(e % cols) * (w + WORLD_GAP), (e // cols) * (h + WORLD_GAP)], axis=1)  # [E, 2]
         self.offsets = off.astype(np.float64)  # [E, 2]
+        park = self.offsets - WORLD_GAP / 2  # [E, 2] mid-gap, below-left of each world: nothing there
         self.spaces: list[pymunk.Space] = []
         self._objs: list[list[tuple]] = []  # per agent, per world: (ctrl, body, shape, pivot, gear)
         self._ptrs: list[list] = []  # per agent, per world: the robot's cpBody pointer
-        self.in_space = np.zeros((num_agents, num_envs), dtype=bool)  # [A, E]
-        self._id_sorted: list[np.ndarray] = []  # per agent: sorted body ids [2E]
-        self._id_slot: list[np.ndarray] = []  # per agent: world * 2 + is_ctrl of each sorted id [2E]
-        self._rows: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * num_agents
-        self._set: dict[int, tuple[np.ndarray, pb.Buffer]] = {}  # per agent: bulk-write array [NB, 6], buffer
+        self.joined = np.zeros((num_agents, num_envs), dtype=bool)  # [A, E] drive joints in the Space
+        self._rob_rows: list[np.ndarray] = []  # per agent: bulk-access row of each world's robot [E]
+        self._ctrl_rows: list[np.ndarray] = []  # per agent: row of each world's control body [E]
+        self._arr: list[np.ndarray] = []  # per agent: bulk-write array [NB, 6] (x, y, angle, vx, vy, w)
+        self._buf: list[pb.Buffer] = []  # per agent: pymunk buffer over that array
+        self._park = np.concatenate([park, np.zeros((num_envs, 4))], axis=1)  # [E, 6] parked row values
         self._get_buf = pb.Buffer()
         self.query_filter = pymunk.ShapeFilter(mask=CAT_STATIC)
         self.deltas = action_deltas(params)  # [K, 3]
@@ -135,10 +139,11 @@ class PhysicsWorlds:
             space.gravity = (0.0, 0.0)
             for i in range(num_envs):
                 add_static_arena(space, arena, (float(self.offsets[i, 0]), float(self.offsets[i, 1])))
-            objs, ids, slots = [], [], []
+            objs = []
             for i in range(num_envs):
                 ctrl = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
                 body = pymunk.Body(p.mass, moment)
+                ctrl.position = body.position = (float(park[i, 0]), float(park[i, 1]))
                 shape = pymunk.Circle(body, p.body_radius)
                 shape.friction, shape.elasticity = 0.0, 0.0
                 shape.filter = pymunk.ShapeFilter(categories=CAT_ROBOT)
@@ -148,49 +153,37 @@ class PhysicsWorlds:
                 gear = pymunk.GearJoint(ctrl, body, 0.0, 1.0)
                 gear.max_bias = 0.0
                 gear.max_force = max_torque
+                space.add(ctrl, body, shape)
                 objs.append((ctrl, body, shape, pivot, gear))
-                ids += [body.id, ctrl.id]
-                slots += [2 * i, 2 * i + 1]
-            order = np.argsort(np.asarray(ids, dtype=np.uint64))  # [2E]
-            self._id_sorted.append(np.asarray(ids, dtype=np.uint64)[order])  # [2E]
-            self._id_slot.append(np.asarray(slots, dtype=np.int64)[order])  # [2E]
+            # bulk-access rows, in the Space's body order (fixed from now on: bodies are never removed)
+            buf = pb.Buffer()
+            pb.get_space_bodies(space, pb.BodyFields.BODY_ID | _FIELDS, buf)
+            ids = np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()  # [NB]
+            row_of = {v: r for r, v in enumerate(ids)}
+            self._rob_rows.append(np.array([row_of[o[1].id] for o in objs], dtype=np.int64))  # [E]
+            self._ctrl_rows.append(np.array([row_of[o[0].id] for o in objs], dtype=np.int64))  # [E]
+            arr = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(len(ids), 6).copy()  # [NB, 6]
+            sbuf = pb.Buffer()
+            sbuf.set_float_buf(arr.reshape(-1))
+            self._arr.append(arr)
+            self._buf.append(sbuf)
             self.spaces.append(space)
             self._objs.append(objs)
             self._ptrs.append([o[1]._body for o in objs])
 
-    def _sync_membership(self, a: int, want: np.ndarray) -> None:
-        """Add/remove agent ``a``'s robots so that exactly the worlds in ``want`` [E] are in its Space."""
-        cur = self.in_space[a]  # [E]
-        space, objs = self.spaces[a], self._objs[a]
-        changed = False
-        for i in np.flatnonzero(cur & ~want):
-            ctrl, body, shape, pivot, gear = objs[i]
-            space.remove(pivot, gear, shape, body, ctrl)
-            changed = True
+    def _sync_joints(self, a: int, want: np.ndarray) -> None:
+        """Attach the drive joints of agent ``a``'s worlds in ``want`` [E]; park the others' robots."""
+        cur = self.joined[a]  # [E]
+        space, objs, arr = self.spaces[a], self._objs[a], self._arr[a]
+        leave = np.flatnonzero(cur & ~want)  # [n]
+        for i in leave:
+            space.remove(objs[i][3], objs[i][4])
+        if leave.shape[0]:
+            arr[self._rob_rows[a][leave]] = self._park[leave]
+            arr[self._ctrl_rows[a][leave]] = self._park[leave]
         for i in np.flatnonzero(want & ~cur):
-            space.add(*objs[i])
-            changed = True
-        self.in_space[a] = want
-        if changed or self._rows[a] is None:
-            buf = pb.Buffer()
-            pb.get_space_bodies(space, pb.BodyFields.BODY_ID | _FIELDS, buf)
-            ids = np.frombuffer(buf.int_buf(), dtype=np.uintp).astype(np.uint64)  # [NB]
-            arr = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(ids.shape[0], 6).copy()  # [NB, 6]
-            srt = self._id_sorted[a]  # [2E]
-            pos = np.minimum(np.searchsorted(srt, ids), srt.shape[0] - 1)  # [NB]
-            known = srt[pos] == ids  # [NB] False for the static body
-            slot = self._id_slot[a][pos[known]]  # [nb]
-            rows = np.flatnonzero(known)  # [nb]
-            body_rows = np.full(self.num_envs, -1, dtype=np.int64)  # [E]
-            ctrl_rows = np.full(self.num_envs, -1, dtype=np.int64)  # [E]
-            is_ctrl = slot % 2 == 1  # [nb]
-            body_rows[slot[~is_ctrl] // 2] = rows[~is_ctrl]
-            ctrl_rows[slot[is_ctrl] // 2] = rows[is_ctrl]
-            worlds = np.flatnonzero(want)  # [Ea]
-            sbuf = pb.Buffer()
-            sbuf.set_float_buf(arr.reshape(-1))
-            self._rows[a] = (worlds, body_rows[worlds], ctrl_rows[worlds])
-            self._set[a] = (arr, sbuf)
+            space.add(objs[i][3], objs[i][4])
+        self.joined[a] = want
 
     def flush_bias(self, mask: np.ndarray) -> None:
         """Drop the pending overlap correction (pymunk's ``v_bias``) of the robots in ``mask`` [A, E].
@@ -201,7 +194,7 @@ class PhysicsWorlds:
         a step overlapping can carry it; the env calls this for those. ``cpBodyUpdatePosition(body, 0)``
         zeroes ``v_bias`` without moving the body.
         """
-        for a, e in zip(*np.nonzero(mask & self.in_space), strict=True):
+        for a, e in zip(*np.nonzero(mask & self.joined), strict=True):
             _update_position(self._ptrs[a][e], 0.0)  # p += (v + v_bias) * 0, then v_bias = 0
 
     def step(self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None) -> (
@@ -224,15 +217,15 @@ class PhysicsWorlds:
             active = np.ones(actions.shape, dtype=bool)  # [A, E]
         v_act, w_act = p.action_twist()  # [K], [K]
         for a, space in enumerate(self.spaces):
-            self._sync_membership(a, active[a])
-            worlds, rr, cr = self._rows[a]  # [Ea], [Ea], [Ea]
+            self._sync_joints(a, active[a])
+            worlds = np.flatnonzero(active[a])  # [Ea]
             if worlds.shape[0] == 0:
-                continue
-            arr, sbuf = self._set[a]
+                continue  # nothing to simulate: the parked robots need no step
+            rr, cr = self._rob_rows[a][worlds], self._ctrl_rows[a][worlds]  # [Ea], [Ea]
+            arr, sbuf = self._arr[a], self._buf[a]
             pw = pose[a, worlds]  # [Ea, 3]
-            on = active[a, worlds]  # [Ea] idle robots in the Space get no command
-            v = np.where(on, v_act[actions[a, worlds]], 0.0)  # [Ea]
-            w = np.where(on, w_act[actions[a, worlds]], 0.0)  # [Ea]
+            v = v_act[actions[a, worlds]]  # [Ea]
+            w = w_act[actions[a, worlds]]  # [Ea]
             arcs = bool(np.any((v != 0.0) & (w != 0.0)))
             if arcs:  # chord velocities of the exact arc, per substep
                 path = np.stack([kinematic_pose(pw, v, w, i * dt) for i in range(n + 1)])  # [n+1, Ea, 3]
@@ -264,9 +257,9 @@ class PhysicsWorlds:
             self._get_buf.clear()
             pb.get_space_bodies(space, pb.BodyFields.POSITION | pb.BodyFields.ANGLE, self._get_buf)
             res = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64).reshape(-1, 3)  # [NB, 3]
-            sim, rs = worlds[on], rr[on]  # [Es], [Es]
+            sim, rs = worlds, rr  # [Ea], [Ea]
             got = np.stack([res[rs, 0] - self.offsets[sim, 0], res[rs, 1] - self.offsets[sim, 1],
-                            wrap_angle(res[rs, 2])], axis=1)  # [Es, 3]
+                            wrap_angle(res[rs, 2])], axis=1)  # [Ea, 3]
             dev = np.abs(got - out[a, sim])  # [Es, 3]
             dev[:, 2] = np.minimum(dev[:, 2], 2.0 * math.pi - dev[:, 2])  # heading across the wrap
             moved = dev.max(axis=1) > SNAP  # [Es] the physics did something: a contact
