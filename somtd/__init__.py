@@ -5,3 +5,10 @@ N neurons, D input dims, K actions, S discrete states, M samples.
 """
 
 __version__ = "0.1.0"
+
+
+def load(run_dir, overrides=(), device="cpu"):
+    """The trained agents of a run directory (``somtd.api.load``; see docs/looking.md)."""
+    from somtd.api import load as _load
+
+    return _load(run_dir, overrides, device)

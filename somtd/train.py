@@ -185,13 +185,14 @@ def greedy_rollout(pop: Population, max_steps: int | None = None) -> dict[str, l
         "return": [0.0] * a,
         "collisions": [0.0] * a,
         "path": [[o] for o in obs[:, 0].tolist()],
-        "poses": [[] for _ in range(a)],  # envs with a pose (Khepera): pose before each step
-        "collision_steps": [[] for _ in range(a)],
+        # envs with a pose (Khepera): the start pose, then the pose after each step; flags: contact on arrival
+        "poses": [[p] for p in state.pose[:, 0].tolist()] if hasattr(state, "pose") else [[] for _ in range(a)],
+        "collision_steps": [[False] if hasattr(state, "pose") else [] for _ in range(a)],
     }
     for t in range(cap):
         actions = pop.learner.act(env, state, obs, t, greedy=True)  # [A, 1]
-        poses = state.pose[:, 0].tolist() if hasattr(state, "pose") else None
         res = env.step(state, actions)
+        poses = res.info["pose"][:, 0].tolist() if "pose" in res.info else None
         rew = res.reward[:, 0].tolist()
         term = res.terminated[:, 0].tolist()
         trunc = res.truncated[:, 0].tolist()
