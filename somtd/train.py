@@ -132,11 +132,14 @@ def train_steps(
 
 def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
     """[A] bool: agents whose TD errors ``td`` [A, E] or value parameters (``v``, ``w``) hold NaN or inf."""
-    bad = ~torch.isfinite(td).all(dim=1)  # [A]
-    for name in ("v", "w"):
+    # One pass per tensor: a row sum is NaN/inf iff the row holds a NaN or inf (or overflows float32, which a
+    # value function that large has in effect already done); isfinite(..).all() costs three passes + a copy.
+    bad = ~torch.isfinite(td.sum(dim=1))  # [A]
+    names = ("v", "w") if getattr(value, "refine", True) else ("v",)  # w only moves when refined
+    for name in names:
         t = getattr(value, name, None)
         if isinstance(t, torch.Tensor):
-            bad = bad | ~torch.isfinite(t.reshape(t.shape[0], -1)).all(dim=1)  # [A]
+            bad = bad | ~torch.isfinite(t.reshape(t.shape[0], -1).sum(dim=1))  # [A]
     return bad
 
 

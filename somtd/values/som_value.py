@@ -21,6 +21,8 @@ With one env per agent both are exactly the paper's sequential rules.
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from somtd.som import (
@@ -33,6 +35,8 @@ from somtd.som import (
 from somtd.values.base import normalised_update
 
 READOUTS = ("winner", "soft")
+_H_TINY = 1e-30  # weights below this are 0: they cannot move v or w, and subnormal floats are ~40x slower on x86
+_LOG_H_TINY = math.log(_H_TINY)
 
 
 class SomValueMap:
@@ -70,13 +74,23 @@ class SomValueMap:
         self.refine = refine
         self.readout = readout
         self.neighbourhood_name = neighbourhood_name
+        # h[c, i] for every winner c, one table per distinct online sigma ([U, N, N], U is 1 unless sigma is
+        # swept): the update gathers rows instead of an exp over [A, M, N] every step
+        uniq, self._h_idx = torch.unique(self.sigma, return_inverse=True)  # [U], [A]
+        every = torch.arange(n, device=dev).expand(uniq.shape[0], n)  # [U, N]
+        h_tab = neighbourhood(neighbourhood_name, self.grid_d2, every, uniq)  # [U, N, N]
+        self._h_tab = h_tab.masked_fill(h_tab.abs() < _H_TINY, 0.0)  # [U, N, N]
         width = soft_width if soft_width is not None else torch.ones(self.num_agents)  # [A]
         spacing = mean_neighbour_spacing(self.w, self.coords)  # [A]
         self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
 
     # -- readout ---------------------------------------------------------------------------------------------
     def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
-        return -d2 / (2.0 * self.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
+        """Logits shifted so each row's max is 0, entries below log(1e-30) sent to -inf: the softmax then never
+        makes subnormal weights, and no weight >= 1e-30 changes."""
+        z = d2 * (-0.5 / self.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
+        z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
+        return torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         d2 = sq_distances(obs, self.w)  # [A, M, N]
@@ -89,9 +103,10 @@ class SomValueMap:
     # -- learning --------------------------------------------------------------------------------------------
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         d2 = sq_distances(obs, self.w)  # [A, M, N]
-        c = d2.argmin(dim=-1)  # [A, M]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
-        h = neighbourhood(self.neighbourhood_name, self.grid_d2, c, self.sigma) * m  # [A, M, N]
+        if self.readout == "winner" or self.refine:  # the soft readout without refinement needs no winner
+            c = d2.argmin(dim=-1)  # [A, M]
+            h = self._h_tab[self._h_idx.view(-1, 1), c] * m  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
             # eq. 7: each neuron moves toward the target by its neighbourhood weight
