@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .arena import Arena
-from .robot import KheperaParams, SensorRays, active_reach, response, sensor_rays
+from .robot import SENSOR_MAX, KheperaParams, SensorRays, active_reach, response, sensor_rays
 
 NEAR_MARGIN = 0.03
 """Minimum clearance (body surface to obstacle) below which ``clearance`` is exact; beyond, a lower bound."""
@@ -144,6 +144,8 @@ class ArenaGeometry:
         self._org = np.ascontiguousarray(r.origin[:, 0, :].T)  # [2, K] sensor origins, body frame
         self._dir = np.ascontiguousarray(r.direction.transpose(2, 1, 0))  # [2, J, K] ray directions
         self._len_jk = np.ascontiguousarray(r.length.T)  # [J, K] cast lengths
+        self._rim_jk = np.ascontiguousarray(r.t_rim.T)[:, None, :]  # [J, 1, K] ray start to rim
+        self._lim_jk = self._len_jk[:, None, :]  # [J, 1, K] rim + sensor range
         self._k_range = np.arange(r.t_rim.shape[0])[None, :]  # [1, K]
         # --- culling grid
         g = params.grid_cell
@@ -254,7 +256,16 @@ class ArenaGeometry:
     def ray_hits(self, pose: np.ndarray) -> np.ndarray:
         """Distance along each ray to the first surface hit, [Q, K, J] (inf where nothing is in range).
 
-        Distances are from the ray start (inside the rim); see ``sensor_values`` for the reading. Candidate
+        Distances are from the ray start (inside the rim); see ``sensor_values`` for the reading.
+        """
+        q = pose.shape[0]
+        kk, jj = self.rays.t_rim.shape
+        out = self._first_hits(pose).reshape(jj, q, kk)  # [J, Q, K]
+        out[out > self._len_jk[:, None, :]] = np.inf  # beyond the cast length: nothing in range
+        return out.transpose(1, 2, 0)  # [Q, K, J]
+
+    def _first_hits(self, pose: np.ndarray) -> np.ndarray:
+        """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length). Candidate
         primitives are moved into each pose's body frame (per triple), where a sensor's rays share one origin:
         the origin terms are per triple [T], only the direction terms per ray [J, T]. The range check is done
         once after the min-reduction. Arrays are laid out [J, T] so numpy's loops run over the long axis.
@@ -263,7 +274,7 @@ class ArenaGeometry:
         kk, jj = self.rays.t_rim.shape
         out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
         if q == 0:
-            return out.reshape(jj, q, kk).transpose(1, 2, 0)  # [Q, K, J]
+            return out
         x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]  # [Q]
         nbin = self.params.heading_bins
         hb = (np.remainder(th, 2.0 * math.pi) * (nbin / (2.0 * math.pi))).astype(np.int64)  # [Q]
@@ -317,14 +328,22 @@ class ArenaGeometry:
                     out[:, grow] = tmin
                 else:
                     out[:, grow] = np.minimum(out[:, grow], tmin)  # [J, G]
-        out = out.reshape(jj, q, kk)  # [J, Q, K]
-        out[out > self._len_jk[:, None, :]] = np.inf  # beyond the cast length: nothing in range
-        return out.transpose(1, 2, 0)  # [Q, K, J]
+        return out  # [J, Q*K]
 
     def sensor_values(self, pose: np.ndarray) -> np.ndarray:
         """Noise-free IR readings [Q, K] in [0, 1023] at poses [Q, 3]: mean over each sensor's rays."""
-        hits = self.ray_hits(pose)  # [Q, K, J]
-        return response(hits - self.rays.t_rim[None], self.params).mean(-1)  # [Q, K]
+        q = pose.shape[0]
+        kk, jj = self.rays.t_rim.shape
+        hits = self._first_hits(pose)  # [J, Q*K]
+        if self.params.sensor_exponent == 1.0:
+            # 1023 (1 - (t - t_rim) / range), clipped to [0, 1023]: beyond the cast length (or inf) gives 0
+            np.subtract(self._lim_jk, hits.reshape(jj, q, kk), out=hits.reshape(jj, q, kk))
+            hits *= SENSOR_MAX / self.params.sensor_range
+            np.clip(hits, 0.0, SENSOR_MAX, out=hits)
+            vals = hits.reshape(jj, q, kk)  # [J, Q, K]
+        else:
+            vals = response(hits.reshape(jj, q, kk) - self._rim_jk, self.params)  # [J, Q, K]
+        return vals.sum(axis=0) * (1.0 / jj)  # [Q, K] mean over each sensor's rays
 
     def clearance(self, xy: np.ndarray) -> np.ndarray:
         """Gap between the robot body at centres [Q, 2] and the nearest wall or block, metres [Q].
