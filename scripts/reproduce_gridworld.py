@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     for fname, names in (("gridworld.png", ["table", "som8", "som10"]),
                          ("gridworld_winner.png", ["table", "som8_winner", "som10_winner"])):
         fig = plot_runs([runs / n for n in names], metric="return", labels=[LABELS[n] for n in names],
-                        title="paper17: return per episode (median line of the mean, IQR band over 20 seeds)")
+                        title=f"paper17: return per episode (mean line, IQR band over {args.seeds} seeds)")
         ax = fig.axes[0]
         ax.set_ylim(-400, -40)
         save_png(fig, out / fname, max_bytes=None)
