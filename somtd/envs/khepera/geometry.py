@@ -78,6 +78,49 @@ class _CSR:
         return row, cand, gstart, grow
 
 
+@dataclass(frozen=True)
+class _PoseCSR:
+    """A (cell, heading bin, sensor) CSR re-indexed by (cell, heading bin): one key per pose.
+
+    Entries keep their order (by sensor, then primitive); each carries its sensor index and whether it starts
+    its (key, sensor) group, so a query expands Q pose keys instead of Q * K (pose, sensor) keys.
+    """
+
+    offsets: np.ndarray  # [n_pose_keys + 1] int64
+    ids: np.ndarray  # [nnz] int64 primitive
+    sensor: np.ndarray  # [nnz] int64 sensor index k
+    first: np.ndarray  # [nnz] bool: first entry of its (pose key, sensor) group
+    num_sensors: int
+
+    @staticmethod
+    def from_csr(csr: _CSR, num_sensors: int) -> _PoseCSR:
+        kk = num_sensors
+        n_keys = csr.counts.shape[0]
+        sensor = np.repeat(np.tile(np.arange(kk), n_keys // kk), csr.counts)  # [nnz]
+        first = np.zeros(csr.ids.shape[0], dtype=bool)  # [nnz]
+        first[csr.offsets[:-1][csr.counts > 0]] = True
+        return _PoseCSR(offsets=csr.offsets[::kk].copy(), ids=csr.ids, sensor=sensor, first=first,
+                        num_sensors=kk)
+
+    def expand(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For pose keys [Q]: (pose [T], sensor [T], primitive [T], group starts [G], groups [G]).
+
+        ``groups`` are flat (pose * K + sensor) indices of the groups with candidates, in order; ``group
+        starts`` index into the triples.
+        """
+        start = self.offsets[keys]  # [Q]
+        cnt = self.offsets[keys + 1] - start  # [Q]
+        total = int(cnt.sum())
+        if total == 0:
+            empty = np.zeros(0, dtype=np.int64)  # [0]
+            return empty, empty, empty, empty, empty
+        row = np.repeat(np.arange(keys.shape[0]), cnt)  # [T]
+        entry = np.repeat(start - (np.cumsum(cnt) - cnt), cnt) + np.arange(total)  # [T]
+        sensor = self.sensor[entry]  # [T]
+        gstart = np.flatnonzero(self.first[entry])  # [G]
+        return row, sensor, self.ids[entry], gstart, row[gstart] * self.num_sensors + sensor[gstart]
+
+
 def _point_segment_distance(px, py, ax, ay, bx, by):
     """Distance from points to segments (all arrays broadcast)."""
     ex, ey = bx - ax, by - ay
@@ -146,7 +189,6 @@ class ArenaGeometry:
         self._len_jk = np.ascontiguousarray(r.length.T)  # [J, K] cast lengths
         self._rim_jk = np.ascontiguousarray(r.t_rim.T)[:, None, :]  # [J, 1, K] ray start to rim
         self._lim_jk = self._len_jk[:, None, :]  # [J, 1, K] rim + sensor range
-        self._k_range = np.arange(r.t_rim.shape[0])[None, :]  # [1, K]
         # --- culling grid
         g = params.grid_cell
         self.nx, self.ny = max(1, math.ceil(w / g)), max(1, math.ceil(h / g))
@@ -212,11 +254,12 @@ class ArenaGeometry:
         p0, p1 = self.seg_p0[: self.num_segments], self.seg_p1[: self.num_segments]  # [S, 2]
         k, i = pairs(np.minimum(p0, p1), np.maximum(p0, p1), lambda i, qx, qy: _point_segment_distance(
             qx, qy, p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
-        self.ray_seg = _CSR.from_pairs(k, i, n_keys)
+        kk = self.rays.t_rim.shape[0]
+        self.ray_seg = _PoseCSR.from_csr(_CSR.from_pairs(k, i, n_keys), kk)
         cc, cr = self.circ_c, self.circ_r  # [C, 2], [C]
         k, i = pairs(cc - cr[:, None], cc + cr[:, None],
                      lambda i, qx, qy: np.hypot(qx - cc[i, 0], qy - cc[i, 1]) - cr[i])
-        self.ray_circ = _CSR.from_pairs(k, i, n_keys)
+        self.ray_circ = _PoseCSR.from_csr(_CSR.from_pairs(k, i, n_keys), kk)
 
     def _build_near_tables(self, centers: np.ndarray, half_diag: float) -> None:
         reach = self.params.body_radius + self.near_margin + half_diag
@@ -240,7 +283,7 @@ class ArenaGeometry:
         return np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0)) + np.minimum(np.maximum(ex, ey), 0.0)  # [M]
 
     def table_stats(self) -> dict[str, float]:
-        """Mean and max candidates per (cell, heading bin, sensor), for profiling and the docs."""
+        """Mean and max candidates per (cell, heading bin), for profiling and the docs."""
         cs = np.diff(self.ray_seg.offsets)  # [NK]
         cc = np.diff(self.ray_circ.offsets)  # [NK]
         return {"seg_mean": float(cs.mean()), "seg_max": int(cs.max()), "circ_mean": float(cc.mean()),
@@ -279,15 +322,13 @@ class ArenaGeometry:
         nbin = self.params.heading_bins
         hb = (np.remainder(th, 2.0 * math.pi) * (nbin / (2.0 * math.pi))).astype(np.int64)  # [Q]
         hb = np.minimum(hb, nbin - 1)  # [Q]
-        keys = (((self.cell_index(x, y) * nbin + hb) * kk)[:, None] + self._k_range).ravel()  # [Q*K]
+        keys = self.cell_index(x, y) * nbin + hb  # [Q] (cell, heading bin)
         c, s = np.cos(th), np.sin(th)  # [Q]
         with np.errstate(divide="ignore", invalid="ignore"):
             for table, kind in ((self.ray_seg, 0), (self.ray_circ, 1)):
-                row, cand, gstart, grow = table.expand(keys)  # [T], [T], [G], [G]
-                if row.shape[0] == 0:
+                qi, ki, cand, gstart, grow = table.expand(keys)  # [T] x3, [G], [G]
+                if qi.shape[0] == 0:
                     continue
-                qi = row // kk  # [T]
-                ki = row - qi * kk  # [T]
                 cq, sq, xq, yq = c[qi], s[qi], x[qi], y[qi]  # [T] each
                 ox, oy = self._org.take(ki, axis=1)  # [T] each: the sensor's ray origin, body frame
                 ux, uy = self._dir.take(ki, axis=2)  # [J, T] each: ray directions, body frame
