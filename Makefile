@@ -11,7 +11,7 @@ TORCH_VERSION ?= 2.13.0
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-12s %s\n", $$1, $$2}'
 
-install: ## create .venv, install torch==$(TORCH_VERSION) (CPU) first, then somtd with dev extras
+install: ## create .venv, install torch (CPU build, pinned) first, then somtd with dev extras
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q torch==$(TORCH_VERSION)
@@ -33,14 +33,21 @@ train: ## train one config: make train CONFIG=configs/khepera.yaml
 tensorboard: ## serve TensorBoard on the runs/ directory
 	$(BIN)/tensorboard --logdir runs
 
-bench: ## run the benchmarks (figures for BENCHMARKS.md)
+bench: ## run every benchmark (figures for BENCHMARKS.md; ~15 min)
 	$(BIN)/python scripts/bench_core.py
+	$(BIN)/python scripts/bench_som.py
+	$(BIN)/python scripts/bench_khepera_env.py
+	$(BIN)/python scripts/bench_sweep.py
 
-bench-quick: ## benchmarks in quick mode (CI smoke; asserts nothing about speed)
+bench-quick: ## every benchmark in quick mode (CI smoke: checks they run, asserts nothing about speed)
 	$(BIN)/python scripts/bench_core.py --quick
+	$(BIN)/python scripts/bench_som.py --quick
+	$(BIN)/python scripts/bench_khepera_env.py --worlds 1 16 --steps 20 --ref-steps 5
+	$(BIN)/python scripts/bench_sweep.py --quick
 
-reproduce: ## reproduce the paper's gridworld figure into docs/results/
+reproduce: ## reproduce the paper's figures (gridworld, Khepera) into docs/results/
 	$(BIN)/python scripts/reproduce_gridworld.py
+	$(BIN)/python scripts/reproduce_khepera.py
 
 clean: ## remove caches and build outputs (keeps .venv and runs/)
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache
