@@ -1,14 +1,18 @@
 """Benchmark the batched Khepera env: robot-steps/s of env.step + env.model (the 3-action look-ahead).
 
 Usage: .venv/bin/python scripts/bench_khepera_env.py [--arena office] [--worlds 1 16 256] [--steps 200]
+                                                      [--policy random|avoid] [--ref-steps 20]
 
-For each world count W (A=1 agent x E=W worlds) it times, with one torch thread:
-  step        env.step under a fixed random action sequence (physics + contacts + sensors + auto-reset)
+For each world count W (A=1 agent x E=W worlds), in one process with one torch thread, it times
+  step        env.step (physics + contacts + sensors + auto-reset)
   model       env.model on the same states (kinematics + contacts + sensors for all 3 actions)
-  step+model  both per step, the env cost of one step of a model-based learner
-  reference   the same sensor work (1 + 3 poses per robot-step) done with pymunk segment queries one ray at a
-              time, plus the physics step: what a straightforward implementation costs
-and reports robot-steps/s (worlds x steps / seconds).
+  step+model  both per step: the env's cost in one step of a model-based learner (model, then step)
+  reference   the same work done the straightforward way: the pymunk physics step plus the successor's and
+              the 3 look-ahead poses' readings, each ray a pymunk ``segment_query_first`` (one at a time)
+and prints robot-steps/s (worlds x steps / seconds), both by CPU time of this process (robust on a shared
+machine) and by wall-clock time. ``--policy random`` (uniform actions: robots soon pile up at walls, the
+costly case) or ``avoid`` (a hand-made wall avoider: turn when the front sensors see something, like a
+trained agent).
 """
 
 from __future__ import annotations
@@ -22,44 +26,57 @@ import torch
 from somtd.envs.khepera import KheperaEnv, KheperaParams
 
 
-def bench(arena: str, worlds: int, steps: int, ref_steps: int, params: KheperaParams) -> dict[str, float]:
-    env = KheperaEnv(arena, params, num_agents=1, num_envs=worlds, max_steps=50, seeds=torch.tensor([0]))
-    gen = torch.Generator().manual_seed(0)
-    acts = torch.randint(0, 3, (steps, 1, worlds), generator=gen)  # [T, A, E]
-    state, _ = env.reset()
-    for i in range(5):  # warm-up
+def _policy(name: str, gen: torch.Generator):
+    def random(obs: torch.Tensor) -> torch.Tensor:
+        return torch.randint(0, 3, obs.shape[:2], generator=gen)  # [A, E]
+
+    def avoid(obs: torch.Tensor) -> torch.Tensor:
+        front = obs[..., 1:5].amax(-1)  # [A, E]
+        turn = torch.where(obs[..., 0:2].sum(-1) > obs[..., 4:6].sum(-1), 1, 0)  # [A, E] away from the side
+        return torch.where(front > 0.2, turn, 2)  # [A, E]
+
+    return {"random": random, "avoid": avoid}[name]
+
+
+def bench(arena: str, worlds: int, steps: int, ref_steps: int, policy: str) -> dict[str, float]:
+    env = KheperaEnv(arena, KheperaParams(), num_agents=1, num_envs=worlds, max_steps=50,
+                     seeds=torch.tensor([0]))
+    act_fn = _policy(policy, torch.Generator().manual_seed(0))
+    state, obs = env.reset()
+    for _ in range(30):  # warm-up, and let the robots spread over the arena
         env.model(state)
-        state = env.step(state, acts[i]).state
-    states = []
-    t0 = time.perf_counter()
-    for i in range(steps):
+        res = env.step(state, act_fn(obs))
+        state, obs = res.state, res.obs
+    states, acts = [], []
+    for _ in range(steps):  # a trajectory to time on
         states.append(state)
-        state = env.step(state, acts[i]).state
-    t_step = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for s in states:
-        env.model(s)
-    t_model = time.perf_counter() - t0
-    # reference: physics step + pymunk ray queries at the successor pose and the 3 model poses
-    state = states[0]
+        acts.append(act_fn(obs))
+        env.model(state)
+        res = env.step(state, acts[-1])
+        state, obs = res.state, res.obs
+    out: dict[str, float] = {}
+    rs = worlds * steps
+    for name in ("step", "model", "step+model"):
+        c0, w0 = time.process_time(), time.perf_counter()
+        for s, a in zip(states, acts, strict=True):
+            if name != "step":
+                env.model(s)
+            if name != "model":
+                env.step(s, a)
+        out[name + " cpu"] = rs / (time.process_time() - c0)
+        out[name + " wall"] = rs / (time.perf_counter() - w0)
     n_ref = min(ref_steps, steps)
-    t0 = time.perf_counter()
-    for i in range(n_ref):
-        pose0 = state.pose.numpy()  # [A, E, 3]
+    c0, w0 = time.process_time(), time.perf_counter()
+    for s, a in zip(states[:n_ref], acts[:n_ref], strict=True):
+        pose0 = s.pose.numpy()  # [A, E, 3]
         pred, _ = env.predict_poses(pose0)  # [A, E, K, 3]
-        pose1, _ = env.physics.step(pose0, acts[i].numpy())  # [A, E, 3]
+        pose1, _ = env.physics.step(pose0, a.numpy())  # [A, E, 3]
         for e in range(worlds):
             q = np.concatenate([pose1[0, e][None], pred[0, e]], axis=0)  # [4, 3]
             env.reference_sensor_values(q, agent=0, world=e)
-        state.pose = torch.from_numpy(pose1)
-    t_ref = (time.perf_counter() - t0) * steps / n_ref
-    rs = worlds * steps
-    return {
-        "step": rs / t_step,
-        "model": rs / t_model,
-        "step+model": rs / (t_step + t_model),
-        "reference": rs / t_ref,
-    }
+    out["reference cpu"] = worlds * n_ref / (time.process_time() - c0)
+    out["reference wall"] = worlds * n_ref / (time.perf_counter() - w0)
+    return out
 
 
 def main() -> None:
@@ -68,18 +85,17 @@ def main() -> None:
     ap.add_argument("--worlds", type=int, nargs="+", default=[1, 16, 256])
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--ref-steps", type=int, default=20, help="steps timed for the (slow) reference")
+    ap.add_argument("--policy", choices=["random", "avoid"], default="random")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    params = KheperaParams()
-    print(f"arena={args.arena} threads=1 steps={args.steps}  (robot-steps/s; higher is better)")
-    print(f"{'worlds':>7} {'step':>10} {'model':>10} {'step+model':>11} {'reference':>10} {'speed-up':>9}")
+    print(f"arena={args.arena} policy={args.policy} threads=1 steps={args.steps}  "
+          "(robot-steps/s, by CPU time | wall clock)")
+    print(f"{'worlds':>7} {'step':>17} {'model':>17} {'step+model':>17} {'reference':>15} {'speed-up':>9}")
     for w in args.worlds:
-        r = bench(args.arena, w, args.steps, args.ref_steps, params)
-        print(
-            f"{w:>7} {r['step']:>10.0f} {r['model']:>10.0f} {r['step+model']:>11.0f} "
-            f"{r['reference']:>10.0f} "
-            f"{r['step+model'] / r['reference']:>8.1f}x"
-        )
+        r = bench(args.arena, w, args.steps, args.ref_steps, args.policy)
+        cells = [f"{r[k + ' cpu']:>8.0f}|{r[k + ' wall']:<8.0f}" for k in ("step", "model", "step+model")]
+        ref = f"{r['reference cpu']:>7.0f}|{r['reference wall']:<7.0f}"
+        print(f"{w:>7} {cells[0]} {cells[1]} {cells[2]} {ref} {r['step+model cpu'] / r['reference cpu']:>8.1f}x")
 
 
 if __name__ == "__main__":
