@@ -16,9 +16,14 @@ in free space, which is what the look-ahead model predicts. For arc actions (``t
 control velocity is updated every substep to the chord of the exact arc.
 
 ``collision_slop`` is 0.1 mm (pymunk's 0.1 default is meant for pixels: 10 cm here) and ``collision_bias``
-1e-6 (an overlap shrinks ~30% per 25 ms substep instead of ~15%). With substeps of at most 2.5 mm the worst
-overlap measured driving into walls, angled boxes and circles for 2000 steps is well under a millimetre
-(see tests/test_khepera_physics.py).
+1e-6 (an overlap shrinks ~30% per 25 ms substep instead of ~15%). The drive joints' ``max_force`` is only
+1.25x what reaching full speed in one substep needs (``KheperaParams.drive_force_margin``): pymunk solves
+joints after contacts in each iteration, and a much stronger drive (5 N was tried) re-pushes the robot into the
+wall in every one of the 10 iterations, so it overlapped by the whole substep's travel and more (4.4 mm).
+Measured now (tests/test_khepera_physics.py, 2000 steps driving into a wall, a box at 30 degrees, a circle,
+and a 5 mm thick block at 0.5 m/s): the worst overlap is one substep's travel plus the slop (2.4-2.5 mm at the
+default 1 cm per step), the centre never enters an obstacle. ``KheperaParams`` refuses settings where a
+substep would move the robot more than a quarter of its radius.
 
 Layout, measured (pymunk 7.1, this 2-core Xeon, robots with the two joints, wall box + 6 blocks per world):
 
@@ -36,8 +41,16 @@ robots in one arena copy (the broadphase then pairs up robots only to filter the
 Space *per agent* with that agent's E worlds tiled, so agent k of a population runs exactly the operations of
 a solo run with seed k (the solver's contact ordering depends on the Space's contents), at the cost of A
 ``step`` calls per substep instead of one. Bodies are read and written in bulk with ``pymunk.batch`` (1 call
-per Space), not per body (0.5-2 us per attribute access). An idle body with its joints costs ~0.2 us per
-substep.
+per Space), not per body (0.5-2 us per attribute access).
+
+Only robots that could touch something this step (clearance < one step's travel + contact tolerance + 5 mm,
+``robot.active_reach``) are simulated; the rest move by the exact kinematics (what pymunk gives without a
+contact, to rounding; the env's test compares both). The others stay in the Space, parked in the gap beside
+their world with their drive joints removed: measured, 256 parked robots cost 13 us per ``Space.step``
+(vs 148 us when all are driven), and toggling two joints is cheaper than adding and removing robots, which
+reorders pymunk's body array and forced a rebuild of the bulk-access row map (170-230 us per env step).
+With a wall-avoiding policy about 6% of the robots are simulated, with uniform random actions ~75% (they pile
+up at the walls).
 
 ``step`` mutates the Spaces. What matters is the poses: they are written into pymunk at the start of every step
 (velocities zeroed) and the pending overlap correction is dropped after contacts (``flush_bias``), so a step
