@@ -87,8 +87,8 @@ class _PoseCSR:
     """
 
     offsets: np.ndarray  # [n_pose_keys + 1] int64
-    ids: np.ndarray  # [nnz] int64 primitive
-    sensor: np.ndarray  # [nnz] int64 sensor index k
+    ids: np.ndarray  # [nnz] int32 primitive
+    sensor: np.ndarray  # [nnz] int8 sensor index k
     first: np.ndarray  # [nnz] bool: first entry of its (pose key, sensor) group
     num_sensors: int
 
@@ -99,8 +99,8 @@ class _PoseCSR:
         sensor = np.repeat(np.tile(np.arange(kk), n_keys // kk), csr.counts)  # [nnz]
         first = np.zeros(csr.ids.shape[0], dtype=bool)  # [nnz]
         first[csr.offsets[:-1][csr.counts > 0]] = True
-        return _PoseCSR(offsets=csr.offsets[::kk].copy(), ids=csr.ids, sensor=sensor, first=first,
-                        num_sensors=kk)
+        return _PoseCSR(offsets=csr.offsets[::kk].copy(), ids=csr.ids.astype(np.int32),
+                        sensor=sensor.astype(np.int8), first=first, num_sensors=kk)
 
     def expand(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For pose keys [Q]: (pose [T], sensor [T], primitive [T], group starts [G], groups [G]).
@@ -118,7 +118,7 @@ class _PoseCSR:
         entry = np.repeat(start - (np.cumsum(cnt) - cnt), cnt) + np.arange(total)  # [T]
         sensor = self.sensor[entry]  # [T]
         gstart = np.flatnonzero(self.first[entry])  # [G]
-        return row, sensor, self.ids[entry], gstart, row[gstart] * self.num_sensors + sensor[gstart]
+        return row, sensor, self.ids[entry], gstart, row[gstart] * self.num_sensors + sensor[gstart].astype(np.int64)
 
 
 def _point_segment_distance(px, py, ax, ay, bx, by):
