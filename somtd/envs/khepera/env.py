@@ -105,7 +105,7 @@ class KheperaEnv:
 
     # ------------------------------------------------------------------ helpers
     def _out(self, x: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-        return torch.from_numpy(np.ascontiguousarray(x)).to(device=self.device, dtype=dtype)
+        return torch.from_numpy(np.ascontiguousarray(x)).to(device=self.device, dtype=dtype)  # same shape
 
     def _noise(self, values: np.ndarray, counter: int) -> np.ndarray:
         """Add seeded Gaussian noise to readings [A, E, 8] (raw units) and clip."""
@@ -167,8 +167,8 @@ class KheperaEnv:
         pose = self._start_poses(episode, np.ones((a_n, e_n), dtype=bool))  # [A, E, 3]
         obs = self._noise(self._readings(pose), 1) / SENSOR_MAX  # [A, E, 8]
         state = KheperaState(
-            pose=torch.from_numpy(pose), t=torch.zeros(a_n, e_n, dtype=torch.int64),
-            episode=torch.from_numpy(episode), clock=0, clearance=torch.from_numpy(self._clearance(pose)),
+            pose=torch.from_numpy(pose), t=torch.zeros(a_n, e_n, dtype=torch.int64),  # [A, E, 3], [A, E]
+            episode=torch.from_numpy(episode), clock=0, clearance=torch.from_numpy(self._clearance(pose)),  # [A, E]
         )
         return state, self._out(obs)
 
@@ -187,7 +187,7 @@ class KheperaEnv:
         obs = self._noise(self._readings(pose), 2 * state.clock + 1) / SENSOR_MAX  # [A, E, 8]
         new = KheperaState(pose=torch.from_numpy(pose), t=torch.from_numpy(t),
                            episode=torch.from_numpy(episode), clock=state.clock,
-                           clearance=torch.from_numpy(clear))
+                           clearance=torch.from_numpy(clear))  # [A, E, 3], [A, E] x3
         return new, self._out(obs)
 
     def step(self, state: KheperaState, actions: torch.Tensor) -> base.StepResult:
@@ -241,10 +241,10 @@ class KheperaEnv:
         truncated = (t >= self.max_steps) & ~terminated  # [A, E]
         done = terminated | truncated  # [A, E]
         mid = KheperaState(pose=torch.from_numpy(pose1), t=torch.from_numpy(t), episode=state.episode.clone(),
-                           clock=clock, clearance=torch.from_numpy(clearance))
+                           clock=clock, clearance=torch.from_numpy(clearance))  # [A, E, 3], [A, E] x3
         next_obs_t = self._out(next_obs)  # [A, E, 8]
         if done.any():
-            new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))
+            new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))  # _, [A, E, 8]
             obs = torch.where(self._out(done, torch.bool)[..., None], obs_reset, next_obs_t)  # [A, E, 8]
         else:
             new, obs = mid, next_obs_t
@@ -264,7 +264,7 @@ class KheperaEnv:
 
     def valid_actions(self, state: KheperaState) -> torch.Tensor:
         """All three actions are always allowed: [A, E, 3] True."""
-        return torch.ones(self.num_agents, self.num_envs, NUM_ACTIONS, dtype=torch.bool, device=self.device)
+        return torch.ones(self.num_agents, self.num_envs, NUM_ACTIONS, dtype=torch.bool, device=self.device)  # [A,E,K]
 
     def predict_poses(self, pose: np.ndarray, clearance: np.ndarray | None = None) -> (
         tuple[np.ndarray, np.ndarray]
@@ -310,7 +310,7 @@ class KheperaEnv:
         return KheperaModelPrediction(
             next_obs=self._out(values / SENSOR_MAX), reward=self._out(reward),
             terminated=self._out(terminated, torch.bool),
-            valid=torch.ones(*collision.shape, dtype=torch.bool, device=self.device),
+            valid=torch.ones(*collision.shape, dtype=torch.bool, device=self.device),  # [A, E, K]
             collision=self._out(collision, torch.bool), pose=self._out(pred, torch.float64),
         )
 
@@ -333,7 +333,7 @@ class KheperaEnv:
             ArenaGeometry(load_arena(a), self.params) for a in arenas
         ]
         a_n = self.num_agents
-        chunks = np.array_split(np.arange(count), len(geoms))
+        chunks = np.array_split(np.arange(count), len(geoms))  # [m] per arena
         out = np.zeros((a_n, count, NUM_SENSORS))  # [A, M, 8]
         for gi, (geom, idx) in enumerate(zip(geoms, chunks, strict=True)):
             m = idx.size
@@ -363,7 +363,7 @@ class KheperaEnv:
     def get_state(self, state: KheperaState) -> dict[str, torch.Tensor]:
         """A checkpointable dict of the state (poses and counters are all there is)."""
         return {"pose": state.pose.clone(), "t": state.t.clone(), "episode": state.episode.clone(),
-                "clock": torch.tensor(state.clock, dtype=torch.int64)}
+                "clock": torch.tensor(state.clock, dtype=torch.int64)}  # [A, E, 3], [A, E] x2, []
 
     def set_state(self, d: dict[str, torch.Tensor]) -> KheperaState:
         """Inverse of ``get_state``; the next ``step`` writes the poses into pymunk."""
@@ -373,7 +373,7 @@ class KheperaEnv:
                              f"got {tuple(pose.shape)}")
         return KheperaState(pose=pose, t=torch.as_tensor(d["t"]).long().cpu().clone(),
                             episode=torch.as_tensor(d["episode"]).long().cpu().clone(), clock=int(d["clock"]),
-                            clearance=torch.from_numpy(self._clearance(pose.numpy())))
+                            clearance=torch.from_numpy(self._clearance(pose.numpy())))  # [A, E] each
 
     def observe(self, state: KheperaState) -> torch.Tensor:
         """Noise-free observation [A, E, 8] of ``state``'s poses."""

@@ -18,7 +18,13 @@ Ray/surface semantics follow pymunk's ``segment_query`` so that the reference im
 are one-sided (a ray only hits an edge whose outside it starts on, as for pymunk's ``Poly``), circles are hit
 only from outside, the border walls are hit from inside the arena.
 
-Everything here is float64 numpy: small arrays, where numpy's per-call overhead (~1 us) beats torch's.
+Everything here is float64 numpy. Measured on the segment kernel (3 rays x 4500 triples, this machine): numpy
+with fresh temporaries 217-259 us, torch float64 176 us, numpy with in-place operations 120 us (what is used:
+temporaries of this size hit malloc's mmap path); float32 would be 76 us but rays grazing a block's corner then
+flip between hit and miss within ~1e-7 m, too often for the pymunk agreement test, so it is not used.
+Indexing per (cell, heading bin) rather than per (cell, heading bin, sensor) cut the key-level work 8x.
+Candidates per pose (office, wall-avoiding policy): 5.4 (pose, sensor, primitive) triples for ~1.5 sensors
+that see something; finer tables (1 cm cells, 32 bins) would give 3.8 at 8x the memory.
 """
 
 from __future__ import annotations
@@ -48,7 +54,7 @@ class _CSR:
         order = np.argsort(keys, kind="stable")  # [nnz]
         counts = np.bincount(keys, minlength=n_keys).astype(np.int64)  # [n_keys]
         offsets = np.zeros(n_keys + 1, dtype=np.int64)  # [n_keys + 1]
-        np.cumsum(counts, out=offsets[1:])
+        np.cumsum(counts, out=offsets[1:])  # [n_keys + 1]
         return _CSR(offsets=offsets, ids=ids[order].astype(np.int64), counts=counts)
 
     @staticmethod
@@ -57,7 +63,7 @@ class _CSR:
         rows, cols = np.nonzero(mask)  # [nnz], [nnz]
         counts = np.bincount(rows, minlength=mask.shape[0])  # [n_keys]
         offsets = np.zeros(mask.shape[0] + 1, dtype=np.int64)  # [n_keys + 1]
-        np.cumsum(counts, out=offsets[1:])
+        np.cumsum(counts, out=offsets[1:])  # [n_keys + 1]
         return _CSR(offsets=offsets, ids=cols.astype(np.int64), counts=counts.astype(np.int64))
 
     def expand(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -125,9 +131,9 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
     """Distance from points to segments (all arrays broadcast)."""
     ex, ey = bx - ax, by - ay
     ll = ex * ex + ey * ey
-    t = np.clip(((px - ax) * ex + (py - ay) * ey) / np.where(ll > 0, ll, 1.0), 0.0, 1.0)
+    t = np.clip(((px - ax) * ex + (py - ay) * ey) / np.where(ll > 0, ll, 1.0), 0.0, 1.0)  # broadcast shape
     dx, dy = px - (ax + t * ex), py - (ay + t * ey)
-    return np.sqrt(dx * dx + dy * dy)
+    return np.sqrt(dx * dx + dy * dy)  # broadcast shape
 
 
 class ArenaGeometry:
@@ -222,7 +228,7 @@ class ArenaGeometry:
         cx = 0.5 * (wx.min(-1) + wx.max(-1))  # [Bh, K]
         cy = 0.5 * (wy.min(-1) + wy.max(-1))  # [Bh, K]
         rad = np.sqrt((wx - cx[..., None]) ** 2 + (wy - cy[..., None]) ** 2).max(-1)  # [Bh, K]
-        rho_max = float(np.sqrt((ends**2).sum(-1)).max())
+        rho_max = float(np.sqrt((ends**2).sum(-1)).max())  # scalar: farthest ray point from the centre
         rad = rad + rho_max * (width / (samples - 1)) / 2.0 + 1e-6  # [Bh, K]
         return np.stack([cx, cy], axis=-1), rad  # [Bh, K, 2], [Bh, K]
 
@@ -239,26 +245,26 @@ class ArenaGeometry:
             keys, prims = [], []
             for i in range(lo.shape[0]):
                 near = np.flatnonzero((centers[:, 0] >= lo[i, 0] - grow) & (centers[:, 0] <= hi[i, 0] + grow)
-                                      & (centers[:, 1] >= lo[i, 1] - grow) & (centers[:, 1] <= hi[i, 1] + grow))
+                                      & (centers[:, 1] >= lo[i, 1] - grow) & (centers[:, 1] <= hi[i, 1] + grow))  # [n]
                 qx = centers[near, 0][:, None] + dx[None, :]  # [n, BK]
                 qy = centers[near, 1][:, None] + dy[None, :]  # [n, BK]
                 hit = dist(i, qx, qy) <= reach[None, :]  # [n, BK]
                 cell, j = np.nonzero(hit)  # [h], [h]
-                keys.append(near[cell] * bk + j)
-                prims.append(np.full(cell.shape[0], i, dtype=np.int64))
+                keys.append(near[cell] * bk + j)  # [h]
+                prims.append(np.full(cell.shape[0], i, dtype=np.int64))  # [h]
             if not keys:
-                return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-            return np.concatenate(keys), np.concatenate(prims)
+                return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)  # [0], [0]
+            return np.concatenate(keys), np.concatenate(prims)  # [nnz], [nnz]
 
         n_keys = centers.shape[0] * bk
         p0, p1 = self.seg_p0[: self.num_segments], self.seg_p1[: self.num_segments]  # [S, 2]
         k, i = pairs(np.minimum(p0, p1), np.maximum(p0, p1), lambda i, qx, qy: _point_segment_distance(
-            qx, qy, p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
+            qx, qy, p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))  # [nnz] keys, [nnz] segment ids
         kk = self.rays.t_rim.shape[0]
         self.ray_seg = _PoseCSR.from_csr(_CSR.from_pairs(k, i, n_keys), kk)
         cc, cr = self.circ_c, self.circ_r  # [C, 2], [C]
         k, i = pairs(cc - cr[:, None], cc + cr[:, None],
-                     lambda i, qx, qy: np.hypot(qx - cc[i, 0], qy - cc[i, 1]) - cr[i])
+                     lambda i, qx, qy: np.hypot(qx - cc[i, 0], qy - cc[i, 1]) - cr[i])  # [nnz], [nnz]
         self.ray_circ = _PoseCSR.from_csr(_CSR.from_pairs(k, i, n_keys), kk)
 
     def _build_near_tables(self, centers: np.ndarray, half_diag: float) -> None:
@@ -341,7 +347,7 @@ class ArenaGeometry:
                     dn = np.where(dn >= 0.0, dn, np.nan)  # [T] one-sided: behind the edge never hits
                     tt = ux * nbx  # [J, T]
                     tt += uy * nby  # [J, T] u . n
-                    np.divide(dn, tt, out=tt)
+                    np.divide(dn, tt, out=tt)  # [J, T]
                     np.negative(tt, out=tt)  # [J, T] distance to the edge's line, dn / -(u . n)
                     along = ux * tbx  # [J, T]
                     along += uy * tby  # [J, T] u . t
@@ -378,9 +384,9 @@ class ArenaGeometry:
         hits = self._first_hits(pose)  # [J, Q*K]
         if self.params.sensor_exponent == 1.0:
             # 1023 (1 - (t - t_rim) / range), clipped to [0, 1023]: beyond the cast length (or inf) gives 0
-            np.subtract(self._lim_jk, hits.reshape(jj, q, kk), out=hits.reshape(jj, q, kk))
+            np.subtract(self._lim_jk, hits.reshape(jj, q, kk), out=hits.reshape(jj, q, kk))  # [J, Q, K]
             hits *= SENSOR_MAX / self.params.sensor_range
-            np.clip(hits, 0.0, SENSOR_MAX, out=hits)
+            np.clip(hits, 0.0, SENSOR_MAX, out=hits)  # [J, Q*K]
             vals = hits.reshape(jj, q, kk)  # [J, Q, K]
         else:
             vals = response(hits.reshape(jj, q, kk) - self._rim_jk, self.params)  # [J, Q, K]
@@ -422,8 +428,8 @@ class ArenaGeometry:
         p = xy.copy()  # [Q, 2]
         r = self.params.body_radius
         for _ in range(iterations):
-            np.clip(p[:, 0], r, self.width - r, out=p[:, 0])
-            np.clip(p[:, 1], r, self.height - r, out=p[:, 1])
+            np.clip(p[:, 0], r, self.width - r, out=p[:, 0])  # [Q]
+            np.clip(p[:, 1], r, self.height - r, out=p[:, 1])  # [Q]
             push = np.zeros_like(p)  # [Q, 2]
             cells = self.cell_index(p[:, 0], p[:, 1])  # [Q]
             row, cand, _, _ = self.near_box.expand(cells)  # [T], [T]
@@ -441,19 +447,19 @@ class ArenaGeometry:
                 gx = np.where(inside, (ex >= ey) * 1.0, ox / safe) * np.where(lx < 0, -1.0, 1.0)  # [T]
                 gy = np.where(inside, (ex < ey) * 1.0, oy / safe) * np.where(ly < 0, -1.0, 1.0)  # [T]
                 pen = np.maximum(r - sd, 0.0)  # [T]
-                np.add.at(push, row, np.stack([pen * (gx * c - gy * s), pen * (gx * s + gy * c)], axis=1))
+                np.add.at(push, row, np.stack([pen * (gx * c - gy * s), pen * (gx * s + gy * c)], axis=1))  # [Q, 2]
             row, cand, _, _ = self.near_circ.expand(cells)  # [T], [T]
             if row.shape[0]:
                 dx, dy = p[row, 0] - self.circ_c[cand, 0], p[row, 1] - self.circ_c[cand, 1]  # [T]
                 dist = np.hypot(dx, dy)  # [T]
                 safe = np.where(dist > 0.0, dist, 1.0)  # [T]
                 pen = np.maximum(r + self.circ_r[cand] - dist, 0.0) / safe  # [T]
-                np.add.at(push, row, np.stack([pen * np.where(dist > 0, dx, 1.0), pen * dy], axis=1))
+                np.add.at(push, row, np.stack([pen * np.where(dist > 0, dx, 1.0), pen * dy], axis=1))  # [Q, 2]
             if not push.any():
                 break
             p += push
-        np.clip(p[:, 0], r, self.width - r, out=p[:, 0])
-        np.clip(p[:, 1], r, self.height - r, out=p[:, 1])
+        np.clip(p[:, 0], r, self.width - r, out=p[:, 0])  # [Q]
+        np.clip(p[:, 1], r, self.height - r, out=p[:, 1])  # [Q]
         return p  # [Q, 2]
 
     def sample_free_poses(self, u: np.ndarray, margin: float, region: tuple[float, float, float, float]) -> (
