@@ -47,6 +47,11 @@ START_CANDIDATES = 32
 """Uniform candidate poses drawn per reset; the first collision-free one is used (else fresh draws)."""
 
 
+def _scaled(values: np.ndarray) -> np.ndarray:
+    """Observation from raw readings: values / 1023 as float32 (one rounding, the same everywhere)."""
+    return (values * (1.0 / SENSOR_MAX)).astype(np.float32)  # same shape
+
+
 @dataclass
 class KheperaState:
     """Batched env state. Poses are float64 (metres, radians) in each world's local arena coordinates."""
@@ -165,7 +170,7 @@ class KheperaEnv:
         a_n, e_n = self.num_agents, self.num_envs
         episode = np.zeros((a_n, e_n), dtype=np.int64)  # [A, E]
         pose = self._start_poses(episode, np.ones((a_n, e_n), dtype=bool))  # [A, E, 3]
-        obs = self._noise(self._readings(pose), 1) / SENSOR_MAX  # [A, E, 8]
+        obs = _scaled(self._noise(self._readings(pose), 1))  # [A, E, 8]
         state = KheperaState(
             pose=torch.from_numpy(pose), t=torch.zeros(a_n, e_n, dtype=torch.int64),  # [A, E, 3], [A, E]
             episode=torch.from_numpy(episode), clock=0, clearance=torch.from_numpy(self._clearance(pose)),  # [A, E]
@@ -184,7 +189,7 @@ class KheperaEnv:
         if m.any():
             pose[m] = self._start_poses(episode, m)[m]
             clear[m] = self._clearance(pose[m])
-        obs = self._noise(self._readings(pose), 2 * state.clock + 1) / SENSOR_MAX  # [A, E, 8]
+        obs = _scaled(self._noise(self._readings(pose), 2 * state.clock + 1))  # [A, E, 8]
         new = KheperaState(pose=torch.from_numpy(pose), t=torch.from_numpy(t),
                            episode=torch.from_numpy(episode), clock=state.clock,
                            clearance=torch.from_numpy(clear))  # [A, E, 3], [A, E] x3
@@ -234,7 +239,7 @@ class KheperaEnv:
         forward = np.maximum(disp[..., 0] * heading[0] + disp[..., 1] * heading[1], 0.0)  # [A, E]
         self.physics.flush_bias(clearance < 0.0)  # no pending pymunk overlap correction survives the step
         collision = clearance < p.contact_tolerance  # [A, E]
-        next_obs = self._noise(values, 2 * clock) / SENSOR_MAX  # [A, E, 8]
+        next_obs = _scaled(self._noise(values, 2 * clock))  # [A, E, 8]
         reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]
         t = state.t.numpy() + 1  # [A, E]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E]
@@ -301,14 +306,16 @@ class KheperaEnv:
         pred, clearance = self.predict_poses(pose0, self._state_clearance(state))  # [A, E, K, 3], [A, E, K]
         collision = clearance < p.contact_tolerance  # [A, E, K]
         values = self._readings(pred)  # [A, E, K, 8]
-        disp = pred[..., :2] - pose0[..., None, :2]  # [A, E, K, 2]
-        c, s = np.cos(pose0[..., 2])[..., None], np.sin(pose0[..., 2])[..., None]  # [A, E, 1]
-        forward = np.maximum(disp[..., 0] * c + disp[..., 1] * s, 0.0)  # [A, E, K]
-        reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E, K]
+        reward = np.where(collision, p.collision_reward, 0.0)  # [A, E, K]
+        if p.forward_reward != 0.0:
+            disp = pred[..., :2] - pose0[..., None, :2]  # [A, E, K, 2]
+            c, s = np.cos(pose0[..., 2])[..., None], np.sin(pose0[..., 2])[..., None]  # [A, E, 1]
+            reward += p.forward_reward * np.maximum(disp[..., 0] * c + disp[..., 1] * s, 0.0)  # [A, E, K]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E, K]
         self._model_cache = (weakref.ref(state), state.pose, state.pose._version, pred, clearance, values)
+        obs = _scaled(values)  # [A, E, K, 8]
         return KheperaModelPrediction(
-            next_obs=self._out(values / SENSOR_MAX), reward=self._out(reward),
+            next_obs=self._out(obs), reward=self._out(reward),
             terminated=self._out(terminated, torch.bool),
             valid=torch.ones(*collision.shape, dtype=torch.bool, device=self.device),  # [A, E, K]
             collision=self._out(collision, torch.bool), pose=self._out(pred, torch.float64),
@@ -357,7 +364,7 @@ class KheperaEnv:
             if todo.any():
                 raise RuntimeError(f"no free poses found in arena {geom.arena.name!r}")
             out[:, idx] = geom.sensor_values(poses.reshape(-1, 3)).reshape(a_n, m, NUM_SENSORS)  # [A, m, 8]
-        return self._out(out / SENSOR_MAX)  # [A, M, 8]
+        return self._out(_scaled(out))  # [A, M, 8]
 
     # ------------------------------------------------------------------ checkpoints and references
     def get_state(self, state: KheperaState) -> dict[str, torch.Tensor]:
@@ -377,7 +384,7 @@ class KheperaEnv:
 
     def observe(self, state: KheperaState) -> torch.Tensor:
         """Noise-free observation [A, E, 8] of ``state``'s poses."""
-        return self._out(self._readings(state.pose.numpy()) / SENSOR_MAX)
+        return self._out(_scaled(self._readings(state.pose.numpy())))  # [A, E, 8]
 
     def reference_sensor_values(self, pose: np.ndarray, agent: int = 0, world: int = 0) -> np.ndarray:
         """Readings [Q, 8] at local poses [Q, 3] via pymunk ``segment_query_first``, one ray at a time."""

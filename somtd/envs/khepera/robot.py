@@ -221,9 +221,11 @@ def apply_deltas(pose: np.ndarray, deltas: np.ndarray) -> np.ndarray:
     """Poses after body-frame moves: pose [..., 3] and deltas broadcastable [..., 3] -> [..., 3] (wrapped)."""
     c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])  # [...]
     f, l_, d = deltas[..., 0], deltas[..., 1], deltas[..., 2]  # [...]
-    x = pose[..., 0] + c * f - s * l_  # [...]
-    y = pose[..., 1] + s * f + c * l_  # [...]
-    return np.stack(np.broadcast_arrays(x, y, wrap_angle(pose[..., 2] + d)), axis=-1)  # [..., 3]
+    out = np.empty(np.broadcast_shapes(pose.shape, deltas.shape))  # [..., 3]
+    out[..., 0] = pose[..., 0] + c * f - s * l_
+    out[..., 1] = pose[..., 1] + s * f + c * l_
+    out[..., 2] = wrap_angle(pose[..., 2] + d)
+    return out  # [..., 3]
 
 
 @dataclass(frozen=True)
