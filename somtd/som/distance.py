@@ -77,9 +77,14 @@ def x_operand(x: torch.Tensor) -> torch.Tensor:
 
 def w_operand(w: torch.Tensor, w_sq: torch.Tensor | None = None) -> torch.Tensor:
     """[-2 w, ||w||^2] transposed, the prototype side of the winner matmul, [A, N, D] -> [A, D+1, N]."""
+    a, n, d = w.shape
+    wa = w.new_empty((a, n, d + 1))  # [A, N, D+1]
+    torch.mul(w, -2.0, out=wa[..., :d])  # [A, N, D]
     if w_sq is None:
-        w_sq = sq_norms(w)  # [A, N]
-    return torch.cat((-2.0 * w, w_sq.unsqueeze(-1).to(w.dtype)), dim=-1).transpose(1, 2)  # [A, D+1, N]
+        torch.linalg.vecdot(w, w, out=wa[..., d])  # [A, N]
+    else:
+        wa[..., d] = w_sq  # [A, N]
+    return wa.transpose(1, 2)  # [A, D+1, N]
 
 
 def row_argmin(score: torch.Tensor) -> torch.Tensor:
@@ -105,9 +110,14 @@ def argmin_scores(
     """
     a, m, _ = xa.shape
     n = wa_t.shape[-1]
+    blocks = _blocks(xa, n, chunk)
+    if len(blocks) == 1:
+        score = torch.bmm(xa, wa_t)  # [A, M, N]  ||w||^2 - 2 x.w
+        idx = row_argmin(score)  # [A, M]
+        return idx, (score.gather(-1, idx.unsqueeze(-1)).squeeze(-1) if values else None)  # [A, M]
     idx = torch.empty((a, m), dtype=torch.long, device=xa.device)  # [A, M]
     val = torch.empty((a, m), dtype=xa.dtype, device=xa.device) if values else None  # [A, M]
-    for ab, sb in _blocks(xa, n, chunk):
+    for ab, sb in blocks:
         score = torch.bmm(xa[ab, sb], wa_t[ab])  # [a, m, N]  ||w||^2 - 2 x.w
         i = row_argmin(score)  # [a, m]
         idx[ab, sb] = i

@@ -246,7 +246,9 @@ def _winner_sums(xa: torch.Tensor, win: torch.Tensor, n: int, onehot: bool | Non
             oh = torch.nn.functional.one_hot(win[:, s0 : s0 + step], n).to(xa.dtype)  # [A, m, N]
             s.baddbmm_(oh.transpose(1, 2), xa[:, s0 : s0 + step])  # [A, N, K]
         return s  # [A, N, K]
-    flat = (win + torch.arange(a, device=xa.device).unsqueeze(-1) * n).reshape(-1)  # [A*M]
+    flat = (
+        win.reshape(-1) if a == 1 else (win + torch.arange(a, device=xa.device).unsqueeze(-1) * n).reshape(-1)
+    )  # [A*M]
     s = xa.new_zeros((a * n, k)).index_add_(0, flat, xa.reshape(a * m, k))  # [A*N, K]
     return s.view(a, n, k)  # [A, N, K]
 
@@ -292,8 +294,8 @@ def _batch_map(
             hh = _flush_tiny(hh)  # [A, m, N]
             nd.baddbmm_(hh.transpose(1, 2), xa[:, s0 : s0 + step])  # [A, N, D+1]
     num, den = nd[..., :d], nd[..., d:]  # [A, N, D], [A, N, 1]
-    ok = den > 0  # [A, N, 1]
-    return torch.where(ok, num / torch.where(ok, den, 1.0), w)  # [A, N, D]
+    # Neurons without positive total weight keep their weights (their 0/0 quotients are discarded).
+    return torch.where(den > 0, num / den, w)  # [A, N, D]
 
 
 def batch_map_epoch(
