@@ -1,31 +1,34 @@
 """pymunk physics for A x E Khepera worlds: one Space per agent, its E worlds tiled far apart.
 
 Drive. Each robot is a dynamic circle driven like pymunk's ``tank.py`` example: a kinematic control body
-carries the commanded velocity, and a PivotJoint (``max_bias = 0``, ``max_force`` = wheel friction) plus a
-GearJoint (``max_bias = 0``, ``max_force`` = rotational friction) make the robot follow it. The joints and the
-contacts are solved together, so a wall always wins against the drive and the robot cannot be pushed through
-it, unlike setting the robot's velocity every step (which re-injects the velocity after the contact solve and
-was measured to creep through thin walls). Contacts are frictionless and inelastic (smooth wooden blocks): a
-robot driven into a wall at an angle slides along it.
+carries the commanded velocity, and a PivotJoint (``max_bias = 0``, ``max_force`` = wheel friction) makes the
+robot follow it. The joint and the contacts are solved together, so a wall always wins against the drive and
+the robot cannot be pushed through it, unlike setting the robot's velocity every step (which re-injects the
+velocity after the contact solve and was measured to creep through thin walls). Contacts are frictionless and
+inelastic (smooth wooden blocks): a robot driven into a wall at an angle slides along it. Frictionless
+contacts on a round body act through its centre and exert no torque, so the heading is exactly the integral of
+the commanded turn rate: tank.py's GearJoint would only reproduce that (it did, to 1e-16), at a quarter of the
+solver's time, so the heading is taken from the exact kinematics and pymunk only moves the robot's centre.
 
 One env step = one priming ``Space.step`` plus ``physics_substeps`` steps of ``step_duration / substeps``.
 pymunk integrates positions with the velocities solved in the *previous* step, so the robot, whose velocity is
-zeroed at the start of each env step, does not move in the priming step: that step only solves the joints (and
+zeroed at the start of each env step, does not move in the priming step: that step only solves the joint (and
 any contacts) for the commanded velocity. The following substeps then move it by exactly ``v * step_duration``
 in free space, which is what the look-ahead model predicts. For arc actions (``turn_forward_speed != 0``) the
 control velocity is updated every substep to the chord of the exact arc.
 
 ``collision_slop`` is 0.1 mm (pymunk's 0.1 default is meant for pixels: 10 cm here) and ``collision_bias``
-1e-6 (an overlap shrinks ~30% per 25 ms substep instead of ~15%). The drive joints' ``max_force`` is only
+1e-6 (an overlap shrinks ~30% per 25 ms substep instead of ~15%). The drive joint's ``max_force`` is only
 1.25x what reaching full speed in one substep needs (``KheperaParams.drive_force_margin``): pymunk solves
-joints after contacts in each iteration, and a much stronger drive (5 N was tried) re-pushes the robot into the
-wall in every one of the 10 iterations, so it overlapped by the whole substep's travel and more (4.4 mm).
+joints after contacts in each iteration, and a much stronger drive (5 N was tried) re-pushes the robot into
+the wall in every one of the 10 iterations, so it overlapped by the whole substep's travel and more (4.4 mm).
 Measured now (tests/test_khepera_physics.py, 2000 steps driving into a wall, a box at 30 degrees, a circle,
 and a 5 mm thick block at 0.5 m/s): the worst overlap is one substep's travel plus the slop (2.4-2.5 mm at the
 default 1 cm per step), the centre never enters an obstacle. ``KheperaParams`` refuses settings where a
 substep would move the robot more than a quarter of its radius.
 
-Layout, measured (pymunk 7.1, this 2-core Xeon, robots with the two joints, wall box + 6 blocks per world):
+Layout, measured (pymunk 7.1, this 2-core Xeon, robots with pivot + gear joints, wall box + 6 blocks per
+world):
 
 =======================================  ==========  ============  =============
 us per ``Space.step`` call               1 world     16 worlds     256 worlds
@@ -46,16 +49,16 @@ per Space), not per body (0.5-2 us per attribute access).
 Only robots that could touch something this step (clearance < one step's travel + contact tolerance + 5 mm,
 ``robot.active_reach``) are simulated; the rest move by the exact kinematics (what pymunk gives without a
 contact, to rounding; the env's test compares both). The others stay in the Space, parked in the gap beside
-their world with their drive joints removed: measured, 256 parked robots cost 13 us per ``Space.step``
-(vs 148 us when all are driven), and toggling two joints is cheaper than adding and removing robots, which
+their world with the drive joint removed: measured, 256 parked robots cost 13 us per ``Space.step``
+(vs 148 us when all are driven), and toggling a joint is cheaper than adding and removing robots, which
 reorders pymunk's body array and forced a rebuild of the bulk-access row map (170-230 us per env step).
 With a wall-avoiding policy about 6% of the robots are simulated, with uniform random actions ~75% (they pile
 up at the walls).
 
-``step`` mutates the Spaces. What matters is the poses: they are written into pymunk at the start of every step
-(velocities zeroed) and the pending overlap correction is dropped after contacts (``flush_bias``), so a step
-without contact depends on the pose alone, exactly. The one hidden state left is pymunk's warm start: the
-drive joints and contacts begin each solve from the impulses accumulated in the previous step, which pymunk
+``step`` mutates the Spaces. What matters is the poses: they are written into pymunk at the start of every
+step (velocities zeroed) and the pending overlap correction is dropped after contacts (``flush_bias``), so a
+step without contact depends on the pose alone, exactly. The one hidden state left is pymunk's warm start: the
+drive joint and contacts begin each solve from the impulses accumulated in the previous step, which pymunk
 offers no way to save or reset. It only matters while a robot is pushing against something; measured, a
 checkpoint resumed in a fresh env then drifts from the original run by < 0.1 mm over 40 steps (free robots
 match to 1e-12).
@@ -71,7 +74,7 @@ import pymunk.batch as pb
 from pymunk._chipmunk_cffi import lib as _lib
 
 from .arena import Arena
-from .robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose, wrap_angle
+from .robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose
 
 _update_position = _lib.cpBodyUpdatePosition
 SNAP = 1e-12
@@ -114,7 +117,7 @@ class PhysicsWorlds:
 
     Only worlds flagged ``active`` (robot near a wall or block) are simulated. Every robot (body, shape and
     kinematic control body) stays in its Space for good, so the bulk-access row order never changes; an
-    inactive robot is parked in the empty gap beside its world with its two drive joints removed, where it
+    inactive robot is parked in the empty gap beside its world with its drive joint removed, where it
     costs little per substep and touches nothing. Inactive worlds move by the exact kinematics, which is what
     pymunk would produce without a contact (to rounding).
     """
@@ -129,9 +132,9 @@ class PhysicsWorlds:
         self.offsets = off.astype(np.float64)  # [E, 2]
         park = self.offsets - WORLD_GAP / 2  # [E, 2] mid-gap, below-left of each world: nothing there
         self.spaces: list[pymunk.Space] = []
-        self._objs: list[list[tuple]] = []  # per agent, per world: (ctrl, body, shape, pivot, gear)
+        self._objs: list[list[tuple]] = []  # per agent, per world: (ctrl, body, shape, pivot)
         self._ptrs: list[list] = []  # per agent, per world: the robot's cpBody pointer
-        self.joined = np.zeros((num_agents, num_envs), dtype=bool)  # [A, E] drive joints in the Space
+        self.joined = np.zeros((num_agents, num_envs), dtype=bool)  # [A, E] drive joint in the Space
         self._rob_rows: list[np.ndarray] = []  # per agent: bulk-access row of each world's robot [E]
         self._ctrl_rows: list[np.ndarray] = []  # per agent: row of each world's control body [E]
         self._arr: list[np.ndarray] = []  # per agent: bulk-write array [NB, 6] (x, y, angle, vx, vy, w)
@@ -142,7 +145,7 @@ class PhysicsWorlds:
         self.deltas = action_deltas(params)  # [K, 3]
         p = params
         moment = pymunk.moment_for_circle(p.mass, 0.0, p.body_radius)
-        max_force, max_torque = p.drive_limits()
+        max_force = p.drive_force()
         for _ in range(num_agents):
             space = pymunk.Space()
             space.iterations = p.solver_iterations
@@ -163,11 +166,8 @@ class PhysicsWorlds:
                 pivot = pymunk.PivotJoint(ctrl, body, (0.0, 0.0), (0.0, 0.0))
                 pivot.max_bias = 0.0  # velocity only: never drags the robot to the control body's position
                 pivot.max_force = max_force
-                gear = pymunk.GearJoint(ctrl, body, 0.0, 1.0)
-                gear.max_bias = 0.0
-                gear.max_force = max_torque
                 space.add(ctrl, body, shape)
-                objs.append((ctrl, body, shape, pivot, gear))
+                objs.append((ctrl, body, shape, pivot))
             # bulk-access rows, in the Space's body order (fixed from now on: bodies are never removed)
             buf = pb.Buffer()
             pb.get_space_bodies(space, pb.BodyFields.BODY_ID | _FIELDS, buf)
@@ -185,17 +185,17 @@ class PhysicsWorlds:
             self._ptrs.append([o[1]._body for o in objs])
 
     def _sync_joints(self, a: int, want: np.ndarray) -> None:
-        """Attach the drive joints of agent ``a``'s worlds in ``want`` [E]; park the others' robots."""
+        """Attach the drive joint of agent ``a``'s worlds in ``want`` [E]; park the others' robots."""
         cur = self.joined[a]  # [E]
         space, objs, arr = self.spaces[a], self._objs[a], self._arr[a]
         leave = np.flatnonzero(cur & ~want)  # [n]
         for i in leave:
-            space.remove(objs[i][3], objs[i][4])
+            space.remove(objs[i][3])
         if leave.shape[0]:
             arr[self._rob_rows[a][leave]] = self._park[leave]
             arr[self._ctrl_rows[a][leave]] = self._park[leave]
         for i in np.flatnonzero(want & ~cur):
-            space.add(objs[i][3], objs[i][4])
+            space.add(objs[i][3])
         self.joined[a] = want
 
     def flush_bias(self, mask: np.ndarray) -> None:
@@ -248,10 +248,11 @@ class PhysicsWorlds:
                 chord = np.stack([v * c, v * s], axis=-1)[None]  # [1, Ea, 2]
             gx = pw[:, 0] + self.offsets[worlds, 0]  # [Ea]
             gy = pw[:, 1] + self.offsets[worlds, 1]  # [Ea]
-            arr[rr, 0], arr[rr, 1], arr[rr, 2] = gx, gy, pw[:, 2]
-            arr[rr, 3:6] = 0.0
-            arr[cr, 0], arr[cr, 1], arr[cr, 2] = gx, gy, pw[:, 2]
-            arr[cr, 3], arr[cr, 4], arr[cr, 5] = chord[0, :, 0], chord[0, :, 1], w
+            arr[rr, 0], arr[rr, 1] = gx, gy  # the robot's angle stays 0 in pymunk: the heading is kinematic
+            arr[rr, 2:6] = 0.0
+            arr[cr, 0], arr[cr, 1] = gx, gy
+            arr[cr, 2:6] = 0.0
+            arr[cr, 3], arr[cr, 4] = chord[0, :, 0], chord[0, :, 1]
             pb.set_space_bodies(space, _FIELDS, sbuf)
             space.step(dt)  # priming: the robot (velocity 0) stays put; joints + contacts are solved
             for i in range(n):
@@ -268,16 +269,13 @@ class PhysicsWorlds:
                     pb.set_space_bodies(space, _VEL_FIELDS, vbuf)
                 space.step(dt)
             self._get_buf.clear()
-            pb.get_space_bodies(space, pb.BodyFields.POSITION | pb.BodyFields.ANGLE, self._get_buf)
-            res = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64).reshape(-1, 3)  # [NB, 3]
-            sim, rs = worlds, rr  # [Ea], [Ea]
-            got = np.stack([res[rs, 0] - self.offsets[sim, 0], res[rs, 1] - self.offsets[sim, 1],
-                            wrap_angle(res[rs, 2])], axis=1)  # [Ea, 3]
-            dev = np.abs(got - out[a, sim])  # [Es, 3]
-            dev[:, 2] = np.minimum(dev[:, 2], 2.0 * math.pi - dev[:, 2])  # heading across the wrap
-            moved = dev.max(axis=1) > SNAP  # [Es] the physics did something: a contact
-            out[a, sim[moved]] = got[moved]
-            kinematic[a, sim[moved]] = False
+            pb.get_space_bodies(space, pb.BodyFields.POSITION, self._get_buf)
+            res = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64).reshape(-1, 2)  # [NB, 2]
+            got = np.stack([res[rr, 0] - self.offsets[worlds, 0], res[rr, 1] - self.offsets[worlds, 1]],
+                           axis=1)  # [Ea, 2]
+            moved = np.abs(got - out[a, worlds, :2]).max(axis=1) > SNAP  # [Ea] the physics did something
+            out[a, worlds[moved], :2] = got[moved]  # (the heading stays the exact kinematic one)
+            kinematic[a, worlds[moved]] = False
         return out, kinematic  # [A, E, 3], [A, E]
 
     def reference_ray_hits(self, agent: int, world: int, pose: np.ndarray, rays) -> np.ndarray:

@@ -69,8 +69,8 @@ class KheperaParams:
     """pymunk ``Space.collision_bias``: fraction of an overlap left uncorrected after one second (pymunk's
     default 0.0018 corrects only ~15% of an overlap per 25 ms substep; 1e-6 corrects ~30%)."""
     drive_force_margin: float = 1.25
-    """The drive joints' ``max_force`` (wheel friction) is this times the force (torque) that brings the robot
-    from rest to the fastest commanded speed within one substep: enough to follow the wheels exactly in free
+    """The drive joint's ``max_force`` (wheel friction) is this times the force that brings the robot from rest
+    to the fastest commanded speed within one substep: enough to follow the wheels exactly in free
     space, and small enough that the contact solve wins within a few solver iterations (pymunk solves joints
     after contacts; a much stronger drive keeps re-pushing the robot into the wall for all 10 iterations)."""
     contact_tolerance: float = 1e-3
@@ -143,14 +143,11 @@ class KheperaParams:
         f, s, a = self.forward_speed, self.turn_speed, self.turn_forward_speed
         return ((a - s, a + s), (a + s, a - s), (f, f))
 
-    def drive_limits(self) -> tuple[float, float]:
-        """(max_force N, max_torque N m) of the PivotJoint and GearJoint that drive the robot."""
-        v, w = self.action_twist()  # [K], [K]
+    def drive_force(self) -> float:
+        """``max_force`` (N) of the PivotJoint that drives the robot (see ``drive_force_margin``)."""
+        v, _ = self.action_twist()  # [K]
         dt = self.step_duration / self.physics_substeps
-        inertia = 0.5 * self.mass * self.body_radius**2
-        force = self.drive_force_margin * self.mass * max(float(np.abs(v).max()), 1e-3) / dt
-        torque = self.drive_force_margin * inertia * max(float(np.abs(w).max()), 1e-2) / dt
-        return force, torque
+        return self.drive_force_margin * self.mass * max(float(np.abs(v).max()), 1e-3) / dt
 
     def action_twist(self) -> tuple[np.ndarray, np.ndarray]:
         """Per action: linear speed v [K] (m/s) and angular speed omega [K] (rad/s)."""
