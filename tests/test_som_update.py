@@ -377,3 +377,19 @@ def test_learning_5x5_map_on_uniform_square(mode):
     # measured: online QE 0.078-0.079, TE 0; batch QE 0.082, TE 0.06-0.10 (batch maps fold more at sigma 0.5)
     assert (qe < 0.09).all(), qe
     assert (te < (0.02 if mode == "online" else 0.15)).all(), te
+
+
+@pytest.mark.parametrize("per", ["epoch", "sample"])
+def test_online_map_groups_do_not_change_results(per, monkeypatch):
+    # Large populations run the online loop in groups of maps (cache-sized buffers, same table decision as a
+    # solo map); grouping must not change a single bit.
+    seeds = torch.tensor([1, 2, 3, 4, 5], dtype=torch.int64)  # [A]
+    w = _rand((5, 6, 2), 31)  # [A, N, D]
+    x = _rand((5, 130, 2), 32)  # [A, M, D]
+    mask = _rand((5, 130), 33) > 0.1  # [A, M]
+    kw = {"epochs": 2, "sigma_start": torch.tensor([2.0, 1.0, 1.5, 0.7, 1.2]), "sigma_end": 0.3,
+          "eta_start": 0.5, "eta_end": 0.05, "per": per, "seeds": seeds, "mask": mask}  # fmt: skip
+    whole = train_offline(w, x, GD2, **kw)
+    monkeypatch.setattr(upd, "_GROUP_ELEMS", 2 * 6 * 2)  # groups of 2 maps: 2, 2, 1
+    assert upd._online_group(6, 2) == 2
+    assert torch.equal(train_offline(w, x, GD2, **kw), whole)

@@ -42,6 +42,9 @@ PerMap = float | torch.Tensor
 _TABLE_MIN_M = 128
 # ... as long as the [A, N, N] table stays below this many elements (64 MiB of float32).
 _TABLE_MAX_ELEMS = 1 << 24
+# Online loops run maps in groups with [g, D, N] buffers of at most this many elements (512 KiB of float32):
+# a step is a few passes over these buffers, ~1.3x faster for 64 maps of 30x30x8 when they stay in cache.
+_GROUP_ELEMS = 1 << 17
 # Elements of an [A, chunk, N] block in the batch map's per-sample-sigma and one-hot paths.
 _BLOCK = 1 << 22
 # Elements of a [g, N, N] neighbourhood table block in the batch map (4 MiB: built and used while in cache).
@@ -90,6 +93,17 @@ def _h_table(neighbourhood: str, grid_d2: torch.Tensor, sigma: torch.Tensor) -> 
     return _flush_tiny(get_neighbourhood(neighbourhood)(grid_d2.unsqueeze(0), sigma))  # [g, N, N]
 
 
+def _online_group(n: int, d: int) -> int:
+    """Maps per group in the online loop: [g, D, N] buffers of at most _GROUP_ELEMS elements and a
+    [g, N, N] table of at most _TABLE_MAX_ELEMS (at least one map)."""
+    return max(1, min(_GROUP_ELEMS // max(1, d * n), _TABLE_MAX_ELEMS // max(1, n * n)))
+
+
+def _rows(v: PerMap, sl: slice) -> PerMap:
+    """The maps ``sl`` of a per-map value (float and [] pass through; [A] and [A, M] are sliced)."""
+    return v[sl] if isinstance(v, torch.Tensor) and v.dim() >= 1 and v.shape[0] > 1 else v
+
+
 def _online_loop(
     w: torch.Tensor,
     x: torch.Tensor,
@@ -112,6 +126,26 @@ def _online_loop(
     n = w.shape[1]
     if m == 0:
         return w.clone()  # [A, N, D]
+    group = _online_group(n, d)
+    if a > group:
+        # Independent maps, so groups run one after another: their buffers stay cache-sized, and every map
+        # takes the same code path (table or not) whatever A is, so a population member equals its solo run.
+        parts = []
+        for a0 in range(0, a, group):
+            sl = slice(a0, a0 + group)
+            parts.append(
+                _online_loop(
+                    w[sl],
+                    x[sl],
+                    grid_d2,
+                    _rows(sigma, sl),
+                    _rows(eta, sl),
+                    neighbourhood,
+                    None if mask is None else mask[sl],
+                    allow_table,
+                )  # fmt: skip
+            )  # [g, N, D]
+        return torch.cat(parts)  # [A, N, D]
     wt = w.transpose(1, 2).contiguous()  # [A, D, N]  working copy
     x = x.to(device=w.device, dtype=w.dtype)  # [A, M, D]
     grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
@@ -133,12 +167,13 @@ def _online_loop(
     else:
         argmin = row_argmin
 
+    # Group sizes keep a * n * n <= _TABLE_MAX_ELEMS whenever one map fits, so this depends on n, m only.
     use_table = (
         allow_table
         and _is_per_map(sigma)
         and _is_per_map(eta)
         and m >= _TABLE_MIN_M
-        and a * n * n <= _TABLE_MAX_ELEMS
+        and n * n <= _TABLE_MAX_ELEMS
     )
     if use_table:
         # Row c of map a holds eta_a * h(|n_c - n_i|^2; sigma_a), so a step only looks one row up.
