@@ -37,12 +37,14 @@ bench: ## run every benchmark (figures for BENCHMARKS.md; ~15 min)
 	$(BIN)/python scripts/bench_core.py
 	$(BIN)/python scripts/bench_som.py
 	$(BIN)/python scripts/bench_khepera_env.py
+	$(BIN)/python scripts/bench_khepera.py
 	$(BIN)/python scripts/bench_sweep.py
 
 bench-quick: ## every benchmark in quick mode (CI smoke: checks they run, asserts nothing about speed)
 	$(BIN)/python scripts/bench_core.py --quick
 	$(BIN)/python scripts/bench_som.py --quick
 	$(BIN)/python scripts/bench_khepera_env.py --worlds 1 16 --steps 20 --ref-steps 5
+	$(BIN)/python scripts/bench_khepera.py --quick
 	$(BIN)/python scripts/bench_sweep.py --quick
 
 reproduce: ## reproduce the paper's figures (gridworld, Khepera) into docs/results/
