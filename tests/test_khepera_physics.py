@@ -14,7 +14,7 @@ import torch
 from somtd.envs.khepera import KheperaEnv, KheperaParams
 from somtd.envs.khepera.arena import clearance_np, parse_arena
 from somtd.envs.khepera.physics import PhysicsWorlds
-from somtd.envs.khepera.robot import action_deltas, apply_deltas, kinematic_pose
+from somtd.envs.khepera.robot import action_deltas, active_reach, apply_deltas, kinematic_pose
 
 SCENES = {
     # name: (arena yaml, target point the robots drive at)
@@ -113,3 +113,24 @@ def test_params_reject_tunnelling_speeds():
         KheperaParams(forward_speed=0.5)
     with pytest.raises(ValueError, match="max_wheel_speed"):
         KheperaParams(forward_speed=1.5, physics_substeps=40)
+
+
+def test_kinematic_shortcut_equals_full_simulation():
+    """Robots far from everything move kinematically; simulating every robot gives the same poses."""
+    params = KheperaParams()
+    env = KheperaEnv("office", params, num_agents=1, num_envs=32, seeds=torch.tensor([1]))
+    state, _ = env.reset()
+    full = PhysicsWorlds(env.arena, params, 1, 32)
+    hybrid = PhysicsWorlds(env.arena, params, 1, 32)
+    pa = pb = state.pose.numpy().copy()  # [1, E, 3]
+    reach = active_reach(params)
+    rng = np.random.default_rng(0)
+    simulated = 0.0
+    for _ in range(150):
+        act = np.where(rng.random((1, 32)) < 0.7, 2, rng.integers(0, 2, (1, 32)))  # [1, E]
+        pa, _ = full.step(pa, act)
+        active = env.geometry.clearance(pb[0, :, :2])[None] < reach  # [1, E]
+        simulated += active.mean()
+        pb, _ = hybrid.step(pb, act, active)
+        assert np.abs(pa - pb).max() < 1e-9
+    assert 0.1 < simulated / 150 < 0.9

@@ -48,12 +48,12 @@ per Space), not per body (0.5-2 us per attribute access).
 
 Only robots that could touch something this step (clearance < one step's travel + contact tolerance + 5 mm,
 ``robot.active_reach``) are simulated; the rest move by the exact kinematics (what pymunk gives without a
-contact, to rounding; the env's test compares both). The others stay in the Space, parked in the gap beside
-their world with the drive joint removed: measured, 256 parked robots cost 13 us per ``Space.step``
-(vs 148 us when all are driven), and toggling a joint is cheaper than adding and removing robots, which
-reorders pymunk's body array and forced a rebuild of the bulk-access row map (170-230 us per env step).
-With a wall-avoiding policy about 6% of the robots are simulated, with uniform random actions ~75% (they pile
-up at the walls).
+contact, to rounding; tests/test_khepera_physics.py compares both). The others stay in the Space, parked
+beside their world with the drive joint removed: measured, 256 parked robots cost 13 us per ``Space.step`` (vs
+148 us when all are driven), and toggling a joint is cheaper than adding and removing robots, which reorders
+pymunk's body array and forced a rebuild of the bulk-access row map (170-230 us per env step). With a
+wall-avoiding policy about 6% of the robots are simulated, with uniform random actions ~75% (they pile up at
+the walls).
 
 ``step`` mutates the Spaces. What matters is the poses: they are written into pymunk at the start of every
 step (velocities zeroed) and the pending overlap correction is dropped after contacts (``flush_bias``), so a
