@@ -196,3 +196,20 @@ def test_representative_states_seeded_per_agent():
     assert (reps.amax(-1) > 0.2).float().mean() > 0.05, "some samples should be near walls or blocks"
     mixed = solo.representative_states(100, arenas=["empty", "cluttered"])
     assert mixed.shape == (1, 100, 8)
+
+
+def test_model_cache_sees_pose_changes(office_env):
+    env = office_env
+    state, _ = env.reset()
+    act = torch.full((A, E), 2)
+    ref = env.step(state, act)  # no look-ahead: everything computed from the pose
+    env.model(state)
+    state.pose.numpy()[0, 0, 0] += 0.0  # untouched: the step may reuse the look-ahead
+    same = env.step(state, act)
+    assert torch.equal(ref.next_obs, same.next_obs) and torch.equal(ref.info["pose"], same.info["pose"])
+    env.model(state)
+    state.pose.numpy()[0, 0, 1] += 0.05  # moved behind the env's back after the look-ahead
+    moved = env.step(state, act)
+    fresh = KheperaEnv("office", KheperaParams(), A, E, 50, seeds=torch.tensor([11, 12]))
+    assert torch.equal(moved.next_obs, fresh.step(state, act).next_obs)
+

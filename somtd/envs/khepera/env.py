@@ -160,9 +160,9 @@ class KheperaEnv:
     def _cached_model(self, state: KheperaState) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The last ``model`` result (poses, clearances, readings) if it was computed for this very state."""
         c = self._model_cache
-        if c is None or c[0]() is not state or c[1] is not state.pose or c[2] != state.pose._version:
-            return None
-        return c[3], c[4], c[5]
+        if c is None or c[0]() is not state or not np.array_equal(c[1], state.pose.numpy()):
+            return None  # another state, or its poses were changed since (in any way)
+        return c[2], c[3], c[4]
 
     # ------------------------------------------------------------------ protocol
     def reset(self) -> tuple[KheperaState, torch.Tensor]:
@@ -312,7 +312,7 @@ class KheperaEnv:
             c, s = np.cos(pose0[..., 2])[..., None], np.sin(pose0[..., 2])[..., None]  # [A, E, 1]
             reward += p.forward_reward * np.maximum(disp[..., 0] * c + disp[..., 1] * s, 0.0)  # [A, E, K]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E, K]
-        self._model_cache = (weakref.ref(state), state.pose, state.pose._version, pred, clearance, values)
+        self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values)
         obs = _scaled(values)  # [A, E, K, 8]
         return KheperaModelPrediction(
             next_obs=self._out(obs), reward=self._out(reward),
