@@ -361,7 +361,8 @@ def test_repo_sweep_config_and_its_documented_command(tmp_path: Path):
     groups = group_members(members)
     assert [len(g) for g in groups] == [40] * 4
     assert {(m.cfg.agent.som.rows, m.cfg.agent.som.cols) for m in members} == {(6, 6), (8, 8), (10, 10), (12, 12)}
-    assert {m.cfg.online.sigma for m in members} == {0.25, 0.5, 1.0, 2.0}
+    assert {m.cfg.online.sigma for m in members} == {0.1, 0.25, 0.5, 1.0}
+    assert members[0].cfg.agent.readout == "winner"
     assert {m.cfg.seed for m in members} == set(range(10))
 
 
