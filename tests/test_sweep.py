@@ -328,12 +328,16 @@ def test_ctrl_c_writes_what_finished_and_exits_130(base_yaml: Path, tmp_path: Pa
 
 
 def test_null_objective_scores_worst_not_missing():
-    members = make_members([{"episodes": 2}], TINY, seeds=1)
-    res = run_members(members, OBJECTIVES["greedy_length"])[0]
-    assert res.status == "ok"
-    if res.summary["greedy_length"] is None:
-        assert res.objective == TINY["env"]["max_steps"] + 1
-    assert OBJECTIVES["return_last10"].worst(members[0].cfg) == -math.inf
+    from somtd.sweep import score
+
+    cfg = make_members([{}], TINY, seeds=1)[0].cfg
+    eps, length, ret = OBJECTIVES["episodes_to_optimal"], OBJECTIVES["greedy_length"], OBJECTIVES["return_last10"]
+    assert score(eps, "ok", {"episodes_to_optimal": None}, cfg) == TINY["episodes"] + 1  # never optimal
+    assert score(eps, "ok", {"episodes_to_optimal": 3}, cfg) == 3.0
+    assert score(eps, "failed", {"episodes_to_optimal": 3}, cfg) == TINY["episodes"] + 1  # failed: worst
+    assert score(length, "ok", {"greedy_length": None}, cfg) == TINY["env"]["max_steps"] + 1
+    assert score(ret, "ok", {"return_last10": None}, cfg) == -math.inf
+    assert score(eps, "interrupted", None, cfg) is None  # not finished: no score at all
     assert torch.get_num_threads() == 1
 
 
