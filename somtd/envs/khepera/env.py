@@ -277,7 +277,8 @@ class KheperaEnv:
         """Look-ahead poses [..., K, 3] from poses [..., 3] and their clearance [..., K].
 
         The exact kinematic pose of each action, pushed out along the surface normal where it would overlap a
-        wall or block. ``clearance`` of ``pose`` [...] (optional) is reused for actions that do not translate.
+        wall or block (its clearance is then reported as 0: touching). ``clearance`` of ``pose`` [...]
+        (optional) is reused for actions that do not translate.
         """
         pred = apply_deltas(pose[..., None, :], self._deltas)  # [..., K, 3]
         if clearance is None:
@@ -288,7 +289,7 @@ class KheperaEnv:
         over = clear < 0.0  # [..., K]
         if over.any():
             pred[over, :2] = self.geometry.push_out(pred[over, :2])  # [n_over, 2]
-            clear[over] = self._clearance(pred[over])  # [n_over]
+            clear[over] = 0.0  # pushed out to touching: a contact
         return pred, clear  # [..., K, 3], [..., K]
 
     def model(self, state: KheperaState) -> KheperaModelPrediction:
