@@ -157,12 +157,12 @@ class KheperaEnv:
             return state.clearance.numpy()  # [A, E]
         return self._clearance(state.pose.numpy())  # [A, E]
 
-    def _cached_model(self, state: KheperaState) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The last ``model`` result (poses, clearances, readings) if it was computed for this very state."""
+    def _cached_model(self, state: KheperaState) -> tuple[np.ndarray, ...] | None:
+        """The last ``model`` result (poses, clearances, readings, pushed) if computed for this very state."""
         c = self._model_cache
         if c is None or c[0]() is not state or not np.array_equal(c[1], state.pose.numpy()):
             return None  # another state, or its poses were changed since (in any way)
-        return c[2], c[3], c[4]
+        return c[2], c[3], c[4], c[5]
 
     # ------------------------------------------------------------------ protocol
     def reset(self) -> tuple[KheperaState, torch.Tensor]:
@@ -222,9 +222,9 @@ class KheperaEnv:
             # a robot that moved exactly kinematically (far from everything, or simulated without touching
             # anything) is at the model's predicted pose: reuse the model's clearance and readings there
             # (bitwise what recomputing gives); evaluate only the robots that had a contact
-            pred, pred_clear, pred_values = cached  # [A, E, K, 3], [A, E, K], [A, E, K, 8]
+            pred, pred_clear, pred_values, pushed = cached  # [A, E, K, 3], [A, E, K], [A, E, K, 8], [A, E, K]
             aa, ee = np.indices(act.shape)  # [A, E] each
-            kinematic &= pred_clear[aa, ee, act] >= 0.0  # (a pushed-out prediction is not the kinematic pose)
+            kinematic &= ~pushed[aa, ee, act]  # (a pushed-out prediction is not the kinematic pose)
             contact = ~kinematic  # [A, E]
             pose1[kinematic] = pred[aa, ee, act][kinematic]
             clearance = pred_clear[aa, ee, act]  # [A, E]
@@ -274,12 +274,17 @@ class KheperaEnv:
     def predict_poses(self, pose: np.ndarray, clearance: np.ndarray | None = None) -> (
         tuple[np.ndarray, np.ndarray]
     ):
-        """Look-ahead poses [..., K, 3] from poses [..., 3] and their clearance [..., K].
+        """Look-ahead poses [..., K, 3] from poses [..., 3], and their clearance [..., K].
 
         The exact kinematic pose of each action, pushed out along the surface normal where it would overlap a
         wall or block (its clearance is then reported as 0: touching). ``clearance`` of ``pose`` [...]
         (optional) is reused for actions that do not translate.
         """
+        pred, clear, _ = self._predict(pose, clearance)  # [..., K, 3], [..., K]
+        return pred, clear
+
+    def _predict(self, pose: np.ndarray, clearance: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """``predict_poses`` plus ``pushed`` [..., K]: which predictions were pushed out of an overlap."""
         pred = apply_deltas(pose[..., None, :], self._deltas)  # [..., K, 3]
         if clearance is None:
             clearance = self._clearance(pose)  # [...]
@@ -290,7 +295,7 @@ class KheperaEnv:
         if over.any():
             pred[over, :2] = self.geometry.push_out(pred[over, :2])  # [n_over, 2]
             clear[over] = 0.0  # pushed out to touching: a contact
-        return pred, clear  # [..., K, 3], [..., K]
+        return pred, clear, over  # [..., K, 3], [..., K], [..., K]
 
     def model(self, state: KheperaState) -> KheperaModelPrediction:
         """Look-ahead for all 3 actions of every world without stepping pymunk.
@@ -304,7 +309,7 @@ class KheperaEnv:
         """
         p = self.params
         pose0 = state.pose.numpy()  # [A, E, 3]
-        pred, clearance = self.predict_poses(pose0, self._state_clearance(state))  # [A, E, K, 3], [A, E, K]
+        pred, clearance, pushed = self._predict(pose0, self._state_clearance(state))  # [A,E,K,3], [A,E,K] x2
         collision = clearance < p.contact_tolerance  # [A, E, K]
         values = self._readings(pred)  # [A, E, K, 8]
         reward = np.where(collision, p.collision_reward, 0.0)  # [A, E, K]
@@ -313,7 +318,7 @@ class KheperaEnv:
             c, s = np.cos(pose0[..., 2])[..., None], np.sin(pose0[..., 2])[..., None]  # [A, E, 1]
             reward += p.forward_reward * np.maximum(disp[..., 0] * c + disp[..., 1] * s, 0.0)  # [A, E, K]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E, K]
-        self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values)
+        self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values, pushed)
         obs = _scaled(values)  # [A, E, K, 8]
         return KheperaModelPrediction(
             next_obs=self._out(obs), reward=self._out(reward),
