@@ -74,21 +74,19 @@ class KheperaParams:
     space, and small enough that the contact solve wins within a few solver iterations (pymunk solves joints
     after contacts; a much stronger drive keeps re-pushing the robot into the wall for all 10 iterations)."""
     contact_tolerance: float = 1e-3
-    """A step ends in contact (reward -1) when the robot's distance to a wall or block is below this (metres).
-    """
+    """A step ends in contact (reward -1) when the robot's distance to a wall or block is below this (metres)."""
     sensor_range: float = 0.05
     """Distance from the body surface at which an IR reading falls to 0 (Khepera: about 5 cm)."""
     sensor_rays: int = 3
-    """Rays per sensor, spread evenly over ``sensor_aperture``; the reading is the mean of the rays' values.
-    """
+    """Rays per sensor, spread evenly over ``sensor_aperture``; the reading is the mean of the rays' values."""
     sensor_aperture: float = 30.0
     """Total opening angle of a sensor's ray fan, degrees (ignored for a single ray)."""
     sensor_exponent: float = 1.0
-    """Response ``1023 * (1 - d / sensor_range) ** sensor_exponent`` for surface distance d < range, else 0.
-    """
-    sensor_inset: float = 0.003
+    """Response ``1023 * (1 - d / sensor_range) ** sensor_exponent`` for surface distance d < range, else 0."""
+    sensor_inset: float = 0.0035
     """Rays start this far inside the body rim (distances are still measured from the rim), so that a sensor
-    pressed against a block (overlap up to the physics' few tenths of a mm) still sees it."""
+    pressed into a block still sees it: the physics overlaps by up to one substep's travel plus the slop
+    (2.6 mm by default). At least that + 0.5 mm is used whatever this says (``ray_inset``)."""
     noise_std: float = 0.0
     """Std of Gaussian noise added to each reading in raw units (0..1023), then clipped; 0 = noise-free."""
     state_threshold: float = 0.25
@@ -121,8 +119,8 @@ class KheperaParams:
             raise ValueError(f"drive_force_margin must be >= 1, got {self.drive_force_margin}")
         if not 0.0 < self.collision_bias < 1.0:
             raise ValueError(f"collision_bias must be in (0, 1), got {self.collision_bias}")
-        if not 0.0 <= self.sensor_inset < self.body_radius:
-            raise ValueError("sensor_inset must be in [0, body_radius)")
+        if not 0.0 <= self.sensor_inset < self.body_radius / 2:
+            raise ValueError("sensor_inset must be in [0, body_radius / 2)")
         v, _ = self.action_twist()  # [K]
         travel = float(np.abs(v).max()) * self.step_duration / self.physics_substeps
         if travel > self.body_radius / 4:
@@ -148,6 +146,14 @@ class KheperaParams:
         v, _ = self.action_twist()  # [K]
         dt = self.step_duration / self.physics_substeps
         return self.drive_force_margin * self.mass * max(float(np.abs(v).max()), 1e-3) / dt
+
+    @property
+    def ray_inset(self) -> float:
+        """The inset actually used: ``sensor_inset``, but at least the worst overlap (substep travel + slop)
+        + 0.5 mm."""
+        v, _ = self.action_twist()  # [K]
+        worst = float(np.abs(v).max()) * self.step_duration / self.physics_substeps + self.collision_slop
+        return max(self.sensor_inset, worst + 0.0005)
 
     def action_twist(self) -> tuple[np.ndarray, np.ndarray]:
         """Per action: linear speed v [K] (m/s) and angular speed omega [K] (rad/s)."""
@@ -239,7 +245,7 @@ def sensor_rays(params: KheperaParams) -> SensorRays:
     """Ray fans at the Webots Khepera1.proto positions, moved onto the rim (radius body_radius - inset)."""
     pos = np.asarray(SENSOR_POSITIONS_WEBOTS, dtype=np.float64)  # [K, 2]
     ang_pos = np.arctan2(pos[:, 1], pos[:, 0])  # [K]
-    r0 = params.body_radius - params.sensor_inset
+    r0 = params.body_radius - params.ray_inset
     base = np.stack([r0 * np.cos(ang_pos), r0 * np.sin(ang_pos)], axis=1)  # [K, 2]
     j = params.sensor_rays
     half = math.radians(params.sensor_aperture) / 2.0
