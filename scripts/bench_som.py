@@ -1,0 +1,555 @@
+#!/usr/bin/env python
+"""Benchmark somtd.som against peer SOM libraries (tracker issue 5).
+
+Every peer starts from the SAME initial codebook (``somtd.som.uniform_init`` of the seed), uses a Gaussian
+neighbourhood of the same width (exp(-d2 / (2 sigma^2)) on the grid) and, where the library allows, the same
+linear schedules. QE and TE are computed identically for all, by ``qe_te`` below (numpy float64, from the
+final weights), not by the libraries' own methods.
+
+Workloads
+- A: 30x30 map, 8-dim uniform inputs, 10,000 samples, 10 epochs, sigma 5 -> 0.5, eta 0.5 -> 0.01 (linear).
+- B: 10x10 map, the 289 cell coordinates of a 17x17 grid scaled to [0, 1], 100 epochs, sigma 3 -> 0.5,
+  eta 0.5 -> 0.01 (linear; the gridworld pre-training values in configs/gridworld.yaml).
+- Winner search: 900x8 codebook at batch 4096, and batched [A=64, M=48, N=900, D=8], against
+  torch.cdist + argmin, as a fraction of the fp32 matmul bound measured in the same run.
+- Population: 64 independent 30x30 maps (workload A each, own seed and data) trained at once by somtd,
+  against 64 sequential runs of each peer (extrapolated from the workload-A runs, and said so).
+
+Usage: .venv/bin/python scripts/bench_som.py [--quick] [--threads N] [--seeds K] [--no-population]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import warnings
+
+
+def _args() -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="1 seed, fewer samples and epochs (smoke run)")
+    p.add_argument("--threads", type=int, default=1, help="torch / BLAS / OpenMP threads (default 1)")
+    p.add_argument("--seeds", type=int, default=None, help="seeds for workloads A and B (default 5, quick 1)")
+    p.add_argument("--no-population", action="store_true", help="skip the 64-map population case")
+    p.add_argument(
+        "--torchsom-seeds", type=int, default=1, help="torchsom is slow (batch_size=1): seeds to run"
+    )
+    return p.parse_args()
+
+
+ARGS = _args()
+# Thread counts must be fixed before numpy / torch load their BLAS.
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_v] = str(ARGS.threads)
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from somtd import som as S  # noqa: E402
+
+torch.set_num_threads(ARGS.threads)
+warnings.filterwarnings("ignore")
+
+SKIPPED: dict[str, str] = {}
+
+
+def _try_import():
+    """Import the peers; record a reason for each one that is missing."""
+    peers = {}
+    try:
+        from minisom import MiniSom
+
+        peers["minisom"] = MiniSom
+    except Exception as e:  # noqa: BLE001
+        SKIPPED["MiniSom"] = f"import failed: {e!r}"
+    try:
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):  # xpysom prints a CuPy warning on import
+            from xpysom import XPySom
+        peers["xpysom"] = XPySom
+    except Exception as e:  # noqa: BLE001
+        SKIPPED["XPySom"] = f"import failed: {e!r}"
+    try:
+        from torchsom.core import SOM as TorchSOM
+
+        peers["torchsom"] = TorchSOM
+    except Exception as e:  # noqa: BLE001
+        SKIPPED["torchsom"] = f"import failed: {e!r}"
+    try:
+        import somoclu
+
+        if not hasattr(somoclu, "Somoclu"):
+            raise ImportError("no Somoclu class")
+        peers["somoclu"] = somoclu
+    except Exception as e:  # noqa: BLE001
+        SKIPPED["somoclu"] = (
+            "not installed: `pip install somoclu` fails to build (setup needs numpy at build time; with "
+            f"--no-build-isolation it builds a wheel without the compiled library) ({type(e).__name__})"
+        )
+    return peers
+
+
+PEERS = _try_import()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# shared helpers
+
+
+def qe_te(x: np.ndarray, w: np.ndarray, rows: int, cols: int) -> tuple[float, float]:
+    """QE (mean Euclidean distance to the BMU) and TE (fraction of samples whose best and second-best units
+    are not 8-neighbours), in numpy float64 from the final weights, identical for every implementation."""
+    x = np.asarray(x, dtype=np.float64).reshape(len(x), -1)
+    w = np.asarray(w, dtype=np.float64).reshape(rows * cols, -1)
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    qe_sum, te_n = 0.0, 0
+    for s in range(0, len(x), 512):
+        d2 = ((x[s : s + 512, None, :] - w[None, :, :]) ** 2).sum(-1)  # [m, N]
+        best = d2.argmin(1)
+        rng = np.arange(len(best))
+        qe_sum += np.sqrt(d2[rng, best]).sum()
+        d2[rng, best] = np.inf
+        second = d2.argmin(1)
+        cheb = np.maximum(np.abs(r[best] - r[second]), np.abs(c[best] - c[second]))
+        te_n += int((cheb != 1).sum())
+    return qe_sum / len(x), te_n / len(x)
+
+
+def lin(start: float, end: float, t: float, T: float) -> float:
+    """The linear schedule used by every implementation: start at t = 0, end at t = T."""
+    return start if T <= 0 else start + (end - start) * min(t / T, 1.0)
+
+
+def init_codebook(seed: int, n: int, d: int, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The shared initial codebook [N, D] (float32 values; peers get them as float64 where they need it)."""
+    w = S.uniform_init(
+        torch.tensor([seed]),
+        n,
+        torch.as_tensor(low, dtype=torch.float32),
+        torch.as_tensor(high, dtype=torch.float32),
+    )
+    return w[0].numpy()
+
+
+class Cfg:
+    def __init__(self, name, rows, cols, epochs, s0, s1, e0, e1):
+        self.name, self.rows, self.cols, self.epochs = name, rows, cols, epochs
+        self.s0, self.s1, self.e0, self.e1 = s0, s1, e0, e1
+
+    @property
+    def n(self) -> int:
+        return self.rows * self.cols
+
+
+# ---------------------------------------------------------------------------------------------------------
+# runners: each returns (final weights [N, D] numpy, training seconds)
+
+
+def run_somtd(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, per: str = "epoch"):
+    gd2 = S.grid_sq_dists(S.grid_coords(cfg.rows, cfg.cols))  # [N, N]
+    xt = torch.as_tensor(x, dtype=torch.float32).unsqueeze(0)  # [1, M, D]
+    wt = torch.as_tensor(w0, dtype=torch.float32).unsqueeze(0)  # [1, N, D]
+    kw = dict(
+        epochs=cfg.epochs,
+        sigma_start=cfg.s0,
+        sigma_end=cfg.s1,
+        eta_start=cfg.e0,
+        eta_end=cfg.e1,
+        schedule="linear",
+        mode=mode,
+        per=per,
+        seeds=torch.tensor([seed]),
+    )
+    t = time.perf_counter()
+    w = S.train_offline(wt, xt, gd2, **kw)
+    return w[0].numpy(), time.perf_counter() - t
+
+
+def run_minisom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, per: str = "epoch"):
+    MiniSom = PEERS["minisom"]
+    m = MiniSom(
+        cfg.rows,
+        cfg.cols,
+        x.shape[1],
+        sigma=cfg.s0,
+        learning_rate=cfg.e0,
+        neighborhood_function="gaussian",
+        random_seed=seed,
+    )
+    m._weights = w0.astype(np.float64).reshape(cfg.rows, cfg.cols, -1).copy()
+    xd = x.astype(np.float64)
+    M, E = len(x), cfg.epochs
+    if mode == "batch":
+        # train_batch_offline blends w = (1 - lr) w + lr * batch_map(w): lr = 1 is Kohonen's batch map.
+        m._learning_rate_decay_function = lambda lr, t, T: 1.0
+        m._sigma_decay_function = lambda s, t, T: lin(cfg.s0, cfg.s1, t, T - 1)
+        t = time.perf_counter()
+        m.train_batch_offline(xd, E)
+    elif per == "epoch":
+        # use_epochs: t = epoch, T = epochs; the order is one shuffle repeated every epoch (MiniSom's choice).
+        m._learning_rate_decay_function = lambda lr, t, T: lin(cfg.e0, cfg.e1, t, T - 1)
+        m._sigma_decay_function = lambda s, t, T: lin(cfg.s0, cfg.s1, t, T - 1)
+        t = time.perf_counter()
+        m.train(xd, E, random_order=True, use_epochs=True)
+    else:
+        # per sample: t = iteration, T = epochs * M; the order shuffles the multiset of epochs copies.
+        m._learning_rate_decay_function = lambda lr, t, T: lin(cfg.e0, cfg.e1, t, T - 1)
+        m._sigma_decay_function = lambda s, t, T: lin(cfg.s0, cfg.s1, t, T - 1)
+        t = time.perf_counter()
+        m.train(xd, E * M, random_order=True, use_epochs=False)
+    return m.get_weights().reshape(cfg.n, -1), time.perf_counter() - t
+
+
+def run_xpysom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "batch", per: str = "epoch"):
+    XPySom = PEERS["xpysom"]
+    # decay 'linear' is v0 + (vN - v0) * t / (epochs - 1): the same schedule; std_coeff = 1 makes its Gaussian
+    # exp(-d2 / (2 (std_coeff sigma)^2)) the same width. xp=numpy (no CuPy); eta cancels in its batch map.
+    m = XPySom(
+        cfg.rows,
+        cfg.cols,
+        x.shape[1],
+        sigma=cfg.s0,
+        sigmaN=cfg.s1,
+        learning_rate=cfg.e0,
+        learning_rateN=cfg.e1,
+        decay_function="linear",
+        neighborhood_function="gaussian",
+        std_coeff=1.0,
+        random_seed=seed,
+        xp=np,
+    )
+    m._weights = w0.astype(np.float32).reshape(cfg.rows, cfg.cols, -1).copy()
+    t = time.perf_counter()
+    m.train(x.astype(np.float32), cfg.epochs)
+    return np.asarray(m._weights).reshape(cfg.n, -1), time.perf_counter() - t
+
+
+def run_torchsom(
+    cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "online", per: str = "epoch"
+):
+    TorchSOM = PEERS["torchsom"]
+    # batch_size=1 makes its mini-batch rule w += lr/B sum_b h_b (x_b - w) the online rule (eq. 3). Its fit()
+    # also computes QE and TE of every batch (library behaviour, included in the time). Schedules: its
+    # precomputed per-epoch tensors are replaced by the linear ones.
+    m = TorchSOM(
+        x=cfg.rows,
+        y=cfg.cols,
+        num_features=x.shape[1],
+        epochs=cfg.epochs,
+        batch_size=1,
+        sigma=cfg.s0,
+        learning_rate=cfg.e0,
+        neighborhood_function="gaussian",
+        device="cpu",
+        search_backend="torch",
+        random_seed=seed,
+    )
+    T = cfg.epochs - 1
+    m.lr_schedule = torch.tensor([lin(cfg.e0, cfg.e1, e, T) for e in range(cfg.epochs)])
+    m.sigma_schedule = torch.tensor([lin(cfg.s0, cfg.s1, e, T) for e in range(cfg.epochs)])
+    with torch.no_grad():
+        m.weights.data.copy_(torch.as_tensor(w0, dtype=torch.float32).view(cfg.rows, cfg.cols, -1))
+    torch.manual_seed(seed)
+    t = time.perf_counter()
+    m.fit(torch.as_tensor(x, dtype=torch.float32), verbose=False)
+    return m.weights.detach().numpy().reshape(cfg.n, -1), time.perf_counter() - t
+
+
+# (label, family, runner, mode, per); family groups the rows that compete (same update rule).
+IMPLS = [
+    ("somtd online (per-epoch sched.)", "online", run_somtd, "online", "epoch"),
+    ("somtd online (per-sample sched.)", "online", run_somtd, "online", "sample"),
+    ("somtd batch map", "batch", run_somtd, "batch", "epoch"),
+    ("MiniSom online (per-epoch)", "online", run_minisom, "online", "epoch"),
+    ("MiniSom online (per-sample)", "online", run_minisom, "online", "sample"),
+    ("MiniSom batch (train_batch_offline)", "batch", run_minisom, "batch", "epoch"),
+    ("XPySom batch (numpy)", "batch", run_xpysom, "batch", "epoch"),
+    ("torchsom online (batch_size=1)", "online", run_torchsom, "online", "epoch"),
+]
+PEER_OF = {run_minisom: "minisom", run_xpysom: "xpysom", run_torchsom: "torchsom"}
+
+
+def _warm_up():
+    """One tiny run of each somtd path so one-time costs (allocator, kernels) are not timed."""
+    cfg = Cfg("warm", 5, 5, 2, 2.0, 0.5, 0.5, 0.1)
+    x = np.random.default_rng(0).random((300, 3), dtype=np.float32)
+    w0 = init_codebook(0, cfg.n, 3, np.zeros(3), np.ones(3))
+    for mode, per in (("online", "epoch"), ("online", "sample"), ("batch", "epoch")):
+        run_somtd(cfg, x, w0, 0, mode, per)
+
+
+def run_workload(cfg: Cfg, make_data, seeds: list[int]) -> dict[str, list[tuple[float, float, float]]]:
+    """Every implementation on every seed: label -> [(samples/s, QE, TE)].
+
+    Seed-major (all implementations back to back on one seed, then the next), so a change in machine load
+    hits every implementation alike; tables report the median speed over seeds.
+    """
+    res: dict[str, list[tuple[float, float, float]]] = {}
+    for k, seed in enumerate(seeds):
+        x = make_data(seed)
+        w0 = init_codebook(seed, cfg.n, x.shape[1], x.min(0), x.max(0))
+        for label, _fam, fn, mode, per in IMPLS:
+            peer = PEER_OF.get(fn)
+            if peer is not None and peer not in PEERS:
+                continue
+            if fn is run_torchsom and k >= ARGS.torchsom_seeds:
+                continue
+            w, sec = fn(cfg, x, w0, seed, mode, per)
+            qe, te = qe_te(x, w, cfg.rows, cfg.cols)
+            res.setdefault(label, []).append((cfg.epochs * len(x) / sec, qe, te))
+            print(
+                f"  [{cfg.name}] seed {seed} {label:38s} {cfg.epochs * len(x) / sec:12,.0f} samples/s "
+                f"QE {qe:.4f} TE {te:.4f} ({sec:.2f} s)",
+                flush=True,
+            )
+    return {label: res[label] for label, *_ in IMPLS if label in res}
+
+
+def print_table(title: str, res: dict[str, list[tuple[float, float, float]]]) -> dict[str, float]:
+    fam = {label: f for label, f, *_ in IMPLS}
+    best_peer = {}
+    for label, rows in res.items():
+        if not label.startswith("somtd"):
+            f = fam[label]
+            best_peer[f] = max(best_peer.get(f, 0.0), float(np.median([r[0] for r in rows])))
+    print(f"\n### {title}\n")
+    print(
+        "| implementation | seeds | samples/s (median) | QE (mean ± sd) | TE (mean ± sd) | vs best peer (same rule) |"
+    )
+    print("|---|---:|---:|---:|---:|---:|")
+    speeds = {}
+    for label, rows in res.items():
+        a = np.array(rows)
+        sp = float(np.median(a[:, 0]))
+        speeds[label] = sp
+        bp = best_peer.get(fam[label])
+        ratio = f"{sp / bp:.2f}x" if bp else "n/a"
+        print(
+            f"| {label} | {len(rows)} | {sp:,.0f} | {a[:, 1].mean():.4f} ± {a[:, 1].std():.4f} | "
+            f"{a[:, 2].mean():.4f} ± {a[:, 2].std():.4f} | {ratio} |"
+        )
+    return speeds
+
+
+# ---------------------------------------------------------------------------------------------------------
+# winner search
+
+
+def _best_time(f, reps: int) -> float:
+    f()
+    best = float("inf")
+    for _ in range(reps):
+        t = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def matmul_gflops() -> float:
+    """This machine's fp32 matmul rate (GFLOP/s) with the configured threads: best of 2048^3 products."""
+    a, b = torch.rand(2048, 2048), torch.rand(2048, 2048)
+    sec = _best_time(lambda: torch.mm(a, b), 5)
+    return 2 * 2048**3 / sec / 1e9
+
+
+def winner_search(peak: float) -> list[tuple[str, float, float, float]]:
+    out = []
+    g = torch.Generator().manual_seed(0)
+    for name, a, m in (("900x8 codebook, batch 4096", 1, 4096), ("batched A=64, M=48, N=900, D=8", 64, 48)):
+        x = torch.rand(a, m, 8, generator=g)  # [A, M, D]
+        w = torch.rand(a, 900, 8, generator=g)  # [A, N, D]
+        reps = 50
+        t_s = _best_time(lambda x=x, w=w: S.winners(x, w), reps)
+        t_c = _best_time(lambda x=x, w=w: torch.cdist(x, w).argmin(-1), reps)
+        assert torch.equal(S.winners(x, w)[0], torch.cdist(x, w).argmin(-1)), "winner mismatch"
+        flops = 2 * a * m * 900 * 8
+        out.append((name, t_s, t_c, flops))
+        print(
+            f"\n{name}: somtd winners {t_s * 1e3:.3f} ms ({flops / t_s / 1e9:.2f} GFLOP/s = "
+            f"{flops / t_s / 1e9 / peak:.1%} of the matmul bound), cdist+argmin {t_c * 1e3:.3f} ms "
+            f"({flops / t_c / 1e9 / peak:.1%}), speed-up {t_c / t_s:.2f}x"
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# population
+
+
+def population(cfg: Cfg, make_data, n_maps: int, res_a: dict) -> dict[str, float]:
+    seeds = list(range(1000, 1000 + n_maps))
+    xs = [make_data(s) for s in seeds]
+    x = torch.as_tensor(np.stack(xs), dtype=torch.float32)  # [A, M, D]
+    w0 = torch.stack(
+        [
+            torch.as_tensor(init_codebook(s, cfg.n, 8, xi.min(0), xi.max(0)))
+            for s, xi in zip(seeds, xs, strict=True)
+        ]
+    )
+    gd2 = S.grid_sq_dists(S.grid_coords(cfg.rows, cfg.cols))  # [N, N]
+    total = n_maps * cfg.epochs * x.shape[1]
+    speeds = {}
+    print(
+        f"\n### Population: {n_maps} maps of {cfg.rows}x{cfg.cols}, {x.shape[1]} samples x"
+        f" {cfg.epochs} epochs each\n"
+    )
+    print("| implementation | how | aggregate samples/s | QE (mean) | TE (mean) |")
+    print("|---|---|---:|---:|---:|")
+    for label, mode, per in (
+        (f"somtd batch map, {n_maps} at once", "batch", "epoch"),
+        (f"somtd online (per-epoch sched.), {n_maps} at once", "online", "epoch"),
+    ):
+        t = time.perf_counter()
+        w = S.train_offline(
+            w0,
+            x,
+            gd2,
+            epochs=cfg.epochs,
+            sigma_start=cfg.s0,
+            sigma_end=cfg.s1,
+            eta_start=cfg.e0,
+            eta_end=cfg.e1,
+            schedule="linear",
+            mode=mode,
+            per=per,
+            seeds=torch.tensor(seeds),
+        )
+        sec = time.perf_counter() - t
+        q = [qe_te(xs[k], w[k].numpy(), cfg.rows, cfg.cols) for k in range(0, n_maps, 8)]
+        speeds[label] = total / sec
+        print(
+            f"| {label} | measured, {sec:.1f} s | {total / sec:,.0f} | {np.mean([a for a, _ in q]):.4f} | "
+            f"{np.mean([b for _, b in q]):.4f} (every 8th map) |"
+        )
+    for label, rows in res_a.items():
+        if label.startswith("somtd"):
+            continue
+        sp = float(np.median([r[0] for r in rows]))
+        speeds[label] = sp  # sequential runs: the aggregate rate equals one run's rate
+        print(
+            f"| {label} | {n_maps} sequential runs, extrapolated from the workload-A runs "
+            f"({n_maps} x {total / n_maps / sp:.1f} s = {total / sp:.0f} s) | {sp:,.0f} | (as A) | (as A) |"
+        )
+    return speeds
+
+
+# ---------------------------------------------------------------------------------------------------------
+
+
+def main() -> None:
+    quick = ARGS.quick
+    n_seeds = ARGS.seeds or (1 if quick else 5)
+    seeds = list(range(n_seeds))
+    m_a = 2000 if quick else 10_000
+    cfg_a = Cfg("A", 30, 30, 3 if quick else 10, 5.0, 0.5, 0.5, 0.01)
+    cfg_b = Cfg("B", 10, 10, 20 if quick else 100, 3.0, 0.5, 0.5, 0.01)
+
+    def data_a(seed: int) -> np.ndarray:
+        return np.random.default_rng(seed).random((m_a, 8), dtype=np.float32)
+
+    cells = np.stack(np.meshgrid(np.arange(17), np.arange(17), indexing="ij"), -1).reshape(-1, 2) / 16.0
+
+    def data_b(seed: int) -> np.ndarray:
+        return cells.astype(np.float32)
+
+    print(f"# somtd.som benchmark ({'quick' if quick else 'full'})\n")
+    print(f"command: {' '.join([os.path.basename(sys.executable)] + sys.argv)}")
+    print(f"torch {torch.__version__}, numpy {np.__version__}, threads {ARGS.threads}, cpu: {_cpu_name()}")
+    for k, v in SKIPPED.items():
+        print(f"skipped {k}: {v}")
+    print(f"peers: {', '.join(sorted(PEERS))}; torchsom runs {ARGS.torchsom_seeds} seed(s) (slow)")
+    print(
+        f"load average at start: {os.getloadavg()[0]:.2f} (machine shared with other jobs: speeds are noisy)"
+    )
+    _warm_up()
+    peak = matmul_gflops()
+    print(f"fp32 matmul bound: {peak:.1f} GFLOP/s (torch.mm 2048^3, {ARGS.threads} thread(s))")
+
+    print(f"\n## Workload A: 30x30 map, 8-D uniform, {m_a} samples, {cfg_a.epochs} epochs, seeds {seeds}")
+    res_a = run_workload(cfg_a, data_a, seeds)
+    sp_a = print_table(f"Workload A ({m_a} samples x {cfg_a.epochs} epochs, 30x30, D=8)", res_a)
+
+    print(
+        f"\n## Workload B: 10x10 map, 289 cells of a 17x17 grid in [0, 1]^2, {cfg_b.epochs} epochs,"
+        f" seeds {seeds}"
+    )
+    res_b = run_workload(cfg_b, data_b, seeds)
+    print_table(f"Workload B (289 samples x {cfg_b.epochs} epochs, 10x10, D=2)", res_b)
+
+    print("\n## Winner search")
+    ws = winner_search(peak)
+
+    sp_pop = {}
+    if not ARGS.no_population:
+        n_maps = 8 if quick else 64
+        sp_pop = population(cfg_a, data_a, n_maps, res_a)
+
+    # targets -----------------------------------------------------------------------------------------
+    print("\n## Targets\n")
+
+    def qual(label):
+        a = np.array(res_a[label])
+        return a[:, 1].mean(), a[:, 2].mean()
+
+    def check(name, ok, detail):
+        print(f"- {'MET ' if ok else 'MISSED'} {name}: {detail}")
+
+    if "XPySom batch (numpy)" in res_a:
+        r = sp_a["somtd batch map"] / sp_a["XPySom batch (numpy)"]
+        (q1, t1), (q2, t2) = qual("somtd batch map"), qual("XPySom batch (numpy)")
+        check(
+            "batch map >= 3x XPySom at QE within 2% and TE within 0.01",
+            r >= 3 and abs(q1 - q2) <= 0.02 * q2 and abs(t1 - t2) <= 0.01,
+            f"{r:.2f}x, QE {q1:.4f} vs {q2:.4f} ({(q1 - q2) / q2:+.1%}), TE {t1:.4f} vs {t2:.4f}",
+        )
+    if "MiniSom online (per-epoch)" in res_a:
+        for ours, theirs in (
+            ("somtd online (per-epoch sched.)", "MiniSom online (per-epoch)"),
+            ("somtd online (per-sample sched.)", "MiniSom online (per-sample)"),
+        ):
+            r = sp_a[ours] / sp_a[theirs]
+            (q1, t1), (q2, t2) = qual(ours), qual(theirs)
+            check(
+                f"{ours} >= 1.5x (stretch 3x) {theirs} at equal quality",
+                r >= 1.5,
+                f"{r:.2f}x{' (stretch met)' if r >= 3 else ''}, QE {q1:.4f} vs {q2:.4f},"
+                f" TE {t1:.4f} vs {t2:.4f}",
+            )
+    if sp_pop:
+        n_maps = 8 if quick else 64
+        # Same rule on both sides: a population trained at once vs the peer's sequential runs.
+        pairs = (
+            (f"somtd batch map, {n_maps} at once", "MiniSom batch (train_batch_offline)"),
+            (f"somtd batch map, {n_maps} at once", "XPySom batch (numpy)"),
+            (f"somtd online (per-epoch sched.), {n_maps} at once", "MiniSom online (per-epoch)"),
+        )
+        for ours, theirs in pairs:
+            if ours in sp_pop and theirs in sp_pop:
+                r = sp_pop[ours] / sp_pop[theirs]
+                check(f"population: {ours} >= 30x {theirs} sequential", r >= 30, f"{r:.1f}x")
+        ours, theirs = f"somtd batch map, {n_maps} at once", "MiniSom online (per-epoch)"
+        if ours in sp_pop and theirs in sp_pop:
+            print(f"  (for reference, {ours} vs {theirs} sequential: {sp_pop[ours] / sp_pop[theirs]:.1f}x)")
+    for name, t_s, t_c, _ in ws:
+        check(f"winner search {name} >= 2x cdist+argmin", t_c / t_s >= 2, f"{t_c / t_s:.2f}x")
+    print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip() + f", {os.cpu_count()} logical cores"
+    except OSError:
+        pass
+    return "unknown"
+
+
+if __name__ == "__main__":
+    main()
