@@ -155,3 +155,15 @@ def test_vector_env_partial_reset():
     assert info["t"].tolist() == [0, 1, 0]
     with pytest.raises(ValueError):
         envs.step(np.array([1, 1, 4]))
+
+
+def test_importing_somtd_envs_registers_khepera_too():
+    import gymnasium
+    from gymnasium.utils.env_checker import check_env
+
+    import somtd.envs  # noqa: F401
+
+    env = gymnasium.make("somtd/Khepera-v0", render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (8,) and env.render().ndim == 3

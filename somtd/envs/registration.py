@@ -1,6 +1,7 @@
 """Gymnasium registration of the somtd envs.
 
-``register_envs()`` registers ``somtd/GridWorld-v0``: single env ``gridworld_gym:GridWorldEnv``, native
+``register_envs()`` registers ``somtd/Khepera-v0`` (``khepera.gym_env``, rgb_array rendering) and
+``somtd/GridWorld-v0``: single env ``gridworld_gym:GridWorldEnv``, native
 vector env ``gridworld_gym:GridWorldVectorEnv`` (``make_vec(id, n, vectorization_mode="vector_entry_point")``,
 which is also ``make_vec``'s default for this id; ask for ``"sync"`` to get a ``SyncVectorEnv``). It is
 idempotent: ids already in ``gymnasium.registry`` are left alone.
@@ -15,6 +16,7 @@ from __future__ import annotations
 import gymnasium
 
 GRIDWORLD_ID = "somtd/GridWorld-v0"
+KHEPERA_ID = "somtd/Khepera-v0"
 
 
 def register_envs() -> None:
@@ -25,4 +27,10 @@ def register_envs() -> None:
             entry_point="somtd.envs.gridworld_gym:GridWorldEnv",
             vector_entry_point="somtd.envs.gridworld_gym:GridWorldVectorEnv",
             kwargs={"map_name": "paper17"},
+        )
+    if KHEPERA_ID not in gymnasium.registry:  # string entry points: pymunk is imported only on make()
+        gymnasium.register(
+            id=KHEPERA_ID,
+            entry_point="somtd.envs.khepera.gym_env:KheperaGymEnv",
+            vector_entry_point="somtd.envs.khepera.gym_env:KheperaVectorEnv",
         )

@@ -31,6 +31,7 @@ from somtd.som import (
     mean_neighbour_spacing,
     neighbourhood,
     sq_distances,
+    winners,
 )
 from somtd.values.base import normalised_update
 
@@ -93,19 +94,19 @@ class SomValueMap:
         return torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
-        d2 = sq_distances(obs, self.w)  # [A, M, N]
         if self.readout == "winner":
-            c = d2.argmin(dim=-1)  # [A, M]
+            c, _ = winners(obs, self.w)  # [A, M] (blocked search: ~3x faster than distances + argmin)
             return torch.gather(self.v, 1, c)  # [A, M]
+        d2 = sq_distances(obs, self.w)  # [A, M, N]
         g = torch.softmax(self._soft_logits(d2), dim=-1)  # [A, M, N]
         return torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
 
     # -- learning --------------------------------------------------------------------------------------------
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        d2 = sq_distances(obs, self.w)  # [A, M, N]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
+        d2 = sq_distances(obs, self.w) if self.readout == "soft" else None  # [A, M, N]
         if self.readout == "winner" or self.refine:  # the soft readout without refinement needs no winner
-            c = d2.argmin(dim=-1)  # [A, M]
+            c = winners(obs, self.w)[0] if d2 is None else d2.argmin(dim=-1)  # [A, M]
             h = self._h_tab[self._h_idx.view(-1, 1), c] * m  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
