@@ -14,7 +14,7 @@ agent:
   learner: td0_model   # TD(0) value iteration with a one-step model look-ahead
   value: som
   readout: soft        # 'winner' is the paper's readout; see docs/results/gridworld.md
-  soft_width: 0.6        # soft readout width in prototype spacings (tuned: docs/results/gridworld.md)
+  soft_width: 0.2        # soft readout width in prototype spacings (tuned: docs/results/gridworld.md)
   gamma: 1.0
   epsilon: 0.0         # optimistic init (0 with costs of -1) explores systematically
   value_init: 0.0
