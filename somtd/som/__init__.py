@@ -9,7 +9,7 @@
 - ``quality``: quantization / topographic error, U-matrix, neighbour spacing.
 """
 
-from somtd.som.distance import sq_distances, sq_norms, two_winners, winners
+from somtd.som.distance import row_argmin, sq_distances, sq_norms, two_winners, winners
 from somtd.som.grid import grid_adjacent, grid_adjacent4, grid_coords, grid_sq_dists
 from somtd.som.init import sample_indices, sample_init, uniform_init
 from somtd.som.neighbourhood import (
@@ -61,6 +61,7 @@ __all__ = [
     "online_step",
     "progress",
     "quantization_error",
+    "row_argmin",
     "sample_indices",
     "sample_init",
     "sq_distances",
