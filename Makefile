@@ -6,7 +6,7 @@ CONFIG ?= configs/gridworld.yaml
 TORCH_VERSION ?= 2.13.0
 
 .DEFAULT_GOAL := help
-.PHONY: help install test test-fast lint train tensorboard bench bench-quick reproduce clean
+.PHONY: help install test test-fast lint train sweep tensorboard bench bench-quick reproduce clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-12s %s\n", $$1, $$2}'
@@ -29,6 +29,10 @@ lint: ## ruff check and format check
 
 train: ## train one config: make train CONFIG=configs/khepera.yaml
 	$(BIN)/somtd-train --config $(CONFIG)
+
+sweep: ## the paper's gridworld swept over SOM size x online sigma, 10 seeds (somtd-sweep)
+	$(BIN)/somtd-sweep --config configs/sweep_gridworld.yaml --grid agent.som.rows+agent.som.cols=6,8,10,12 \
+		--grid online.sigma=0.1,0.25,0.5,1 --seeds 10
 
 tensorboard: ## serve TensorBoard on the runs/ directory
 	$(BIN)/tensorboard --logdir runs

@@ -282,8 +282,14 @@ def _mean(xs: list[float]) -> float | None:
     return sum(xs) / len(xs) if xs else None
 
 
-def summarise(pop: Population, rows: list[list[Any]], greedy: dict[str, list[Any]] | None) -> dict[str, Any]:
-    """summary.json: per agent episodes_to_optimal, greedy_length, returns and collisions of first/last 10."""
+def summarise(
+    pop: Population,
+    rows: list[list[Any]],
+    greedy: dict[str, list[Any]] | None,
+    failed: torch.Tensor | None = None,
+) -> dict[str, Any]:
+    """summary.json: per agent episodes_to_optimal, greedy_length, returns and collisions of first/last 10,
+    and ``failed`` (its values became NaN/inf: it stopped learning there)."""
     env = pop.env
     shortest = getattr(env, "shortest_path_length", None)
     agents = []
@@ -306,6 +312,7 @@ def summarise(pop: Population, rows: list[list[Any]], greedy: dict[str, list[Any
             "collisions_first10": _mean(cols[:10]),
             "collisions_last10": _mean(cols[-10:]),
             "distance_last10": _mean(dist[-10:]),
+            "failed": bool(failed[k]) if failed is not None else False,
         }
         agents.append(entry)
     return {"shortest_path": shortest, "agents": agents}
@@ -430,6 +437,7 @@ def save_checkpoint(path: Path, pop: Population, ls: LoopState, elapsed: float) 
             "episodes_done": ls.episodes_done,
             "rows": ls.rows,
             "td_abs_sum": ls.td_abs_sum,
+            "failed": ls.failed,
             "elapsed": elapsed,
         },
     }
@@ -467,6 +475,7 @@ def load_checkpoint(path: Path, pop: Population, template: LoopState) -> LoopSta
             episodes_done=lp["episodes_done"],
             rows=[list(r) for r in lp["rows"]],
             td_abs_sum=lp["td_abs_sum"],
+            failed=lp.get("failed"),
             elapsed=float(lp["elapsed"]),
         )
     except (KeyError, ValueError, TypeError) as exc:
@@ -594,7 +603,7 @@ def run_training(
     summary: dict[str, Any] = {}
     if finished:
         greedy = greedy_rollout(pop) if pop.value is not None else None
-        summary = summarise(pop, ls.rows, greedy)
+        summary = summarise(pop, ls.rows, greedy, ls.failed)
         _atomic_write(run_dir / "summary.json", json.dumps(summary, indent=2))
         if tb is not None:
             tb.hparams(pop.cfgs, summary)
