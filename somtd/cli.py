@@ -9,36 +9,22 @@ from pathlib import Path
 
 import torch
 
+from somtd.cliargs import OneLineParser, UsageError, add_run_flags
 from somtd.config import Config, ConfigError, load_config, read_yaml
 
 
-class CliError(Exception):
+class CliError(UsageError):
     """Bad command-line input: reported as one ``somtd-train: error: ...`` line, exit 2."""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse's own errors: same one-line format, exit 2
-        raise CliError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
+        error_class=CliError,
         prog="somtd-train",
         description="Train SOM value-function agents (TD(0) with a model) from a YAML config.",
     )
     p.add_argument("--config", help="YAML config file, or the name of a built-in config (see --list-configs)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key, e.g. --set agent.epsilon=0.05 (repeatable)",
-    )
-    p.add_argument("--logdir", default="runs", help="parent directory of run directories (default: runs)")
-    p.add_argument("--run-name", help="run directory name (default: config stem + timestamp)")
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="torch device (default: cpu)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: 1 on CPU)")
+    add_run_flags(p, "run", "config stem + timestamp")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar or final table")
     p.add_argument("--list-configs", action="store_true", help="list the built-in configs and exit")

@@ -38,6 +38,7 @@ import torch
 
 from somtd import viz
 from somtd.api import LoadedRun, RunLoadError, load_population, read_run_config
+from somtd.cliargs import OneLineParser, add_set_flag
 
 EVAL_SEED_OFFSET = 1_000_000
 """Default evaluation seed = the run's seed + this (fresh env randomness, far from any training seed)."""
@@ -45,11 +46,6 @@ EVAL_SEED_OFFSET = 1_000_000
 
 class EvalError(Exception):
     """Bad input to somtd-eval: one line, exit 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        raise EvalError(message)
 
 
 @dataclass
@@ -355,7 +351,9 @@ def evaluate(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="somtd-eval", description="Evaluate the greedy policy of a trained somtd run.")
+    p = OneLineParser(
+        error_class=EvalError,
+        prog="somtd-eval", description="Evaluate the greedy policy of a trained somtd run.")
     p.add_argument("run_dir", metavar="RUN_DIR", help="run directory (config.yaml + checkpoint.pt)")
     p.add_argument("--episodes", type=int, default=1, help="greedy episodes per agent (default 1)")
     p.add_argument(
@@ -365,14 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="what to write of each agent's first episode (default png)",
     )
     p.add_argument("--out", help="output file (default RUN_DIR/eval.<ext>; one per agent with several agents)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="evaluate on another setting, e.g. --set env.map=open17 (repeatable)",
-    )
+    add_set_flag(p, "evaluate on another setting, e.g. --set env.map=open17 (repeatable)")
     p.add_argument(
         "--seed",
         type=int,

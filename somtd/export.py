@@ -37,6 +37,7 @@ import numpy as np
 
 import somtd
 from somtd.api import LoadedRun, RunLoadError, load_population
+from somtd.cliargs import OneLineParser
 
 EXPORT_FORMAT = 1
 
@@ -53,11 +54,6 @@ ACTION_NAMES = {
 
 class ExportError(Exception):
     """Bad input to somtd-export: one line, exit 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        raise ExportError(message)
 
 
 def policy_arrays(loaded: LoadedRun, agent: int = 0) -> dict[str, Any]:
@@ -106,7 +102,9 @@ def export(run_dir: str | Path, out: str | Path, agent: int = 0) -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="somtd-export", description="Export one agent's SOM value map as a numpy .npz file.")
+    p = OneLineParser(
+        error_class=ExportError,
+        prog="somtd-export", description="Export one agent's SOM value map as a numpy .npz file.")
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--out", required=True, help="the .npz file to write")
     p.add_argument("--agent", type=int, default=0, help="which agent of the run (default 0)")

@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from somtd import viz
+from somtd.cliargs import OneLineParser
 
 METRICS = {"return": "return", "collisions": "collisions", "length": "length"}
 YLABELS = {
@@ -38,11 +39,6 @@ COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e
 
 class PlotError(Exception):
     """Bad input to somtd-plot: one line, exit 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        raise PlotError(message)
 
 
 def read_curves(run_dir: str | Path, metric: str) -> np.ndarray:
@@ -167,7 +163,9 @@ def plot_runs(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="somtd-plot", description="Overlay the learning curves of somtd runs (episodes.csv).")
+    p = OneLineParser(
+        error_class=PlotError,
+        prog="somtd-plot", description="Overlay the learning curves of somtd runs (episodes.csv).")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--metric", choices=tuple(METRICS), default="return", help="what to plot (default return)")
     p.add_argument("--out", default=None, help="PNG to write (default plot_<metric>.png)")

@@ -45,6 +45,7 @@ from typing import Any
 import torch
 import yaml
 
+from somtd.cliargs import OneLineParser, add_run_flags
 from somtd.config import Config, ConfigError, apply_override, config_from_dict, dump_config, read_yaml
 
 # -- objectives ----------------------------------------------------------------------------------------------
@@ -621,13 +622,9 @@ def ask_batch(study: Any, dims: list[SearchDim], batch: int, total: int) -> list
 # -- CLI -----------------------------------------------------------------------------------------------------
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        raise SweepError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
+        error_class=SweepError,
         prog="somtd-sweep",
         description="Hyperparameter sweeps of somtd configs, run as batched populations (grid or Optuna).",
     )
@@ -657,18 +654,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--storage", default=None, help="Optuna storage: sqlite:///F, postgresql://..., journal:PATH")
     p.add_argument("--study", default=None, help="Optuna study name (default: <config stem>_sweep)")
     p.add_argument("--sampler-seed", type=int, default=None, help="seed of Optuna's TPE sampler")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a base config key (repeatable)",
-    )
-    p.add_argument("--logdir", default="runs", help="parent directory of sweep directories (default: runs)")
-    p.add_argument("--run-name", help="sweep directory name (default: config stem + _sweep_ + timestamp)")
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="torch device (default: cpu)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: 1 on CPU)")
+    add_run_flags(p, "sweep", "config stem + _sweep_ + timestamp")
     p.add_argument("--quiet", action="store_true", help="no progress bars or final table")
     return p
 
