@@ -198,7 +198,7 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def postgres_url():
     """A throwaway PostgreSQL server on 127.0.0.1 (trust auth, temp data dir), stopped afterwards."""
-    pytest.importorskip("psycopg2", reason="psycopg2 not installed (pip install psycopg2-binary)")
+    _need_pg_driver()
     bindir = _pg_bin()
     if bindir is None:
         pytest.skip("PostgreSQL server binaries not found (Debian: apt-get install -y postgresql)")
@@ -233,6 +233,14 @@ def postgres_url():
         shutil.rmtree(root, ignore_errors=True)
 
 
+def _need_pg_driver() -> None:
+    """SQLAlchemy reaches PostgreSQL through psycopg 3 (the sweep extra) or psycopg2."""
+    import importlib.util
+
+    if importlib.util.find_spec("psycopg") is None and importlib.util.find_spec("psycopg2") is None:
+        pytest.skip("no PostgreSQL driver installed (pip install 'psycopg[binary]', the sweep extra)")
+
+
 def test_two_processes_share_a_postgresql_study(base_yaml: Path, tmp_path: Path, postgres_url: str):
     _run_two(base_yaml, tmp_path, postgres_url, trials=8)
     study = load(postgres_url, "shared")
@@ -246,7 +254,7 @@ def test_two_processes_share_a_postgresql_study(base_yaml: Path, tmp_path: Path,
 
 
 def test_unreachable_postgresql_is_one_line(base_yaml: Path, tmp_path: Path, capsys):
-    pytest.importorskip("psycopg2", reason="psycopg2 not installed (pip install psycopg2-binary)")
+    _need_pg_driver()
     url = f"postgresql://postgres@127.0.0.1:{_free_port()}/none"
     argv = ["--config", str(base_yaml), *SEARCH, "--trials", "2", "--storage", url, "--logdir", str(tmp_path)]
     assert main(argv) == 2
