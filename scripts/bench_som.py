@@ -540,7 +540,29 @@ def main() -> None:
                 print(f"  (for reference, not a target: {ours} vs {theirs} sequential: {r:.1f}x)")
     for name, t_s, t_c, _ in ws:
         check(f"winner search {name} >= 2x cdist+argmin", t_c / t_s >= 2, f"{t_c / t_s:.2f}x")
+    _memory_table()
     print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
+
+
+def _memory_table() -> None:
+    """The paper's memory claim: parameters of each value function, and this process's peak memory."""
+    import resource
+
+    rows = [
+        ("gridworld paper17", "look-up table (17x17 cells)", 17 * 17),
+        ("gridworld paper17", "SOM 8x8 (N x (D=2) + N)", 64 * 3),
+        ("gridworld paper17", "SOM 10x10", 100 * 3),
+        ("Khepera", "look-up table, 8 binarised sensors", 2**8),
+        ("Khepera", "SOM 30x30 (N x (D=8) + N)", 900 * 9),
+        ("Khepera", "look-up table over raw 10-bit sensors", 2**80),
+    ]
+    print("\n## Memory of each value function (floats per agent)\n")
+    print("| task | value function | parameters | float32 bytes |")
+    print("|---|---|---:|---:|")
+    for task, name, n in rows:
+        print(f"| {task} | {name} | {n:,} | {4 * n:,} |")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+    print(f"\npeak resident memory of this benchmark process: {peak:,.0f} MiB")
 
 
 def _cpu_name() -> str:

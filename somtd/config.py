@@ -89,7 +89,8 @@ class AgentConfig:
     """The learner and its value function."""
 
     learner: str = "td0_model"
-    """``td0_model`` (the paper: TD(0) value iteration with a model) or ``random`` (baseline policy)."""
+    """``td0_model`` (the paper: TD(0) value iteration with a model), ``qlearning`` (model-free Q-learning on a
+    Q-SOM, ``somtd.learners.qlearning``; needs ``value: som``) or ``random`` (baseline policy)."""
     value: str = "som"
     """``som`` (the paper's SOM value map) or ``table`` (a look-up table over the env's discrete states)."""
     gamma: float = 1.0
@@ -108,15 +109,37 @@ class AgentConfig:
     """Whether the look-ahead adds the model's predicted reward r(s, a) (eq. 6) or sees only V(next state)."""
     bootstrap_truncated: bool = True
     """Bootstrap from V(s') when an episode is truncated; false makes the time limit the end of the return."""
+    planning_steps: int = 0
+    """td0_model: planning backups per real step (Dyna over remembered look-aheads, ``somtd.learners.planning``);
+    0 turns planning off (the paper)."""
+    planning_batch: int = 16
+    """States backed up together in each planning backup."""
+    planning_buffer: int = 2048
+    """Remembered look-aheads per agent (a ring buffer of the most recent visited states)."""
+    planning_lower_only: bool = True
+    """Planning backups only lower V (sound with an optimistic value_init; see ``somtd.learners.planning``)."""
     som: SomConfig = field(default_factory=SomConfig)
     """The map."""
 
     def validate(self, path: str) -> None:
         _check(
-            self.learner in ("td0_model", "random"),
+            self.learner in ("td0_model", "qlearning", "random"),
             f"{path}.learner",
-            f"unknown {self.learner!r}; expected td0_model or random",
+            f"unknown {self.learner!r}; expected td0_model, qlearning or random",
         )
+        _check(
+            self.learner != "qlearning" or self.value == "som",
+            f"{path}.value",
+            f"qlearning needs value: som (a Q-SOM), got {self.value!r}",
+        )
+        _check(self.planning_steps >= 0, f"{path}.planning_steps", f"must be >= 0, got {self.planning_steps}")
+        _check(
+            self.planning_steps == 0 or self.learner == "td0_model",
+            f"{path}.planning_steps",
+            f"planning needs learner: td0_model, got {self.learner!r}",
+        )
+        _check(self.planning_batch >= 1, f"{path}.planning_batch", f"must be >= 1, got {self.planning_batch}")
+        _check(self.planning_buffer >= 1, f"{path}.planning_buffer", f"must be >= 1, got {self.planning_buffer}")
         _check(self.value in ("som", "table"), f"{path}.value", f"unknown {self.value!r}; expected som or table")
         _check(0.0 <= self.gamma <= 1.0, f"{path}.gamma", f"must be in [0, 1], got {self.gamma}")
         _check(0.0 <= self.epsilon <= 1.0, f"{path}.epsilon", f"must be in [0, 1], got {self.epsilon}")

@@ -17,6 +17,8 @@ import torch
 from somtd.config import Config, ConfigError, config_to_dict, flatten
 from somtd.envs.base import BatchedEnv
 from somtd.learners import RandomPolicy, TD0Model
+from somtd.learners.planning import PlanningTD0
+from somtd.learners.qlearning import QLearning, successor_valid_fn
 from somtd.som import grid_coords, grid_sq_dists, sample_init, train_offline, uniform_init
 from somtd.values.som_value import SomValueMap
 from somtd.values.table import TableValue
@@ -171,7 +173,13 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
         else:
             samples = env.representative_states(c0.pretrain.sample)  # [A, M, D]
             w = pretrain_som(cfgs, env, seeds, samples)  # [A, N, D]
-            value = SomValueMap(
+            som_cls: Any = SomValueMap
+            extra: dict[str, Any] = {}
+            if c0.agent.learner == "qlearning":
+                from somtd.values.qsom import QSomMap
+
+                som_cls, extra = QSomMap, {"num_actions": env.num_actions}
+            value = som_cls(
                 w,
                 c0.agent.som.rows,
                 c0.agent.som.cols,
@@ -183,17 +191,38 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
                 readout=c0.agent.readout,
                 soft_width=_per_agent(cfgs, "agent.soft_width", device),
                 neighbourhood_name=c0.agent.som.neighbourhood,
+                **extra,
             )
     if c0.agent.learner == "random":
         learner: Any = RandomPolicy(seeds)
+    elif c0.agent.learner == "qlearning":
+        learner = QLearning(
+            value,
+            gamma=_per_agent(cfgs, "agent.gamma", device),
+            epsilon=_per_agent(cfgs, "agent.epsilon", device),
+            seeds=seeds,
+            next_valid=successor_valid_fn(env),
+            bootstrap_truncated=c0.agent.bootstrap_truncated,
+        )
     else:
-        learner = TD0Model(
+        td0_kwargs: dict[str, Any] = {}
+        td0_cls: Any = TD0Model
+        if c0.agent.planning_steps > 0:
+            td0_cls = PlanningTD0
+            td0_kwargs = {
+                "planning_steps": c0.agent.planning_steps,
+                "planning_batch": c0.agent.planning_batch,
+                "planning_buffer": c0.agent.planning_buffer,
+                "lower_only": c0.agent.planning_lower_only,
+            }
+        learner = td0_cls(
             value,
             gamma=_per_agent(cfgs, "agent.gamma", device),
             epsilon=_per_agent(cfgs, "agent.epsilon", device),
             seeds=seeds,
             model_reward=c0.agent.model_reward,
             bootstrap_truncated=c0.agent.bootstrap_truncated,
+            **td0_kwargs,
         )
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
     return Population(

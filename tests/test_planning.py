@@ -1,0 +1,95 @@
+"""Dyna-style planning for the model-based TD(0) learner (tracker issue 7)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from somtd.config import ConfigError, load_config
+from somtd.learners.planning import PlanningTD0
+from somtd.learners.td0 import TD0Model
+from somtd.population import build_population, solo_configs
+from somtd.train import greedy_rollout, initial_loop_state, train_steps
+
+
+def _pop(cfg_path: str, overrides: list[str]):
+    cfg = load_config(cfg_path, ["logging.tensorboard=false", *overrides])
+    return build_population(solo_configs(cfg))
+
+
+def test_config_wiring_and_validation():
+    assert isinstance(_pop("configs/gridworld_table.yaml", []).learner, TD0Model)
+    pop = _pop("configs/gridworld_table.yaml", ["agent.planning_steps=3", "agent.planning_batch=5"])
+    assert isinstance(pop.learner, PlanningTD0)
+    assert (pop.learner.planning_steps, pop.learner.planning_batch) == (3, 5)
+    with pytest.raises(ConfigError, match="agent.planning_steps"):
+        load_config("configs/gridworld.yaml", ["agent.planning_steps=-1"])
+    with pytest.raises(ConfigError, match="agent.planning_steps"):
+        load_config("configs/gridworld.yaml", ["agent.planning_steps=2", "agent.learner=qlearning"])
+
+
+def test_planning_backup_equals_value_iteration_on_the_table():
+    """One planning step on the table, batch covering a remembered state, equals the Bellman backup there."""
+    pop = _pop("configs/gridworld_table.yaml", ["agents=1", "agent.planning_steps=1", "agent.planning_batch=1",
+                                                "agent.planning_buffer=1"])
+    env, learner, value = pop.env, pop.learner, pop.value
+    state, obs = env.reset()
+    value.v[0] = -torch.arange(env.num_states, dtype=torch.float32)  # [S] distinct values
+    learner.act(env, state, obs, 0)
+    learner._remember(obs)
+    start = env.start_index
+    nxt = env._next[start]  # [K]
+    ok = env._valid[start]  # [K]
+    expect = max(-1.0 + (0.0 if int(n) == env.goal_index else float(value.v[0, n]))
+                 for n, o in zip(nxt.tolist(), ok.tolist(), strict=True) if o)
+    learner.plan(torch.tensor([True]))
+    assert float(value.v[0, start]) == expect
+
+
+def test_buffer_is_a_bounded_ring():
+    pop = _pop("configs/gridworld_table.yaml", ["agents=2", "episodes=2", "env.num_envs=3",
+                                                "agent.planning_steps=1", "agent.planning_buffer=7"])
+    train_steps(pop, initial_loop_state(pop))
+    assert pop.learner._buf["obs"].shape == (2, 7, 2)
+    assert pop.learner._filled == 7
+
+
+def test_planning_is_deterministic_and_agents_match_solo_runs():
+    over = ["episodes=3", "agent.planning_steps=2", "agent.planning_batch=4", "agent.epsilon=0.1"]
+
+    def run(extra):
+        pop = _pop("configs/gridworld.yaml", [*over, *extra])
+        ls = train_steps(pop, initial_loop_state(pop))
+        return pop.value.v.clone(), [r[:5] for r in ls.rows if r[0] == (1 if "agents=3" in extra else 0)]
+
+    v1, rows1 = run(["agents=3", "seed=4"])
+    v2, rows2 = run(["agents=3", "seed=4"])
+    assert torch.equal(v1, v2) and rows1 == rows2
+    v_solo, rows_solo = run(["agents=1", "seed=5"])
+    # batched bmm reductions over the planning batch may block differently for A = 3 and A = 1: equal to float
+    # rounding, not bit for bit (the episodes, i.e. every decision, are identical)
+    torch.testing.assert_close(v1[1], v_solo[0], rtol=1e-5, atol=1e-4)
+    assert [r[2:] for r in rows1] == [r[2:] for r in rows_solo]
+
+
+@pytest.mark.slow
+def test_table_planning_reaches_the_optimum_within_10_episodes():
+    """Tabular Dyna on paper17: 4 backups of 16 remembered states per step; every seed scores the optimal
+    return -52 within 10 episodes (without planning the table needs a median 27.5)."""
+    pop = _pop("configs/gridworld_table.yaml", ["agents=4", "episodes=10", "agent.planning_steps=4"])
+    ls = train_steps(pop, initial_loop_state(pop))
+    for k in range(4):
+        assert any(r[3] == -52 for r in ls.rows if r[0] == k), k
+    assert greedy_rollout(pop)["length"] == [52] * 4
+
+
+@pytest.mark.slow
+def test_som_planning_reaches_the_optimum_within_10_episodes():
+    """10x10 soft SOM (configs/gridworld.yaml) with 4 one-sided backups of 16 remembered states per real step:
+    at least 3 of 4 seeds score the optimal return -52 within 10 episodes and walk the optimal greedy path
+    (measured on seeds 0-7: first optimal episode 4-9, greedy path 52 on 8/8; the paper's learner: median 20.5)."""
+    pop = _pop("configs/gridworld.yaml", ["agents=4", "episodes=10", "agent.planning_steps=4"])
+    ls = train_steps(pop, initial_loop_state(pop))
+    hit = [any(r[3] == -52 for r in ls.rows if r[0] == k) for k in range(4)]
+    assert sum(hit) >= 3, hit
+    assert sum(n == 52 for n in greedy_rollout(pop)["length"]) >= 3
