@@ -37,7 +37,8 @@ sweep: ## the paper's gridworld swept over SOM size x online sigma, 10 seeds (so
 tensorboard: ## serve TensorBoard on the runs/ directory
 	$(BIN)/tensorboard --logdir runs
 
-bench: ## run every benchmark (figures for BENCHMARKS.md; ~15 min)
+bench: ## run every benchmark (figures for BENCHMARKS.md; ~15 min; installs the peer SOM libraries)
+	$(BIN)/pip install -q -e '.[dev,sweep,bench]'
 	$(BIN)/python scripts/bench_core.py
 	$(BIN)/python scripts/bench_som.py
 	$(BIN)/python scripts/bench_khepera_env.py

@@ -157,11 +157,9 @@ def test_vector_env_partial_reset():
         envs.step(np.array([1, 1, 4]))
 
 
-def test_importing_somtd_envs_registers_khepera_too():
+def test_importing_somtd_envs_registers_khepera_too():  # somtd.envs is imported at the top of this module
     import gymnasium
     from gymnasium.utils.env_checker import check_env
-
-    import somtd.envs  # noqa: F401
 
     env = gymnasium.make("somtd/Khepera-v0", render_mode="rgb_array")
     check_env(env.unwrapped, skip_render_check=False)
