@@ -1,5 +1,5 @@
-"""Beyond the paper (tracker issue 7): Q-SOM (model-free) and SOM TD(0) with planning against the paper's SOM
-TD(0) and the look-up table, on three gridworld maps and two Khepera arenas.
+"""Beyond the paper (tracker issue 7): Q-SOM (model-free), SOM TD(0) with planning and with consolidation against
+the paper's SOM TD(0) and the look-up table, on three gridworld maps and two Khepera arenas.
 
 Each (task, method) runs its seeds as one batched population through ``train_steps`` (the loop of
 ``somtd-train``, no run directory). Writes ``docs/results/beyond_table.md`` and ``beyond_raw.json``.
@@ -37,12 +37,14 @@ GRID_METHODS = {
     "qsom": ("configs/gridworld.yaml", ["agent.learner=qlearning"]),
     "som_plan": ("configs/gridworld.yaml", ["agent.planning_steps=4", "agent.planning_batch=16"]),
     "table_plan": ("configs/gridworld_table.yaml", ["agent.planning_steps=4", "agent.planning_batch=16"]),
+    "som_consol": ("configs/gridworld.yaml", ["consolidation.enabled=true"]),
 }
 KHEPERA_METHODS = {
     "random": ["agent.learner=random"],
     "table": ["agent.value=table"],
     "som": [],
     "qsom": ["agent.learner=qlearning"],
+    "som_consol": ["consolidation.enabled=true"],
 }
 LABELS = {
     "table": "table TD(0) (model)",
@@ -50,6 +52,7 @@ LABELS = {
     "qsom": "Q-SOM 10x10 (no model)",
     "som_plan": "SOM 10x10 TD(0) + planning 4x16",
     "table_plan": "table TD(0) + planning 4x16",
+    "som_consol": "SOM 10x10 TD(0) + consolidation every 10 episodes",
     "random": "random policy",
 }
 KHEPERA_LABELS = {
@@ -57,6 +60,7 @@ KHEPERA_LABELS = {
     "table": "table TD(0), 256 binarised states (model)",
     "som": "SOM 30x30 TD(0) (model, the paper)",
     "qsom": "Q-SOM 30x30 (no model)",
+    "som_consol": "SOM 30x30 TD(0) + consolidation every 10 episodes",
 }
 
 

@@ -207,6 +207,41 @@ class OnlineConfig:
 
 
 @dataclass(frozen=True)
+class ConsolidationConfig:
+    """Dynamic neurons and offline consolidation of the SOM value map (paper section 6, the "REM phase"; see
+    ``somtd.values.consolidation``). Needs ``agent.value: som`` and ``agent.learner: td0_model``."""
+
+    enabled: bool = False
+    """Keep critical patterns in dynamic neurons and consolidate the map every ``every`` episodes."""
+    threshold: float = 0.3
+    """A visited state farther than this from its winner (in mean prototype spacings) is a critical pattern."""
+    buffer: int = 64
+    """Dynamic neurons per agent (the bound of the buffer)."""
+    every: int = 10
+    """Episodes between offline passes (per agent)."""
+    epochs: int = 10
+    """Passes of the offline SOM retraining over prototypes + stored patterns."""
+    sigma_start: float = 1.0
+    """Neighbourhood radius at the start of the offline pass."""
+    sigma_end: float = 0.3
+    """Neighbourhood radius at the end of the offline pass."""
+    eta_start: float = 0.1
+    """Step size at the start of the offline pass."""
+    eta_end: float = 0.01
+    """Step size at the end of the offline pass."""
+    ridge: float = 0.01
+    """Weight of the old value at a neuron's new position when the values are carried over."""
+
+    def validate(self, path: str) -> None:
+        _check(self.threshold > 0, f"{path}.threshold", f"must be > 0, got {self.threshold}")
+        for name in ("buffer", "every"):
+            _check(getattr(self, name) >= 1, f"{path}.{name}", f"must be >= 1, got {getattr(self, name)}")
+        _check(self.epochs >= 0, f"{path}.epochs", f"must be >= 0, got {self.epochs}")
+        for name in ("sigma_start", "sigma_end", "eta_start", "eta_end", "ridge"):
+            _check(getattr(self, name) > 0, f"{path}.{name}", f"must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
 class LoggingConfig:
     """What the run writes besides episodes.csv and summary.json."""
 
@@ -244,8 +279,13 @@ class Config:
     """Phase 2: online learning."""
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     """Outputs."""
+    consolidation: ConsolidationConfig = field(default_factory=ConsolidationConfig)
+    """Dynamic neurons and offline consolidation (off by default)."""
 
     def validate(self, path: str = "") -> None:
+        if self.consolidation.enabled:
+            _check(self.agent.value == "som", "consolidation.enabled", "needs agent.value: som")
+            _check(self.agent.learner == "td0_model", "consolidation.enabled", "needs agent.learner: td0_model")
         _check(self.seed >= 0, "seed", f"must be >= 0, got {self.seed}")
         _check(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
         _check(self.agents >= 1, "agents", f"must be >= 1, got {self.agents}")

@@ -224,6 +224,16 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
             bootstrap_truncated=c0.agent.bootstrap_truncated,
             **td0_kwargs,
         )
+    if c0.consolidation.enabled:
+        from somtd.values.consolidation import ConsolidatingValue, ConsolidationLearner
+
+        cc = c0.consolidation
+        value = ConsolidatingValue(
+            value, threshold=cc.threshold, buffer=cc.buffer, epochs=cc.epochs, sigma_start=cc.sigma_start,
+            sigma_end=cc.sigma_end, eta_start=cc.eta_start, eta_end=cc.eta_end, ridge=cc.ridge, seeds=seeds,
+        )
+        learner.value = value
+        learner = ConsolidationLearner(learner, every=cc.every)
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
     return Population(
         cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes, samples=samples
