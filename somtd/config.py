@@ -154,6 +154,9 @@ class PretrainConfig:
 
     sample: int = 1000
     """Representative states to draw (the gridworld ignores it and uses every free cell)."""
+    arenas: tuple[str, ...] = ()
+    """Khepera: arenas (built-in names or files) whose random poses give the sample; empty = the training
+    arena."""
     epochs: int = 100
     """Passes over the sample."""
     mode: str = "online"

@@ -128,6 +128,18 @@ def pretrain_som(
     )  # [A, N, D]
 
 
+def _samples_from_arenas(env: BatchedEnv, cfg: Config) -> torch.Tensor:
+    """[A, M, D] pre-classification sample drawn in ``pretrain.arenas`` (Khepera only)."""
+    if cfg.env.name != "khepera":
+        raise ConfigError(f"pretrain.arenas: only the khepera env has arenas, not {cfg.env.name!r}")
+    from somtd.envs.khepera import ArenaError
+
+    try:
+        return env.representative_states(cfg.pretrain.sample, arenas=list(cfg.pretrain.arenas))  # [A, M, D]
+    except ArenaError as exc:
+        raise ConfigError(f"pretrain.arenas: {exc}") from None
+
+
 @dataclass
 class Population:
     """A agents trained together: the env they share, their value function and learner."""
@@ -171,7 +183,10 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
                 alpha=_per_agent(cfgs, "agent.table_alpha", device),
             )
         else:
-            samples = env.representative_states(c0.pretrain.sample)  # [A, M, D]
+            if c0.pretrain.arenas:  # pre-classify on other arenas' situations (Khepera)
+                samples = _samples_from_arenas(env, c0)  # [A, M, D]
+            else:
+                samples = env.representative_states(c0.pretrain.sample)  # [A, M, D]
             w = pretrain_som(cfgs, env, seeds, samples)  # [A, N, D]
             som_cls: Any = SomValueMap
             extra: dict[str, Any] = {}

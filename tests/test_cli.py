@@ -161,3 +161,21 @@ def test_images_and_eval_curves_are_in_the_event_files(tmp_path):
         assert [e.step for e in acc.Scalars(tag)] == [0, 3, 6], tag
     summary = json.loads((run / "summary.json").read_text())
     assert acc.Scalars("eval/greedy_return")[-1].value == summary["agents"][0]["greedy_return"]
+
+
+def test_builtin_config_resolves_from_another_directory(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["--print-config", "--config", "khepera.yaml", "--set", "pretrain.arenas=[empty, cluttered]"]) == 0
+    out = capsys.readouterr().out
+    assert "name: khepera" in out and "- cluttered" in out
+    assert main(["--list-configs"]) == 0
+    assert "khepera.yaml" in capsys.readouterr().out
+
+
+def test_pretrain_arenas_are_checked(tmp_path, capsys):
+    line = _bad(tmp_path, capsys, ["--config", "khepera.yaml", "--set", "pretrain.arenas=[nosuch]", "--quiet",
+                                   "--logdir", str(tmp_path), "--set", "agent.som.rows=2", "--set", "pretrain.sample=10"])
+    assert "pretrain.arenas" in line
+    line = _bad(tmp_path, capsys, ["--config", GRID, "--set", "pretrain.arenas=[empty]", "--quiet",
+                                   "--logdir", str(tmp_path)])
+    assert "pretrain.arenas: only the khepera env" in line
