@@ -36,15 +36,15 @@ METHODS = {
     "table": ("configs/gridworld_table.yaml", []),
     "som8": ("configs/gridworld_som8.yaml", []),
     "som10": ("configs/gridworld.yaml", []),
-    "som8_winner": ("configs/gridworld_som8.yaml", ["agent.readout=winner"]),
-    "som10_winner": ("configs/gridworld.yaml", ["agent.readout=winner"]),
+    "som8_winner": ("configs/gridworld_som8.yaml", ["agent.readout=winner", "online.sigma=0.1"]),
+    "som10_winner": ("configs/gridworld.yaml", ["agent.readout=winner", "online.sigma=0.1"]),
 }
 LABELS = {
     "table": "look-up table (289)",
     "som8": "SOM 8x8, soft readout",
     "som10": "SOM 10x10, soft readout",
-    "som8_winner": "SOM 8x8, winner readout",
-    "som10_winner": "SOM 10x10, winner readout",
+    "som8_winner": "SOM 8x8, winner readout (online sigma 0.1)",
+    "som10_winner": "SOM 10x10, winner readout (online sigma 0.1)",
 }
 
 
