@@ -45,6 +45,7 @@ KHEPERA_METHODS = {
     "som": [],
     "qsom": ["agent.learner=qlearning"],
     "som_consol": ["consolidation.enabled=true"],
+    "som_plan": ["agent.planning_steps=4", "agent.planning_batch=16"],
 }
 LABELS = {
     "table": "table TD(0) (model)",
@@ -61,6 +62,7 @@ KHEPERA_LABELS = {
     "som": "SOM 30x30 TD(0) (model, the paper)",
     "qsom": "Q-SOM 30x30 (no model)",
     "som_consol": "SOM 30x30 TD(0) + consolidation every 10 episodes",
+    "som_plan": "SOM 30x30 TD(0) + planning 4x16",
 }
 
 
