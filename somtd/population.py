@@ -50,7 +50,8 @@ PER_AGENT_KEYS = (
 def group_key(cfg: Config) -> tuple[tuple[str, Any], ...]:
     """Configs with equal keys can share one population (same shapes, schedule names and env)."""
     flat = flatten(config_to_dict(cfg))
-    return tuple(sorted((k, v) for k, v in flat.items() if k not in PER_AGENT_KEYS))
+    hashable = {k: tuple(v) if isinstance(v, list) else v for k, v in flat.items()}  # list-valued keys
+    return tuple(sorted((k, v) for k, v in hashable.items() if k not in PER_AGENT_KEYS))
 
 
 def _per_agent(cfgs: list[Config], path: str, device: torch.device) -> torch.Tensor:
