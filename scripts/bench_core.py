@@ -111,9 +111,7 @@ def bench_winners(sz: Sizes) -> dict[str, Any]:
     agree = float((cand() == base()).float().mean())
     # ~20 ms per timing at full size keeps the clock resolution and scheduler ticks out of the figure
     number = max(1, int(0.02 / max(bu.clock(cand, 3), 1e-6)))
-    t = bu.interleaved(
-        {"winners": cand, "cdist+argmin": base, "cdist+min": base_min}, sz.warmup, sz.repeats, number
-    )
+    t = bu.interleaved({"winners": cand, "cdist+argmin": base, "cdist+min": base_min}, sz.warmup, sz.repeats, number)
     gflops_peak = bu.sgemm_gflops(sz.sgemm, sz.warmup, sz.repeats)
     flops = 2.0 * sz.m * n * sz.d
     tw, tb, tm = bu.median(t["winners"]), bu.median(t["cdist+argmin"]), bu.median(t["cdist+min"])
@@ -159,9 +157,7 @@ def bench_env(sz: Sizes) -> dict[str, Any]:
     max_steps = 1000
     env = GridWorld(gmap, 1, sz.envs, max_steps, seeds=torch.zeros(1, dtype=torch.int64))
     acts = _record_valid_actions(env, sz.env_steps, seed=0)  # [T, A, E]
-    u_all = torch.rand(
-        (sz.env_steps, 1, sz.envs, 4), generator=torch.Generator().manual_seed(1)
-    )  # [T, A, E, K]
+    u_all = torch.rand((sz.env_steps, 1, sz.envs, 4), generator=torch.Generator().manual_seed(1))  # [T, A, E, K]
 
     def batched() -> None:
         state, _ = env.reset()
@@ -201,12 +197,10 @@ def bench_env(sz: Sizes) -> dict[str, Any]:
     rs = ns * sync_steps / bu.median(t["sync"])
     # per-repeat paired ratio of per-env-step rates
     ratios = [
-        (sz.envs * sz.env_steps / b) / (ns * sync_steps / s)
-        for b, s in zip(t["batched"], t["sync"], strict=True)
+        (sz.envs * sz.env_steps / b) / (ns * sync_steps / s) for b, s in zip(t["batched"], t["sync"], strict=True)
     ]
     ratios_c = [
-        (sz.envs * sz.env_steps / b) / (ns * sync_steps / s)
-        for b, s in zip(t["choose"], t["sync"], strict=True)
+        (sz.envs * sz.env_steps / b) / (ns * sync_steps / s) for b, s in zip(t["choose"], t["sync"], strict=True)
     ]
     return {
         "batched": rb,
@@ -276,18 +270,14 @@ def pretrained_maps(sz: Sizes) -> dict[tuple[int, int], tuple[dict[str, torch.Te
 
 
 def bench_train(sz: Sizes, maps: dict) -> list[dict[str, Any]]:
-    cases = [
-        TrainCase(k, a, e, maps[(a, e)][0] if k != "table" else None, sz) for a, e in sz.shapes for k in KINDS
-    ]
+    cases = [TrainCase(k, a, e, maps[(a, e)][0] if k != "table" else None, sz) for a, e in sz.shapes for k in KINDS]
     steps = {}
     for c in cases:
         c.run(sz.train_warmup_steps)
         # steps per timing: up to sz.train_steps, fewer when a step is slow (two threads on a loaded 2-core
         # machine can be 30x slower), so one timing stays near sz.train_budget_s
         per_step = bu.clock(lambda c=c: c.run(1), 2)
-        steps[c.name] = max(
-            sz.train_min_steps, min(sz.train_steps, int(sz.train_budget_s / max(per_step, 1e-9)))
-        )
+        steps[c.name] = max(sz.train_min_steps, min(sz.train_steps, int(sz.train_budget_s / max(per_step, 1e-9))))
     fns = {c.name: (lambda c=c: c.run(steps[c.name])) for c in cases}
     t = bu.interleaved(fns, 0, sz.repeats)
     rows = []
@@ -340,16 +330,13 @@ def profile_case(sz: Sizes, maps: dict, kind: str, a: int, e: int, top: int = 5)
     for (file, line, fn), (_cc, nc, tt, _ct, _callers) in items[:top]:
         where = f"{Path(file).name}:{line}({fn})" if file != "~" else fn
         out.append(f"    {where:<52} {tt * 1e3:9.2f} ms  {100 * tt / tot:5.1f}%  {nc:6d} calls")
-    cum = sorted(
-        ((k, v) for k, v in st.stats.items() if "somtd" in k[0]), key=lambda kv: kv[1][3], reverse=True
-    )  # type: ignore[attr-defined]
+    cum = sorted(((k, v) for k, v in st.stats.items() if "somtd" in k[0]), key=lambda kv: kv[1][3], reverse=True)  # type: ignore[attr-defined]
     out.append(f"  cProfile, top {top} somtd functions by cumulative time:")
     for (file, line, fn), (_cc, nc, _tt, ct, _callers) in cum[:top]:
         rel = Path(file).resolve()
         rel_s = str(rel.relative_to(ROOT)) if rel.is_relative_to(ROOT) else rel.name
         out.append(
-            f"    {rel_s}:{line}({fn})".ljust(56)
-            + f" {ct * 1e3:9.2f} ms  {100 * ct / tot:5.1f}%  {nc:6d} calls"
+            f"    {rel_s}:{line}({fn})".ljust(56) + f" {ct * 1e3:9.2f} ms  {100 * ct / tot:5.1f}%  {nc:6d} calls"
         )
     return "\n".join(out)
 
@@ -360,9 +347,7 @@ def profile_case(sz: Sizes, maps: dict, kind: str, a: int, e: int, top: int = 5)
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--threads", default="1,2", help="comma-separated torch thread counts (default 1,2)")
-    ap.add_argument(
-        "--quick", action="store_true", help="tiny sizes, a few seconds (CI smoke; no speed asserts)"
-    )
+    ap.add_argument("--quick", action="store_true", help="tiny sizes, a few seconds (CI smoke; no speed asserts)")
     ap.add_argument("--repeats", type=int, default=None, help="timed repeats per figure (median reported)")
     ap.add_argument("--sections", default="winners,env,train", help="subset of winners,env,train")
     ap.add_argument(
@@ -371,9 +356,7 @@ def main() -> None:
         default=None,
         help="override pretrain.epochs of the SOM (default: the config's; A=1024 takes ~30-60 s)",
     )
-    ap.add_argument(
-        "--profile", default="soft:1:1024", help="kind:A:E of the profiled train case ('' = none)"
-    )
+    ap.add_argument("--profile", default="soft:1:1024", help="kind:A:E of the profiled train case ('' = none)")
     args = ap.parse_args()
     sz = QUICK if args.quick else Sizes()
     if args.repeats is not None:

@@ -55,8 +55,9 @@ class _Timed:
 
 
 def bench(worlds: int, steps: int, ref_steps: int) -> dict[str, float]:
-    cfg = load_config("khepera.yaml", [f"env.num_envs={worlds}", "pretrain.sample=2000", "pretrain.epochs=10",
-                                       "episodes=1000000"])
+    cfg = load_config(
+        "khepera.yaml", [f"env.num_envs={worlds}", "pretrain.sample=2000", "pretrain.epochs=10", "episodes=1000000"]
+    )
     pop = build_population(solo_configs(cfg))
     ls = initial_loop_state(pop)
     train_steps(pop, ls, should_stop=lambda s: s.step >= 20)  # warm-up
@@ -96,15 +97,19 @@ def main() -> int:
     if args.quick:
         args.worlds, args.steps, args.ref_steps = [1, 16], 10, 2
     torch.set_num_threads(1)
-    print(f"# Khepera agent loop (SOM TD(0), 30x30, office arena), torch {torch.__version__}, 1 thread, "
-          f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    print(
+        f"# Khepera agent loop (SOM TD(0), 30x30, office arena), torch {torch.__version__}, 1 thread, "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
+    )
     print("| worlds | loop robot-steps/s (cpu / wall) | env share | reference (cpu / wall) | speed-up (cpu) |")
     print("|---|---|---|---|---|")
     for w in args.worlds:
         r = bench(w, args.steps, args.ref_steps)
-        print(f"| {w} | {r['loop cpu']:,.0f} / {r['loop wall']:,.0f} | {r['env share']:.0%} "
-              f"| {r['reference cpu']:,.0f} / {r['reference wall']:,.0f} | {r['loop cpu'] / r['reference cpu']:.1f}x |",
-              flush=True)
+        print(
+            f"| {w} | {r['loop cpu']:,.0f} / {r['loop wall']:,.0f} | {r['env share']:.0%} "
+            f"| {r['reference cpu']:,.0f} / {r['reference wall']:,.0f} | {r['loop cpu'] / r['reference cpu']:.1f}x |",
+            flush=True,
+        )
     return 0
 
 

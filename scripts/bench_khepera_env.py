@@ -47,8 +47,7 @@ def _policy(name: str, gen: torch.Generator):
 
 
 def bench(arena: str, worlds: int, steps: int, ref_steps: int, policy: str) -> dict[str, float]:
-    env = KheperaEnv(arena, KheperaParams(), num_agents=1, num_envs=worlds, max_steps=50,
-                     seeds=torch.tensor([0]))
+    env = KheperaEnv(arena, KheperaParams(), num_agents=1, num_envs=worlds, max_steps=50, seeds=torch.tensor([0]))
     act_fn = _policy(policy, torch.Generator().manual_seed(0))
     state, obs = env.reset()
     for _ in range(30):  # warm-up, and let the robots spread over the arena
@@ -96,8 +95,10 @@ def main() -> None:
     ap.add_argument("--policy", choices=["random", "avoid"], default="random")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    print(f"arena={args.arena} policy={args.policy} threads=1 steps={args.steps}  "
-          "(robot-steps/s, by CPU time | wall clock)")
+    print(
+        f"arena={args.arena} policy={args.policy} threads=1 steps={args.steps}  "
+        "(robot-steps/s, by CPU time | wall clock)"
+    )
     print(f"{'worlds':>7} {'step':>17} {'model':>17} {'step+model':>17} {'reference':>15} {'speed-up':>9}")
     for w in args.worlds:
         r = bench(args.arena, w, args.steps, args.ref_steps, args.policy)

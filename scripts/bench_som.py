@@ -33,9 +33,7 @@ def _args() -> argparse.Namespace:
     p.add_argument("--threads", type=int, default=1, help="torch / BLAS / OpenMP threads (default 1)")
     p.add_argument("--seeds", type=int, default=None, help="seeds for workloads A and B (default 5, quick 1)")
     p.add_argument("--no-population", action="store_true", help="skip the 64-map population case")
-    p.add_argument(
-        "--torchsom-seeds", type=int, default=1, help="torchsom is slow (batch_size=1): seeds to run"
-    )
+    p.add_argument("--torchsom-seeds", type=int, default=1, help="torchsom is slow (batch_size=1): seeds to run")
     return p.parse_args()
 
 
@@ -229,9 +227,7 @@ def run_xpysom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "
     return np.asarray(m._weights).reshape(cfg.n, -1), time.perf_counter() - t
 
 
-def run_torchsom(
-    cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "online", per: str = "epoch"
-):
+def run_torchsom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "online", per: str = "epoch"):
     TorchSOM = PEERS["torchsom"]
     # batch_size=1 makes its mini-batch rule w += lr/B sum_b h_b (x_b - w) the online rule (eq. 3). Its fit()
     # also computes QE and TE of every batch (library behaviour, included in the time). Schedules: its
@@ -386,17 +382,13 @@ def population(cfg: Cfg, make_data, n_maps: int, res_a: dict) -> dict[str, float
     xs = [make_data(s) for s in seeds]
     x = torch.as_tensor(np.stack(xs), dtype=torch.float32)  # [A, M, D]
     w0 = torch.stack(
-        [
-            torch.as_tensor(init_codebook(s, cfg.n, 8, xi.min(0), xi.max(0)))
-            for s, xi in zip(seeds, xs, strict=True)
-        ]
+        [torch.as_tensor(init_codebook(s, cfg.n, 8, xi.min(0), xi.max(0))) for s, xi in zip(seeds, xs, strict=True)]
     )
     gd2 = S.grid_sq_dists(S.grid_coords(cfg.rows, cfg.cols))  # [N, N]
     total = n_maps * cfg.epochs * x.shape[1]
     speeds = {}
     print(
-        f"\n### Population: {n_maps} maps of {cfg.rows}x{cfg.cols}, {x.shape[1]} samples x"
-        f" {cfg.epochs} epochs each\n"
+        f"\n### Population: {n_maps} maps of {cfg.rows}x{cfg.cols}, {x.shape[1]} samples x {cfg.epochs} epochs each\n"
     )
     print("| implementation | how | aggregate samples/s | QE (mean) | TE (mean) |")
     print("|---|---|---:|---:|---:|")
@@ -463,9 +455,7 @@ def main() -> None:
     for k, v in SKIPPED.items():
         print(f"skipped {k}: {v}")
     print(f"peers: {', '.join(sorted(PEERS))}; torchsom runs {ARGS.torchsom_seeds} seed(s) (slow)")
-    print(
-        f"load average at start: {os.getloadavg()[0]:.2f} (machine shared with other jobs: speeds are noisy)"
-    )
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (machine shared with other jobs: speeds are noisy)")
     _warm_up()
     peak = matmul_gflops()
     print(f"fp32 matmul bound: {peak:.1f} GFLOP/s (torch.mm 2048^3, {ARGS.threads} thread(s))")
@@ -474,10 +464,7 @@ def main() -> None:
     res_a = run_workload(cfg_a, data_a, seeds)
     sp_a = print_table(f"Workload A ({m_a} samples x {cfg_a.epochs} epochs, 30x30, D=8)", res_a)
 
-    print(
-        f"\n## Workload B: 10x10 map, 289 cells of a 17x17 grid in [0, 1]^2, {cfg_b.epochs} epochs,"
-        f" seeds {seeds}"
-    )
+    print(f"\n## Workload B: 10x10 map, 289 cells of a 17x17 grid in [0, 1]^2, {cfg_b.epochs} epochs, seeds {seeds}")
     res_b = run_workload(cfg_b, data_b, seeds)
     print_table(f"Workload B (289 samples x {cfg_b.epochs} epochs, 10x10, D=2)", res_b)
 
@@ -517,8 +504,7 @@ def main() -> None:
             check(
                 f"{ours} >= 1.5x (stretch 3x) {theirs} at equal quality",
                 r >= 1.5,
-                f"{r:.2f}x{' (stretch met)' if r >= 3 else ''}, QE {q1:.4f} vs {q2:.4f},"
-                f" TE {t1:.4f} vs {t2:.4f}",
+                f"{r:.2f}x{' (stretch met)' if r >= 3 else ''}, QE {q1:.4f} vs {q2:.4f}, TE {t1:.4f} vs {t2:.4f}",
             )
     if sp_pop:
         n_maps = 8 if quick else 64

@@ -74,8 +74,7 @@ def _q(xs: list[float]) -> tuple[float, float, float]:
 
 
 def _run(cfg_path: str, overrides: list[str]) -> tuple[object, list[list], float]:
-    cfg = load_config(ROOT / cfg_path,
-                      [*overrides, "logging.tensorboard=false"])
+    cfg = load_config(ROOT / cfg_path, [*overrides, "logging.tensorboard=false"])
     t0 = time.perf_counter()
     pop = build_population(solo_configs(cfg))
     ls = train_steps(pop, initial_loop_state(pop))
@@ -95,8 +94,15 @@ def grid_part(seeds: int, episodes: int, methods: list[str], maps: list[str]) ->
                 rets = [r[3] for r in rows if r[0] == k]
                 eto.append(next((i + 1 for i, r in enumerate(rets) if r == -sp), None))
             failed = 0
-            out[f"{m}/{name}"] = {"map": m, "method": name, "shortest": sp, "eto": eto, "greedy": greedy,
-                                  "seconds": secs, "failed": failed}
+            out[f"{m}/{name}"] = {
+                "map": m,
+                "method": name,
+                "shortest": sp,
+                "eto": eto,
+                "greedy": greedy,
+                "seconds": secs,
+                "failed": failed,
+            }
             n_opt = sum(e is not None for e in eto)
             print(f"{m:>8} {name:>10}: {secs:6.1f}s optimal reached {n_opt}/{seeds}", flush=True)
     return out
@@ -106,8 +112,10 @@ def khepera_part(seeds: int, episodes: int, methods: list[str]) -> dict:
     out: dict = {}
     for arena in ARENAS:
         for name in methods:
-            pop, rows, secs = _run("configs/khepera.yaml", [*KHEPERA_METHODS[name], f"env.arena={arena}",
-                                                    f"agents={seeds}", f"episodes={episodes}"])
+            pop, rows, secs = _run(
+                "configs/khepera.yaml",
+                [*KHEPERA_METHODS[name], f"env.arena={arena}", f"agents={seeds}", f"episodes={episodes}"],
+            )
             col, dist, col_first = [], [], []
             for k in range(pop.num_agents):
                 mine = [r for r in rows if r[0] == k]
@@ -115,8 +123,14 @@ def khepera_part(seeds: int, episodes: int, methods: list[str]) -> dict:
                 col.append(sum(r[5] for r in last) / len(last))
                 dist.append(sum(r[6] for r in last) / len(last))
                 col_first.append(sum(r[5] for r in mine[:10]) / len(mine[:10]))
-            out[f"{arena}/{name}"] = {"arena": arena, "method": name, "collisions_last10": col,
-                                      "distance_last10": dist, "collisions_first10": col_first, "seconds": secs}
+            out[f"{arena}/{name}"] = {
+                "arena": arena,
+                "method": name,
+                "collisions_last10": col,
+                "distance_last10": dist,
+                "collisions_first10": col_first,
+                "seconds": secs,
+            }
             print(f"{arena:>9} {name:>7}: {secs:6.1f}s collisions last 10 {statistics.mean(col):.2f}", flush=True)
     return out
 
@@ -184,12 +198,20 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     raw: dict = {}
-    lines = ["# Beyond the paper: generated tables", "",
-             f"Command: `python scripts/reproduce_beyond.py {' '.join(argv if argv is not None else sys.argv[1:])}` "
-             f"({time.strftime('%Y-%m-%d')}, torch {torch.__version__}, 1 thread).", ""]
+    lines = [
+        "# Beyond the paper: generated tables",
+        "",
+        f"Command: `python scripts/reproduce_beyond.py {' '.join(argv if argv is not None else sys.argv[1:])}` "
+        f"({time.strftime('%Y-%m-%d')}, torch {torch.__version__}, 1 thread).",
+        "",
+    ]
     if args.part in ("grid", "all"):
-        g = grid_part(args.seeds, args.grid_episodes, [m for m in args.grid_methods.split(",") if m],
-                      [m for m in args.maps.split(",") if m])
+        g = grid_part(
+            args.seeds,
+            args.grid_episodes,
+            [m for m in args.grid_methods.split(",") if m],
+            [m for m in args.maps.split(",") if m],
+        )
         raw["grid"] = g
         lines += [*grid_table(g, args.seeds, args.grid_episodes), ""]
     if args.part in ("khepera", "all"):

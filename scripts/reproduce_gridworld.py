@@ -90,10 +90,16 @@ def main(argv: list[str] | None = None) -> int:
         n_opt = sum(a["episodes_to_optimal"] is not None for a in agents)
         print(f"{name:>13}: {secs:6.1f}s, optimal reached by {n_opt}/{len(agents)} seeds", flush=True)
 
-    for fname, names in (("gridworld.png", ["table", "som8", "som10"]),
-                         ("gridworld_winner.png", ["table", "som8_winner", "som10_winner"])):
-        fig = plot_runs([runs / n for n in names], metric="return", labels=[LABELS[n] for n in names],
-                        title=f"paper17: return per episode (mean line, IQR band over {args.seeds} seeds)")
+    for fname, names in (
+        ("gridworld.png", ["table", "som8", "som10"]),
+        ("gridworld_winner.png", ["table", "som8_winner", "som10_winner"]),
+    ):
+        fig = plot_runs(
+            [runs / n for n in names],
+            metric="return",
+            labels=[LABELS[n] for n in names],
+            title=f"paper17: return per episode (mean line, IQR band over {args.seeds} seeds)",
+        )
         ax = fig.axes[0]
         ax.set_ylim(-400, -40)
         save_png(fig, out / fname, max_bytes=None)
@@ -146,8 +152,13 @@ def main(argv: list[str] | None = None) -> int:
     ]
     (out / "gridworld_table.md").write_text("\n".join(lines))
     (out / "gridworld_raw.json").write_text(
-        json.dumps({k: {"seconds": v["seconds"], "params": v["params"], "agents": v["summary"]["agents"]}
-                    for k, v in results.items()}, indent=1)
+        json.dumps(
+            {
+                k: {"seconds": v["seconds"], "params": v["params"], "agents": v["summary"]["agents"]}
+                for k, v in results.items()
+            },
+            indent=1,
+        )
     )
     print("\n".join(lines))
     return 0

@@ -102,23 +102,32 @@ def main(argv: list[str] | None = None) -> int:
         }
         if name == "som":
             img = khepera_prototypes_image(
-                pop.value.w[0].cpu().numpy(), pop.value.v[0].cpu().numpy(), pop.value.rows, pop.value.cols,
+                pop.value.w[0].cpu().numpy(),
+                pop.value.v[0].cpu().numpy(),
+                pop.value.rows,
+                pop.value.cols,
                 title="30x30 map of seed 0 after training: prototypes coloured by learned value",
             )
             save_png(img, out / "khepera_prototypes.png", max_bytes=None)
         r = results[name]
-        print(f"{name:>17}: {secs:6.1f}s, collisions first10 {_mean(r['first10']):.2f} last10 "
-              f"{_mean(r['last10']):.2f}, distance last10 {_mean(r['dist10']):.3f} m", flush=True)
+        print(
+            f"{name:>17}: {secs:6.1f}s, collisions first10 {_mean(r['first10']):.2f} last10 "
+            f"{_mean(r['last10']):.2f}, distance last10 {_mean(r['dist10']):.3f} m",
+            flush=True,
+        )
 
     for fname, metric, names in (
         ("khepera.png", "collisions", [m for m in ("som", "table", "random") if m in results]),
         ("khepera_variants.png", "collisions", [m for m in ("som", "som_model_reward", "som_forward") if m in results]),
     ):
         if names:
-            fig = plot_runs([runs / n for n in names], metric=metric, labels=[LABELS[n] for n in names],
-                            smooth_window=5,
-                            title=f"Khepera, office arena: collisions per episode (mean of last 5, IQR band, "
-                                  f"{args.seeds} seeds)")
+            fig = plot_runs(
+                [runs / n for n in names],
+                metric=metric,
+                labels=[LABELS[n] for n in names],
+                smooth_window=5,
+                title=f"Khepera, office arena: collisions per episode (mean of last 5, IQR band, {args.seeds} seeds)",
+            )
             save_png(fig, out / fname, max_bytes=None)
 
     lines = [
@@ -142,8 +151,15 @@ def main(argv: list[str] | None = None) -> int:
             f"| {LABELS[name]} | {r['params']} | {_mean(r['first10']):.2f} | {_mean(r['last10']):.2f} "
             f"| {_iqr(r['last10'])} | {pv} | {_mean(r['dist10']):.3f} | {r['steps'] / r['seconds']:,.0f} |"
         )
-    lines += ["", "![collisions](khepera.png)", "", "![variants](khepera_variants.png)", "",
-              "![prototypes](khepera_prototypes.png)", ""]
+    lines += [
+        "",
+        "![collisions](khepera.png)",
+        "",
+        "![variants](khepera_variants.png)",
+        "",
+        "![prototypes](khepera_prototypes.png)",
+        "",
+    ]
     (out / "khepera_table.md").write_text("\n".join(lines))
     (out / "khepera_raw.json").write_text(json.dumps(results, indent=1))
     print("\n".join(lines))

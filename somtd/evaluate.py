@@ -352,8 +352,8 @@ def evaluate(
 
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(
-        error_class=EvalError,
-        prog="somtd-eval", description="Evaluate the greedy policy of a trained somtd run.")
+        error_class=EvalError, prog="somtd-eval", description="Evaluate the greedy policy of a trained somtd run."
+    )
     p.add_argument("run_dir", metavar="RUN_DIR", help="run directory (config.yaml + checkpoint.pt)")
     p.add_argument("--episodes", type=int, default=1, help="greedy episodes per agent (default 1)")
     p.add_argument(

@@ -104,7 +104,9 @@ def export(run_dir: str | Path, out: str | Path, agent: int = 0) -> Path:
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(
         error_class=ExportError,
-        prog="somtd-export", description="Export one agent's SOM value map as a numpy .npz file.")
+        prog="somtd-export",
+        description="Export one agent's SOM value map as a numpy .npz file.",
+    )
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--out", required=True, help="the .npz file to write")
     p.add_argument("--agent", type=int, default=0, help="which agent of the run (default 0)")

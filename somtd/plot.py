@@ -165,7 +165,9 @@ def plot_runs(
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(
         error_class=PlotError,
-        prog="somtd-plot", description="Overlay the learning curves of somtd runs (episodes.csv).")
+        prog="somtd-plot",
+        description="Overlay the learning curves of somtd runs (episodes.csv).",
+    )
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--metric", choices=tuple(METRICS), default="return", help="what to plot (default return)")
     p.add_argument("--out", default=None, help="PNG to write (default plot_<metric>.png)")

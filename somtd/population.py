@@ -96,9 +96,7 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
     raise ConfigError(f"env.name: unknown env {e.name!r}; expected gridworld, khepera or module:Class")
 
 
-def pretrain_som(
-    cfgs: list[Config], env: BatchedEnv, seeds: torch.Tensor, samples: torch.Tensor
-) -> torch.Tensor:
+def pretrain_som(cfgs: list[Config], env: BatchedEnv, seeds: torch.Tensor, samples: torch.Tensor) -> torch.Tensor:
     """Phase 1 (section 4): pre-classify a map per agent on ``samples`` [A, M, D], the env's representative
     states. Returns the prototypes [A, N, D]."""
     c0 = cfgs[0]
@@ -245,15 +243,21 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
 
         cc = c0.consolidation
         value = ConsolidatingValue(
-            value, threshold=cc.threshold, buffer=cc.buffer, epochs=cc.epochs, sigma_start=cc.sigma_start,
-            sigma_end=cc.sigma_end, eta_start=cc.eta_start, eta_end=cc.eta_end, ridge=cc.ridge, seeds=seeds,
+            value,
+            threshold=cc.threshold,
+            buffer=cc.buffer,
+            epochs=cc.epochs,
+            sigma_start=cc.sigma_start,
+            sigma_end=cc.sigma_end,
+            eta_start=cc.eta_start,
+            eta_end=cc.eta_end,
+            ridge=cc.ridge,
+            seeds=seeds,
         )
         learner.value = value
         learner = ConsolidationLearner(learner, every=cc.every)
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
-    return Population(
-        cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes, samples=samples
-    )
+    return Population(cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes, samples=samples)
 
 
 def solo_configs(cfg: Config) -> list[Config]:

@@ -55,9 +55,7 @@ def _mix64(z: torch.Tensor) -> torch.Tensor:
     return z ^ ((z >> 31) & ((1 << 33) - 1))
 
 
-def random_bits(
-    seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, shape: tuple[int, ...]
-) -> torch.Tensor:
+def random_bits(seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
     """Uniform 32-bit integers (int64 in [0, 2**32)) of shape ``[A, *shape]``.
 
     ``seeds`` is [A] int64; ``counter`` an int or an int tensor broadcastable to ``[A, *shape]``.
@@ -105,9 +103,7 @@ def normal(seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, shape:
     return r * torch.cos(2.0 * torch.pi * u1[:, 1])  # [A, *shape]
 
 
-def choose_masked(
-    seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, mask: torch.Tensor
-) -> torch.Tensor:
+def choose_masked(seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Pick one True position uniformly along the last dim of ``mask`` [A, ..., K]; returns [A, ...] long.
 
     Rows without any True position return 0.

@@ -10,12 +10,18 @@ import torch
 from somtd.cli import main
 
 TINY = [
-    "--set", "env.map=tiny5",
-    "--set", "episodes=6",
-    "--set", "agent.som.rows=3",
-    "--set", "agent.som.cols=3",
-    "--set", "pretrain.epochs=5",
-    "--set", "logging.checkpoint_every=2",
+    "--set",
+    "env.map=tiny5",
+    "--set",
+    "episodes=6",
+    "--set",
+    "agent.som.rows=3",
+    "--set",
+    "agent.som.cols=3",
+    "--set",
+    "pretrain.epochs=5",
+    "--set",
+    "logging.checkpoint_every=2",
     "--quiet",
 ]
 ROOT = Path(__file__).resolve().parents[1]
@@ -173,9 +179,25 @@ def test_builtin_config_resolves_from_another_directory(tmp_path, monkeypatch, c
 
 
 def test_pretrain_arenas_are_checked(tmp_path, capsys):
-    line = _bad(tmp_path, capsys, ["--config", "khepera.yaml", "--set", "pretrain.arenas=[nosuch]", "--quiet",
-                                   "--logdir", str(tmp_path), "--set", "agent.som.rows=2", "--set", "pretrain.sample=10"])
+    line = _bad(
+        tmp_path,
+        capsys,
+        [
+            "--config",
+            "khepera.yaml",
+            "--set",
+            "pretrain.arenas=[nosuch]",
+            "--quiet",
+            "--logdir",
+            str(tmp_path),
+            "--set",
+            "agent.som.rows=2",
+            "--set",
+            "pretrain.sample=10",
+        ],
+    )
     assert "pretrain.arenas" in line
-    line = _bad(tmp_path, capsys, ["--config", GRID, "--set", "pretrain.arenas=[empty]", "--quiet",
-                                   "--logdir", str(tmp_path)])
+    line = _bad(
+        tmp_path, capsys, ["--config", GRID, "--set", "pretrain.arenas=[empty]", "--quiet", "--logdir", str(tmp_path)]
+    )
     assert "pretrain.arenas: only the khepera env" in line

@@ -11,8 +11,16 @@ from somtd.values.consolidation import ConsolidatingValue, ConsolidationLearner
 
 
 def _trained(readout: str, buffer: int = 32, threshold: float = 0.3, episodes: int = 8):
-    cfg = load_config("configs/gridworld.yaml", ["agents=2", f"episodes={episodes}", f"agent.readout={readout}",
-                                                 "logging.tensorboard=false", "pretrain.epochs=30"])
+    cfg = load_config(
+        "configs/gridworld.yaml",
+        [
+            "agents=2",
+            f"episodes={episodes}",
+            f"agent.readout={readout}",
+            "logging.tensorboard=false",
+            "pretrain.epochs=30",
+        ],
+    )
     pop = build_population(solo_configs(cfg))
     cv = ConsolidatingValue(pop.value, threshold=threshold, buffer=buffer, seeds=pop.seeds)
     pop.value = cv
@@ -58,8 +66,9 @@ def test_consolidation_keeps_values_and_empties_the_buffer():
 
 def test_learner_consolidates_every_n_episodes_and_is_deterministic():
     def run():
-        cfg = load_config("configs/gridworld.yaml", ["agents=2", "episodes=6", "logging.tensorboard=false",
-                                                     "pretrain.epochs=30"])
+        cfg = load_config(
+            "configs/gridworld.yaml", ["agents=2", "episodes=6", "logging.tensorboard=false", "pretrain.epochs=30"]
+        )
         pop = build_population(solo_configs(cfg))
         cv = ConsolidatingValue(pop.value, threshold=0.3, buffer=16, seeds=pop.seeds)
         pop.value = cv
@@ -80,9 +89,18 @@ def test_config_wiring():
 
     from somtd.config import ConfigError
 
-    cfg = load_config("configs/gridworld.yaml", ["agents=1", "episodes=4", "logging.tensorboard=false",
-                                                 "consolidation.enabled=true", "consolidation.every=2",
-                                                 "consolidation.buffer=4", "pretrain.epochs=10"])
+    cfg = load_config(
+        "configs/gridworld.yaml",
+        [
+            "agents=1",
+            "episodes=4",
+            "logging.tensorboard=false",
+            "consolidation.enabled=true",
+            "consolidation.every=2",
+            "consolidation.buffer=4",
+            "pretrain.epochs=10",
+        ],
+    )
     pop = build_population(solo_configs(cfg))
     assert isinstance(pop.value, ConsolidatingValue) and isinstance(pop.learner, ConsolidationLearner)
     train_steps(pop, initial_loop_state(pop))

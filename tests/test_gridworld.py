@@ -43,9 +43,7 @@ def test_protocol_and_shapes():
     assert env.positions(res.state).tolist() == [[[0, 1]] * 3] * 2
 
 
-@pytest.mark.parametrize(
-    "map_name, max_steps", [("tiny5", 16), ("paper17", 60), ("rooms17", 40), (CUSTOM, 18)]
-)
+@pytest.mark.parametrize("map_name, max_steps", [("tiny5", 16), ("paper17", 60), ("rooms17", 40), (CUSTOM, 18)])
 def test_step_matches_plain_python_env(map_name, max_steps):
     """A=2 x E=3 envs: a greedy (terminates), a mostly greedy and a uniformly random (any action, invalid ones
     included; truncates) policy, each compared move by move with its own GridWorldEnv stepped in a loop."""
@@ -64,9 +62,7 @@ def test_step_matches_plain_python_env(map_name, max_steps):
     for _ in range(150):
         actions = [
             [
-                greedy_action(gm, dist, refs[a][e].position)
-                if rng.random() < p_greedy[e]
-                else rng.randrange(4)
+                greedy_action(gm, dist, refs[a][e].position) if rng.random() < p_greedy[e] else rng.randrange(4)
                 for e in range(3)
             ]
             for a in range(2)
@@ -119,9 +115,7 @@ def test_masks_hand_checked():
     state, _ = env.reset()
     assert env.valid_actions(state).tolist() == [[[False, True, False, False]]]  # start: only right
     # (2, 3) in tiny5: up (1,3) free, right (2,4) wall, down (3,3) wall, left (2,2) free
-    assert env.valid_actions(env.state_at(torch.tensor([[2 * 5 + 3]]))).tolist() == [
-        [[True, False, False, True]]
-    ]
+    assert env.valid_actions(env.state_at(torch.tensor([[2 * 5 + 3]]))).tolist() == [[[True, False, False, True]]]
     env = make("paper17")
     state, _ = env.reset()
     assert env.valid_actions(state).tolist() == [[[False, True, True, False]]]
@@ -186,9 +180,7 @@ def test_agents_do_not_interact():
             r = solo.step(solo_states[k], actions[t, k : k + 1])
             for name in ("obs", "next_obs", "reward", "terminated", "truncated"):
                 assert torch.equal(getattr(res, name)[k], getattr(r, name)[0])
-            assert torch.equal(res.state.cell[k], r.state.cell[0]) and torch.equal(
-                res.state.t[k], r.state.t[0]
-            )
+            assert torch.equal(res.state.cell[k], r.state.cell[0]) and torch.equal(res.state.t[k], r.state.t[0])
             solo_states[k] = r.state
         state = res.state
 

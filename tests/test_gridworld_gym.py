@@ -114,9 +114,7 @@ def test_vector_env_equals_sync_vector_env():
     flags and infos (final_obs / final_info included) for random actions with frequent episode ends."""
     n, kwargs = 6, {"map_name": "tiny5", "max_episode_steps": 20}
     native = GridWorldVectorEnv(n, **kwargs)
-    sync = SyncVectorEnv(
-        [lambda: GridWorldEnv(**kwargs) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP
-    )
+    sync = SyncVectorEnv([lambda: GridWorldEnv(**kwargs) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
     a, b = native.reset(seed=5), sync.reset(seed=5)
     assert data_equivalence(a, b, exact=True)
     dist = native.grid_map.distances_to_goal()
@@ -126,11 +124,7 @@ def test_vector_env_equals_sync_vector_env():
         actions = rng.integers(0, 4, size=n)  # any action, blocked ones included
         for i, (r, c) in enumerate(np.rint(a[0] * 4).astype(int)):  # mostly greedy, so episodes end both ways
             moves = [(r - 1, c), (r, c + 1), (r + 1, c), (r, c - 1)]
-            good = [
-                k
-                for k, (y, x) in enumerate(moves)
-                if 0 <= y < 5 and 0 <= x < 5 and dist[y][x] == dist[r][c] - 1
-            ]
+            good = [k for k, (y, x) in enumerate(moves) if 0 <= y < 5 and 0 <= x < 5 and dist[y][x] == dist[r][c] - 1]
             if rng.random() < 0.85:
                 actions[i] = good[0]
         a, b = native.step(actions), sync.step(actions)

@@ -58,9 +58,7 @@ def test_other_17x17_maps():
     assert not load_map("open17").walls.any()
     rooms = load_map("rooms17")
     assert shortest_path(rooms) == 32
-    assert (
-        rooms.walls[8].sum() == 15 and rooms.walls[:, 8].sum() == 15
-    )  # wall cross with 2 doors in each line
+    assert rooms.walls[8].sum() == 15 and rooms.walls[:, 8].sum() == 15  # wall cross with 2 doors in each line
 
 
 def test_tiny_maps_hand_checked():

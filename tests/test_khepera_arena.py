@@ -36,23 +36,44 @@ def test_clearance_oracle():
 
 
 BAD = [
-    ("size: [1.0, 1.0]\nobstacles:\n  - {type: box, center: [0.5, 0.5], size: [0.1, 0.1]}\n"
-     "  - {type: triangle, center: [0.2, 0.2]}\n", "obstacles[1].type", "unknown obstacle type"),
-    ("size: [1.0, 1.0]\nobstacles:\n  - {type: circle, center: [0.5, 0.5]}\n", "obstacles[0].radius",
-     "missing"),
-    ("size: [1.0, 1.0]\nobstacles:\n  - {type: box, center: [0.5, 0.5], size: [0.1, wide]}\n",
-     "obstacles[0].size[1]", "expected a number"),
-    ("size: [1.0, 1.0]\nobstacles:\n  - {type: box, center: [0.5], size: [0.1, 0.1]}\n",
-     "obstacles[0].center", "two numbers"),
-    ("size: [1.0, 1.0]\nobstacles:\n  - {type: circle, center: [0.97, 0.5], radius: 0.05}\n", "obstacles[0]",
-     "outside"),
-    ("size: [1.0, 1.0]\nobstacles:\n"
-     "  - {type: box, center: [0.5, 0.5], size: [0.2, 0.2], angle: 45, colour: red}\n",
-     "obstacles[0].colour", "unknown field"),
-    ("size: [0.3, 0.3]\nobstacles:\n  - {type: box, center: [0.15, 0.15], size: [0.28, 0.28]}\n", "obstacles",
-     "no free space"),
-    ("size: [1.0, 1.0]\nstart_region: {center: [0.5, 0.5], size: [0.04, 0.04]}\n"
-     "obstacles:\n  - {type: circle, center: [0.5, 0.5], radius: 0.05}\n", "start_region", "no free space"),
+    (
+        "size: [1.0, 1.0]\nobstacles:\n  - {type: box, center: [0.5, 0.5], size: [0.1, 0.1]}\n"
+        "  - {type: triangle, center: [0.2, 0.2]}\n",
+        "obstacles[1].type",
+        "unknown obstacle type",
+    ),
+    ("size: [1.0, 1.0]\nobstacles:\n  - {type: circle, center: [0.5, 0.5]}\n", "obstacles[0].radius", "missing"),
+    (
+        "size: [1.0, 1.0]\nobstacles:\n  - {type: box, center: [0.5, 0.5], size: [0.1, wide]}\n",
+        "obstacles[0].size[1]",
+        "expected a number",
+    ),
+    (
+        "size: [1.0, 1.0]\nobstacles:\n  - {type: box, center: [0.5], size: [0.1, 0.1]}\n",
+        "obstacles[0].center",
+        "two numbers",
+    ),
+    (
+        "size: [1.0, 1.0]\nobstacles:\n  - {type: circle, center: [0.97, 0.5], radius: 0.05}\n",
+        "obstacles[0]",
+        "outside",
+    ),
+    (
+        "size: [1.0, 1.0]\nobstacles:\n  - {type: box, center: [0.5, 0.5], size: [0.2, 0.2], angle: 45, colour: red}\n",
+        "obstacles[0].colour",
+        "unknown field",
+    ),
+    (
+        "size: [0.3, 0.3]\nobstacles:\n  - {type: box, center: [0.15, 0.15], size: [0.28, 0.28]}\n",
+        "obstacles",
+        "no free space",
+    ),
+    (
+        "size: [1.0, 1.0]\nstart_region: {center: [0.5, 0.5], size: [0.04, 0.04]}\n"
+        "obstacles:\n  - {type: circle, center: [0.5, 0.5], radius: 0.05}\n",
+        "start_region",
+        "no free space",
+    ),
     ("size: [1.0, -2]\n", "size[1]", "positive"),
     ("obstacles: []\n", "size", "missing"),
     ("size: [1.0, 1.0]\nobstacles: [{type: box, center: [0.5, 0.5], size: [0.1, 0.1]\n", "invalid YAML", ""),

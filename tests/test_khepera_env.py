@@ -15,8 +15,7 @@ A, E = 2, 16
 
 @pytest.fixture(scope="module")
 def office_env():
-    return KheperaEnv("office", KheperaParams(), num_agents=A, num_envs=E, max_steps=50,
-                      seeds=torch.tensor([11, 12]))
+    return KheperaEnv("office", KheperaParams(), num_agents=A, num_envs=E, max_steps=50, seeds=torch.tensor([11, 12]))
 
 
 def _random_actions(gen, shape):
@@ -113,7 +112,7 @@ def test_same_seed_same_episodes_and_agent_k_equals_solo():
     gen = torch.Generator().manual_seed(0)
     acts = [_random_actions(gen, (3, 6)) for _ in range(60)]
     pstate, pobs = pop.reset()
-    solos = [KheperaEnv("cluttered", params, 1, 6, 15, seeds=seeds[k:k + 1]) for k in range(3)]
+    solos = [KheperaEnv("cluttered", params, 1, 6, 15, seeds=seeds[k : k + 1]) for k in range(3)]
     sstates = []
     for k, s in enumerate(solos):
         st, ob = s.reset()
@@ -123,7 +122,7 @@ def test_same_seed_same_episodes_and_agent_k_equals_solo():
         pres = pop.step(pstate, act)
         pstate = pres.state
         for k, s in enumerate(solos):
-            sres = s.step(sstates[k], act[k:k + 1])
+            sres = s.step(sstates[k], act[k : k + 1])
             sstates[k] = sres.state
             assert torch.equal(sres.obs[0], pres.obs[k]) and torch.equal(sres.reward[0], pres.reward[k])
             assert torch.equal(sres.info["pose"][0], pres.info["pose"][k])
@@ -157,8 +156,9 @@ def test_rewards_and_collision_ends_episode():
     params = KheperaParams(collision_ends_episode=True, forward_reward=10.0)
     env = KheperaEnv("empty", params, 1, 4, 500, seeds=torch.tensor([0]))
     state, _ = env.reset()
-    pose = torch.tensor([[[0.3, 0.3, 0.0], [0.3, 0.45, 0.0], [0.55, 0.2, 0.0], [0.4, 0.4, 1.0]]],
-                        dtype=torch.float64)  # [1, 4, 3]
+    pose = torch.tensor(
+        [[[0.3, 0.3, 0.0], [0.3, 0.45, 0.0], [0.55, 0.2, 0.0], [0.4, 0.4, 1.0]]], dtype=torch.float64
+    )  # [1, 4, 3]
     state = env.set_state({**env.get_state(state), "pose": pose})
     done_seen = False
     for _ in range(40):
@@ -212,4 +212,3 @@ def test_model_cache_sees_pose_changes(office_env):
     moved = env.step(state, act)
     fresh = KheperaEnv("office", KheperaParams(), A, E, 50, seeds=torch.tensor([11, 12]))
     assert torch.equal(moved.next_obs, fresh.step(state, act).next_obs)
-

@@ -19,19 +19,21 @@ from somtd.envs.khepera.robot import action_deltas, active_reach, apply_deltas, 
 SCENES = {
     # name: (arena yaml, target point the robots drive at)
     "wall": ("size: [0.4, 0.3]\n", (0.4, 0.15)),
-    "box_at_angle": ("size: [0.6, 0.6]\nobstacles:\n"
-                     "  - {type: box, center: [0.3, 0.3], size: [0.12, 0.06], angle: 30}\n", (0.3, 0.3)),
-    "circle": ("size: [0.6, 0.6]\nobstacles:\n  - {type: circle, center: [0.3, 0.3], radius: 0.04}\n",
-               (0.3, 0.3)),
-    "thin_box": ("size: [0.6, 0.6]\nobstacles:\n"
-                 "  - {type: box, center: [0.3, 0.3], size: [0.005, 0.3], angle: 10}\n", (0.3, 0.3)),
+    "box_at_angle": (
+        "size: [0.6, 0.6]\nobstacles:\n  - {type: box, center: [0.3, 0.3], size: [0.12, 0.06], angle: 30}\n",
+        (0.3, 0.3),
+    ),
+    "circle": ("size: [0.6, 0.6]\nobstacles:\n  - {type: circle, center: [0.3, 0.3], radius: 0.04}\n", (0.3, 0.3)),
+    "thin_box": (
+        "size: [0.6, 0.6]\nobstacles:\n  - {type: box, center: [0.3, 0.3], size: [0.005, 0.3], angle: 10}\n",
+        (0.3, 0.3),
+    ),
 }
 
 
 def _drive_forward(arena, params, target, steps, worlds=4):
     """Robots start around ``target`` (or before a wall target) facing it, then only drive forward."""
-    env = KheperaEnv(arena, params, num_agents=1, num_envs=worlds, max_steps=10 * steps,
-                     seeds=torch.tensor([0]))
+    env = KheperaEnv(arena, params, num_agents=1, num_envs=worlds, max_steps=10 * steps, seeds=torch.tensor([0]))
     state, _ = env.reset()
     tx, ty = target
     w, h = arena.size

@@ -52,8 +52,14 @@ def test_flat_wall_response_curve(exponent, rays):
     half = params.sensor_aperture / 2
     offsets = [0.0] if rays == 1 else list(np.linspace(-half, half, rays))
     w, h = EMPTY.size
-    for sensor, heading in ((2, 0.0), (3, 0.0), (0, -math.radians(85)), (5, math.radians(85)), (6, math.pi),
-                            (7, math.pi)):
+    for sensor, heading in (
+        (2, 0.0),
+        (3, 0.0),
+        (0, -math.radians(85)),
+        (5, math.radians(85)),
+        (6, math.pi),
+        (7, math.pi),
+    ):
         axis = heading + math.radians(SENSOR_DIRECTIONS_DEG[sensor])
         for gap in (0.028, 0.03, 0.04, 0.05, 0.06, 0.07, 0.09):  # centre to the wall along the axis
             # put the robot so that the wall the sensor faces (the +x wall) is ``gap`` away along its axis
@@ -80,12 +86,16 @@ def test_curve_shape_and_range():
 def _random_arena(rng):
     lines = ["size: [0.7, 0.5]", "obstacles:"]
     for _ in range(6):
-        lines.append(f"  - {{type: box, center: [{rng.uniform(0.12, 0.58):.3f}, {rng.uniform(0.12, 0.38):.3f}], "
-                     f"size: [{rng.uniform(0.01, 0.12):.3f}, {rng.uniform(0.01, 0.12):.3f}], "
-                     f"angle: {rng.uniform(-90, 90):.1f}}}")
+        lines.append(
+            f"  - {{type: box, center: [{rng.uniform(0.12, 0.58):.3f}, {rng.uniform(0.12, 0.38):.3f}], "
+            f"size: [{rng.uniform(0.01, 0.12):.3f}, {rng.uniform(0.01, 0.12):.3f}], "
+            f"angle: {rng.uniform(-90, 90):.1f}}}"
+        )
     for _ in range(3):
-        lines.append(f"  - {{type: circle, center: [{rng.uniform(0.1, 0.6):.3f}, {rng.uniform(0.1, 0.4):.3f}], "
-                     f"radius: {rng.uniform(0.01, 0.05):.3f}}}")
+        lines.append(
+            f"  - {{type: circle, center: [{rng.uniform(0.1, 0.6):.3f}, {rng.uniform(0.1, 0.4):.3f}], "
+            f"radius: {rng.uniform(0.01, 0.05):.3f}}}"
+        )
     return parse_arena("\n".join(lines) + "\n", source="random")
 
 

@@ -30,8 +30,10 @@ def test_config_wiring_and_validation():
 
 def test_planning_backup_equals_value_iteration_on_the_table():
     """One planning step on the table, batch covering a remembered state, equals the Bellman backup there."""
-    pop = _pop("configs/gridworld_table.yaml", ["agents=1", "agent.planning_steps=1", "agent.planning_batch=1",
-                                                "agent.planning_buffer=1"])
+    pop = _pop(
+        "configs/gridworld_table.yaml",
+        ["agents=1", "agent.planning_steps=1", "agent.planning_batch=1", "agent.planning_buffer=1"],
+    )
     env, learner, value = pop.env, pop.learner, pop.value
     state, obs = env.reset()
     value.v[0] = -torch.arange(env.num_states, dtype=torch.float32)  # [S] distinct values
@@ -40,15 +42,20 @@ def test_planning_backup_equals_value_iteration_on_the_table():
     start = env.start_index
     nxt = env._next[start]  # [K]
     ok = env._valid[start]  # [K]
-    expect = max(-1.0 + (0.0 if int(n) == env.goal_index else float(value.v[0, n]))
-                 for n, o in zip(nxt.tolist(), ok.tolist(), strict=True) if o)
+    expect = max(
+        -1.0 + (0.0 if int(n) == env.goal_index else float(value.v[0, n]))
+        for n, o in zip(nxt.tolist(), ok.tolist(), strict=True)
+        if o
+    )
     learner.plan(torch.tensor([True]))
     assert float(value.v[0, start]) == expect
 
 
 def test_buffer_is_a_bounded_ring():
-    pop = _pop("configs/gridworld_table.yaml", ["agents=2", "episodes=2", "env.num_envs=3",
-                                                "agent.planning_steps=1", "agent.planning_buffer=7"])
+    pop = _pop(
+        "configs/gridworld_table.yaml",
+        ["agents=2", "episodes=2", "env.num_envs=3", "agent.planning_steps=1", "agent.planning_buffer=7"],
+    )
     train_steps(pop, initial_loop_state(pop))
     assert pop.learner._buf["obs"].shape == (2, 7, 2)
     assert pop.learner._filled == 7

@@ -50,8 +50,10 @@ def _loop_update(qm: QSomMap, obs, act, y, mask):
         kern, before = [], []
         for m in range(len(obs[a])):
             c = min(range(n_n), key=lambda i: d2[m][i])
-            hm = [math.exp(-sum((coords[c][j] - coords[i][j]) ** 2 for j in range(2)) / (2 * float(qm.sigma[a]) ** 2))
-                  for i in range(n_n)]
+            hm = [
+                math.exp(-sum((coords[c][j] - coords[i][j]) ** 2 for j in range(2)) / (2 * float(qm.sigma[a]) ** 2))
+                for i in range(n_n)
+            ]
             if qm.readout == "winner":
                 kern.append(hm)
                 before.append(q[a][c][act[a][m]])
@@ -196,8 +198,15 @@ def test_qsom_learns_paper17_without_a_model():
 
 @pytest.mark.slow
 def test_qsom_khepera_collides_less_than_random():
-    common = ["agents=2", "episodes=30", "pretrain.sample=1000", "pretrain.epochs=20", "agent.som.rows=15",
-              "agent.som.cols=15", "logging.tensorboard=false"]
+    common = [
+        "agents=2",
+        "episodes=30",
+        "pretrain.sample=1000",
+        "pretrain.epochs=20",
+        "agent.som.rows=15",
+        "agent.som.cols=15",
+        "logging.tensorboard=false",
+    ]
     cfg_r = load_config("configs/khepera.yaml", ["agent.learner=random", *common])
     rand = build_population(solo_configs(cfg_r))
     ls_r = train_steps(rand, initial_loop_state(rand))

@@ -108,9 +108,7 @@ def test_sq_distances_and_winners_hand_case():
     assert idx.dtype == torch.long and idx.tolist() == WIN_HAND
     for a in range(2):
         for m in range(2):
-            assert dist[a, m].item() == pytest.approx(
-                py_sq_dist(X_HAND[a][m], W_HAND[a][WIN_HAND[a][m]]), abs=1e-6
-            )
+            assert dist[a, m].item() == pytest.approx(py_sq_dist(X_HAND[a][m], W_HAND[a][WIN_HAND[a][m]]), abs=1e-6)
     idx2, dist2 = two_winners(x, w)  # [2, 2, 2], [2, 2, 2]
     assert idx2[..., 0].tolist() == WIN_HAND and idx2[..., 1].tolist() == SECOND_HAND
     assert torch.allclose(dist2[..., 0], dist)

@@ -158,9 +158,7 @@ def test_online_epoch_long_table_path_matches_oracle(kind):
             if mask[a, m]:
                 py_online_sample(wl[a], xl[a][m], sig[a].item(), eta[a].item(), kind, COLS)
         assert new[a].tolist() == [pytest.approx(r, abs=1e-5) for r in wl[a]]
-    per_step = online_epoch(
-        w, x, GD2, sig.unsqueeze(-1).expand(a_, m_), eta.unsqueeze(-1).expand(a_, m_), kind, mask
-    )
+    per_step = online_epoch(w, x, GD2, sig.unsqueeze(-1).expand(a_, m_), eta.unsqueeze(-1).expand(a_, m_), kind, mask)
     torch.testing.assert_close(new, per_step, rtol=1e-6, atol=1e-6)
 
 
@@ -252,9 +250,7 @@ def test_train_offline_online_equals_manual_online_step_loop():
         eta = decay("exponential", e0, e1, e, 2)  # float
         for m in range(12):
             xm = x[torch.arange(2), order[:, m]]  # [A, D]
-            ref = online_step(
-                ref, xm, GD2, sig, eta, "gaussian", mask[torch.arange(2), order[:, m]]
-            )  # [A, N, D]
+            ref = online_step(ref, xm, GD2, sig, eta, "gaussian", mask[torch.arange(2), order[:, m]])  # [A, N, D]
     assert torch.equal(got, ref)
 
 
@@ -278,9 +274,7 @@ def test_train_offline_per_sample_schedule_matches_oracle():
     for e in range(2):
         for m in range(5):
             t = e * 5 + m
-            py_online_sample(
-                wl, xl[m], 2.0 + (0.5 - 2.0) * t / T, 0.6 + (0.1 - 0.6) * t / T, "gaussian", COLS
-            )
+            py_online_sample(wl, xl[m], 2.0 + (0.5 - 2.0) * t / T, 0.6 + (0.1 - 0.6) * t / T, "gaussian", COLS)
     assert got[0].tolist() == [pytest.approx(r, abs=1e-5) for r in wl]
 
 

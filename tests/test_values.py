@@ -110,8 +110,15 @@ def test_som_soft_readout_matches_formula_and_masked_update_is_noop():
 def test_som_population_equals_solo():
     som = _som()
     solo = SomValueMap(
-        som.w[1:].clone(), 1, 3, value_init=torch.tensor([-1.0]), sigma=torch.tensor([1.0]),
-        eta=torch.tensor([0.3]), eta2=torch.tensor([0.5]), refine=True, readout="winner",
+        som.w[1:].clone(),
+        1,
+        3,
+        value_init=torch.tensor([-1.0]),
+        sigma=torch.tensor([1.0]),
+        eta=torch.tensor([0.3]),
+        eta2=torch.tensor([0.5]),
+        refine=True,
+        readout="winner",
     )
     x = torch.rand(2, 4, 1, generator=torch.Generator().manual_seed(3))
     y = -torch.rand(2, 4, generator=torch.Generator().manual_seed(4))

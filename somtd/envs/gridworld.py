@@ -135,9 +135,7 @@ class GridMap:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, GridMap):
             return NotImplemented
-        return (
-            self.start == other.start and self.goal == other.goal and np.array_equal(self.walls, other.walls)
-        )
+        return self.start == other.start and self.goal == other.goal and np.array_equal(self.walls, other.walls)
 
     def __hash__(self) -> int:
         return hash((self.start, self.goal, self.walls.shape, self.walls.tobytes()))
@@ -203,13 +201,10 @@ def parse_map(text: str, name: str = "<string>", source: str | None = None) -> G
     for r, (row, lineno) in enumerate(zip(rows, row_lines, strict=True)):
         for c, ch in enumerate(row):
             if ch not in _CHARS:
-                raise MapError(
-                    f"{src}:{lineno}:{c + 1}: unknown character {ch!r} (expected one of {' '.join(_CHARS)})"
-                )
+                raise MapError(f"{src}:{lineno}:{c + 1}: unknown character {ch!r} (expected one of {' '.join(_CHARS)})")
         if len(row) != width:
             raise MapError(
-                f"{src}:{lineno}: row has {len(row)} cells, expected {width} "
-                f"(the width of line {row_lines[0]})"
+                f"{src}:{lineno}: row has {len(row)} cells, expected {width} (the width of line {row_lines[0]})"
             )
         for c, ch in enumerate(row):
             if ch == "#":
@@ -246,9 +241,7 @@ def load_map(name_or_path: str | Path) -> GridMap:
         return parse_map(resource.read_text(encoding="utf-8"), name=key, source=f"maps/{key}.txt")
     path = Path(name_or_path)
     if not path.is_file():
-        raise MapError(
-            f"{key}: no such map file, and not a built-in map (built-ins: {', '.join(BUILTIN_MAPS)})"
-        )
+        raise MapError(f"{key}: no such map file, and not a built-in map (built-ins: {', '.join(BUILTIN_MAPS)})")
     return parse_map(path.read_text(encoding="utf-8"), name=path.stem, source=str(path))
 
 
@@ -306,9 +299,7 @@ class GridWorld:
         device: str | torch.device = "cpu",
     ) -> None:
         if num_agents < 1 or num_envs < 1 or max_steps < 1:
-            raise ValueError(
-                f"need num_agents, num_envs, max_steps >= 1, got {num_agents}, {num_envs}, {max_steps}"
-            )
+            raise ValueError(f"need num_agents, num_envs, max_steps >= 1, got {num_agents}, {num_envs}, {max_steps}")
         seeds = torch.as_tensor(seeds, dtype=torch.int64, device=device)  # [A]
         if seeds.shape != (num_agents,):
             raise ValueError(f"seeds must have shape [{num_agents}], got {list(seeds.shape)}")
@@ -336,9 +327,7 @@ class GridWorld:
             [r * self.width + c for r, c in grid_map.free_cells()], dtype=torch.int64, device=self.device
         )  # [M]
         self._scale = torch.tensor([rs, cs], dtype=torch.float32, device=self.device)  # [D]
-        self._hi = torch.tensor(
-            [self.height - 1, self.width - 1], dtype=torch.int64, device=self.device
-        )  # [D]
+        self._hi = torch.tensor([self.height - 1, self.width - 1], dtype=torch.int64, device=self.device)  # [D]
 
     # --- state helpers --------------------------------------------------------------------------------------
 
@@ -364,9 +353,7 @@ class GridWorld:
     # --- BatchedEnv -----------------------------------------------------------------------------------------
 
     def reset(self) -> tuple[GridState, torch.Tensor]:
-        cell = torch.full(
-            (self.num_agents, self.num_envs), self.start_index, dtype=torch.int64, device=self.device
-        )
+        cell = torch.full((self.num_agents, self.num_envs), self.start_index, dtype=torch.int64, device=self.device)
         state = GridState(cell=cell, t=torch.zeros_like(cell))  # [A, E], [A, E]
         return state, self._obs[cell]  # [A, E, D]
 

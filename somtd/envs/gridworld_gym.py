@@ -56,9 +56,7 @@ class GridWorldEnv(gymnasium.Env):
         cell_pixels: int = 16,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.grid_map = _as_map(map_name)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
@@ -104,9 +102,7 @@ class GridWorldEnv(gymnasium.Env):
             self._pos = (r, c)
         self._t += 1
         terminated = self._pos == self.grid_map.goal
-        truncated = (
-            (not terminated) and self.max_episode_steps is not None and self._t >= self.max_episode_steps
-        )
+        truncated = (not terminated) and self.max_episode_steps is not None and self._t >= self.max_episode_steps
         info = {"action_mask": self._mask(), "t": self._t, "blocked": blocked}
         return self._obs(), -1.0, terminated, truncated, info
 

@@ -35,9 +35,7 @@ def sq_distances(x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor | None = N
     if w_sq is None:
         w_sq = sq_norms(w)  # [A, N]
     xa = torch.cat((x_operand(x), (x * x).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]  [x, 1, ||x||^2]
-    wa = torch.cat(
-        (-2.0 * w, w_sq.unsqueeze(-1).to(w.dtype), w.new_ones((*w.shape[:-1], 1))), dim=-1
-    )  # [A, N, D+2]
+    wa = torch.cat((-2.0 * w, w_sq.unsqueeze(-1).to(w.dtype), w.new_ones((*w.shape[:-1], 1))), dim=-1)  # [A, N, D+2]
     return torch.bmm(xa, wa.transpose(1, 2)).clamp_(min=0.0)  # [A, M, N]
 
 
@@ -58,9 +56,7 @@ def _blocks(x: torch.Tensor, n: int, chunk: int | None) -> list[tuple[slice, sli
         group = max(1, _CPU_BLOCK // max(1, min(rows, max(m, 1)) * n))
     rows = max(1, int(rows))
     return [
-        (slice(a0, a0 + group), slice(s0, s0 + rows))
-        for a0 in range(0, a, group)
-        for s0 in range(0, max(m, 1), rows)
+        (slice(a0, a0 + group), slice(s0, s0 + rows)) for a0 in range(0, a, group) for s0 in range(0, max(m, 1), rows)
     ]
 
 

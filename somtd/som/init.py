@@ -38,9 +38,7 @@ def sample_indices(seeds: torch.Tensor, m: int, n: int, mask: torch.Tensor | Non
     return order.gather(1, pos)  # [A, N]
 
 
-def sample_init(
-    seeds: torch.Tensor, x: torch.Tensor, n: int, mask: torch.Tensor | None = None
-) -> torch.Tensor:
+def sample_init(seeds: torch.Tensor, x: torch.Tensor, n: int, mask: torch.Tensor | None = None) -> torch.Tensor:
     """Prototypes copied from the data: n distinct samples of x [A, M, D] per map (see ``sample_indices``)."""
     a, m, d = x.shape
     idx = sample_indices(seeds.to(x.device), m, n, mask)  # [A, N]

@@ -69,9 +69,7 @@ def neighbour_pairs(coords: torch.Tensor) -> torch.Tensor:
     return adj.nonzero()  # [P, 2]
 
 
-def mean_neighbour_spacing(
-    w: torch.Tensor, coords: torch.Tensor, pairs: torch.Tensor | None = None
-) -> torch.Tensor:
+def mean_neighbour_spacing(w: torch.Tensor, coords: torch.Tensor, pairs: torch.Tensor | None = None) -> torch.Tensor:
     """Mean input-space distance between 4-neighbour prototypes, w [A, N, D] -> [A].
 
     Each unordered pair counts once. ``pairs`` [P, 2] (from ``neighbour_pairs``) may be passed to skip the

@@ -169,11 +169,7 @@ def _online_loop(
 
     # Group sizes keep a * n * n <= _TABLE_MAX_ELEMS whenever one map fits, so this depends on n, m only.
     use_table = (
-        allow_table
-        and _is_per_map(sigma)
-        and _is_per_map(eta)
-        and m >= _TABLE_MIN_M
-        and n * n <= _TABLE_MAX_ELEMS
+        allow_table and _is_per_map(sigma) and _is_per_map(eta) and m >= _TABLE_MIN_M and n * n <= _TABLE_MAX_ELEMS
     )
     if use_table:
         # Row c of map a holds eta_a * h(|n_c - n_i|^2; sigma_a), so a step only looks one row up.
@@ -241,9 +237,7 @@ def online_step(
     of ``online_epoch`` bit for bit (same code path).
     """
     mask2 = None if mask is None else mask.unsqueeze(-1)  # [A, 1]
-    new = _online_loop(
-        w, x.unsqueeze(1), grid_d2, sigma, eta, neighbourhood, mask2, allow_table=False
-    )  # [A, N, D]
+    new = _online_loop(w, x.unsqueeze(1), grid_d2, sigma, eta, neighbourhood, mask2, allow_table=False)  # [A, N, D]
     if mask is None:
         return new
     return torch.where(mask.view(-1, 1, 1), new, w)  # [A, N, D]
@@ -407,13 +401,9 @@ def train_offline(
     w = w.clone()  # [A, N, D]
     # Hyperparameters as tensors of w's dtype, so a float and the same value in an [A] tensor give identical
     # schedules (solo run == population member, bit for bit).
-    sigma_start, sigma_end = (
-        torch.as_tensor(v, dtype=w.dtype, device=w.device) for v in (sigma_start, sigma_end)
-    )
+    sigma_start, sigma_end = (torch.as_tensor(v, dtype=w.dtype, device=w.device) for v in (sigma_start, sigma_end))
     if eta_start is not None and eta_end is not None:
-        eta_start, eta_end = (
-            torch.as_tensor(v, dtype=w.dtype, device=w.device) for v in (eta_start, eta_end)
-        )
+        eta_start, eta_end = (torch.as_tensor(v, dtype=w.dtype, device=w.device) for v in (eta_start, eta_end))
     grid_d2 = grid_d2.to(device=w.device, dtype=w.dtype)  # [N, N]
     if per == "epoch":
         # All epochs' values at once: t = epoch, T = epochs - 1.

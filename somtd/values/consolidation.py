@@ -129,11 +129,24 @@ class ConsolidatingValue:
         x = torch.cat([base.w, self.dyn_x], dim=1)  # [A, N+B, D]
         t = torch.cat([self.value(base.w), self.dyn_y], dim=1)  # [A, N+B]
         m = torch.cat([torch.ones(a, n, dtype=torch.bool, device=x.device), self._dyn_valid()], dim=1)  # [A, N+B]
-        w_new = train_offline(
-            base.w, x, base.grid_d2, epochs=self.epochs, sigma_start=self.sigma[0], sigma_end=self.sigma[1],
-            eta_start=self.eta[0], eta_end=self.eta[1], mode="online", neighbourhood=base.neighbourhood_name,
-            seeds=self.seeds, mask=m,
-        ) if self.epochs else base.w.clone()  # [A, N, D]
+        w_new = (
+            train_offline(
+                base.w,
+                x,
+                base.grid_d2,
+                epochs=self.epochs,
+                sigma_start=self.sigma[0],
+                sigma_end=self.sigma[1],
+                eta_start=self.eta[0],
+                eta_end=self.eta[1],
+                mode="online",
+                neighbourhood=base.neighbourhood_name,
+                seeds=self.seeds,
+                mask=m,
+            )
+            if self.epochs
+            else base.w.clone()
+        )  # [A, N, D]
         v0 = self.value(w_new)  # [A, N] the old composite value at the new prototypes
         w_old = base.w.clone()  # [A, N, D]
         base.w.copy_(torch.where(sel.view(-1, 1, 1), w_new, w_old))  # [A, N, D]
@@ -150,8 +163,12 @@ class ConsolidatingValue:
         return self.base.num_parameters() + self.capacity * (self.dyn_x.shape[-1] + 1)
 
     def state_dict(self) -> dict[str, torch.Tensor]:
-        return {**self.base.state_dict(), "dyn_x": self.dyn_x.clone(), "dyn_y": self.dyn_y.clone(),
-                "dyn_n": self.dyn_n.clone()}
+        return {
+            **self.base.state_dict(),
+            "dyn_x": self.dyn_x.clone(),
+            "dyn_y": self.dyn_y.clone(),
+            "dyn_n": self.dyn_n.clone(),
+        }
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         self.base.load_state_dict({k: state[k] for k in ("w", "v", "tau")})

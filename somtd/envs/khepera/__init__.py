@@ -20,6 +20,18 @@ from .env import KheperaEnv, KheperaModelPrediction, KheperaState
 from .robot import ACTION_FORWARD, ACTION_LEFT, ACTION_RIGHT, KheperaParams
 
 __all__ = [
-    "ACTION_FORWARD", "ACTION_LEFT", "ACTION_RIGHT", "Arena", "ArenaError", "Box", "Circle", "KheperaEnv",
-    "KheperaModelPrediction", "KheperaParams", "KheperaState", "builtin_arenas", "load_arena", "parse_arena",
+    "ACTION_FORWARD",
+    "ACTION_LEFT",
+    "ACTION_RIGHT",
+    "Arena",
+    "ArenaError",
+    "Box",
+    "Circle",
+    "KheperaEnv",
+    "KheperaModelPrediction",
+    "KheperaParams",
+    "KheperaState",
+    "builtin_arenas",
+    "load_arena",
+    "parse_arena",
 ]

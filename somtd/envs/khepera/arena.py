@@ -172,8 +172,11 @@ def parse_arena(text: str, source: str = "<string>", default_name: str = "arena"
                 angle=_number(source, f"{entry}.angle", ob.get("angle", 0.0)),
             )
             c = box.corners()  # [4, 2]
-            if c[:, 0].min() < -eps or c[:, 1].min() < -eps or c[:, 0].max() > width + eps or (
-                c[:, 1].max() > height + eps
+            if (
+                c[:, 0].min() < -eps
+                or c[:, 1].min() < -eps
+                or c[:, 0].max() > width + eps
+                or (c[:, 1].max() > height + eps)
             ):
                 raise _err(source, entry, f"box reaches outside the {width} x {height} m arena")
             boxes.append(box)
@@ -197,21 +200,28 @@ def parse_arena(text: str, source: str = "<string>", default_name: str = "arena"
         _check_keys(source, "start_region", sr, {"center", "size"}, set())
         sc = _pair(source, "start_region.center", sr["center"])
         ss = _pair(source, "start_region.size", sr["size"], positive=True)
-        if sc[0] - ss[0] / 2 < -eps or sc[1] - ss[1] / 2 < -eps or sc[0] + ss[0] / 2 > width + eps or (
-            sc[1] + ss[1] / 2 > height + eps
+        if (
+            sc[0] - ss[0] / 2 < -eps
+            or sc[1] - ss[1] / 2 < -eps
+            or sc[0] + ss[0] / 2 > width + eps
+            or (sc[1] + ss[1] / 2 > height + eps)
         ):
             raise _err(source, "start_region", "reaches outside the arena")
         start = (sc, ss)
     arena = Arena(
-        name=name, size=(width, height), boxes=tuple(boxes), circles=tuple(circles), start_region=start,
+        name=name,
+        size=(width, height),
+        boxes=tuple(boxes),
+        circles=tuple(circles),
+        start_region=start,
         source=source,
     )
     if free_fraction(arena, ROBOT_RADIUS_DEFAULT) <= 0.0:
         where = "start_region" if start is not None else "obstacles"
         raise _err(
-            source, where,
-            f"no free space for the robot (diameter {2000 * ROBOT_RADIUS_DEFAULT:.0f} mm) in the start "
-            "region",
+            source,
+            where,
+            f"no free space for the robot (diameter {2000 * ROBOT_RADIUS_DEFAULT:.0f} mm) in the start region",
         )
     return arena
 

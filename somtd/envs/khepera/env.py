@@ -141,7 +141,8 @@ class KheperaEnv:
             counter = torch.from_numpy(episode * 64 + attempt).view(a_n, e_n, 1, 1)  # [A, E, 1, 1]
             u = uniform(self.seeds, STREAM_RESET, counter, (e_n, START_CANDIDATES, 3))  # [A, E, C, 3]
             cand, found = self.geometry.sample_free_poses(
-                u.double().numpy().reshape(a_n * e_n, START_CANDIDATES, 3), p.start_clearance,
+                u.double().numpy().reshape(a_n * e_n, START_CANDIDATES, 3),
+                p.start_clearance,
                 self.arena.start_bounds,
             )  # [A*E, 3], [A*E]
             cand, found = cand.reshape(a_n, e_n, 3), found.reshape(a_n, e_n)  # [A, E, 3], [A, E]
@@ -172,8 +173,11 @@ class KheperaEnv:
         pose = self._start_poses(episode, np.ones((a_n, e_n), dtype=bool))  # [A, E, 3]
         obs = _scaled(self._noise(self._readings(pose), 1))  # [A, E, 8]
         state = KheperaState(
-            pose=torch.from_numpy(pose), t=torch.zeros(a_n, e_n, dtype=torch.int64),  # [A, E, 3], [A, E]
-            episode=torch.from_numpy(episode), clock=0, clearance=torch.from_numpy(self._clearance(pose)),  # [A, E]
+            pose=torch.from_numpy(pose),
+            t=torch.zeros(a_n, e_n, dtype=torch.int64),  # [A, E, 3], [A, E]
+            episode=torch.from_numpy(episode),
+            clock=0,
+            clearance=torch.from_numpy(self._clearance(pose)),  # [A, E]
         )
         return state, self._out(obs)
 
@@ -190,9 +194,13 @@ class KheperaEnv:
             pose[m] = self._start_poses(episode, m)[m]
             clear[m] = self._clearance(pose[m])
         obs = _scaled(self._noise(self._readings(pose), 2 * state.clock + 1))  # [A, E, 8]
-        new = KheperaState(pose=torch.from_numpy(pose), t=torch.from_numpy(t),
-                           episode=torch.from_numpy(episode), clock=state.clock,
-                           clearance=torch.from_numpy(clear))  # [A, E, 3], [A, E] x3
+        new = KheperaState(
+            pose=torch.from_numpy(pose),
+            t=torch.from_numpy(t),
+            episode=torch.from_numpy(episode),
+            clock=state.clock,
+            clearance=torch.from_numpy(clear),
+        )  # [A, E, 3], [A, E] x3
         return new, self._out(obs)
 
     def step(self, state: KheperaState, actions: torch.Tensor) -> base.StepResult:
@@ -245,8 +253,13 @@ class KheperaEnv:
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E]
         truncated = (t >= self.max_steps) & ~terminated  # [A, E]
         done = terminated | truncated  # [A, E]
-        mid = KheperaState(pose=torch.from_numpy(pose1), t=torch.from_numpy(t), episode=state.episode.clone(),
-                           clock=clock, clearance=torch.from_numpy(clearance))  # [A, E, 3], [A, E] x3
+        mid = KheperaState(
+            pose=torch.from_numpy(pose1),
+            t=torch.from_numpy(t),
+            episode=state.episode.clone(),
+            clock=clock,
+            clearance=torch.from_numpy(clearance),
+        )  # [A, E, 3], [A, E] x3
         next_obs_t = self._out(next_obs)  # [A, E, 8]
         if done.any():
             new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))  # _, [A, E, 8]
@@ -262,8 +275,12 @@ class KheperaEnv:
             "simulated": self._out(active, torch.bool),
         }
         return base.StepResult(
-            state=new, obs=obs, next_obs=next_obs_t, reward=self._out(reward),
-            terminated=self._out(terminated, torch.bool), truncated=self._out(truncated, torch.bool),
+            state=new,
+            obs=obs,
+            next_obs=next_obs_t,
+            reward=self._out(reward),
+            terminated=self._out(terminated, torch.bool),
+            truncated=self._out(truncated, torch.bool),
             info=info,
         )
 
@@ -271,9 +288,7 @@ class KheperaEnv:
         """All three actions are always allowed: [A, E, 3] True."""
         return torch.ones(self.num_agents, self.num_envs, NUM_ACTIONS, dtype=torch.bool, device=self.device)  # [A,E,K]
 
-    def predict_poses(self, pose: np.ndarray, clearance: np.ndarray | None = None) -> (
-        tuple[np.ndarray, np.ndarray]
-    ):
+    def predict_poses(self, pose: np.ndarray, clearance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Look-ahead poses [..., K, 3] from poses [..., 3], and their clearance [..., K].
 
         The exact kinematic pose of each action, pushed out along the surface normal where it would overlap a
@@ -321,10 +336,12 @@ class KheperaEnv:
         self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values, pushed)
         obs = _scaled(values)  # [A, E, K, 8]
         return KheperaModelPrediction(
-            next_obs=self._out(obs), reward=self._out(reward),
+            next_obs=self._out(obs),
+            reward=self._out(reward),
             terminated=self._out(terminated, torch.bool),
             valid=torch.ones(*collision.shape, dtype=torch.bool, device=self.device),  # [A, E, K]
-            collision=self._out(collision, torch.bool), pose=self._out(pred, torch.float64),
+            collision=self._out(collision, torch.bool),
+            pose=self._out(pred, torch.float64),
         )
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
@@ -342,9 +359,7 @@ class KheperaEnv:
         """
         if count < 1:
             raise ValueError("count must be >= 1")
-        geoms = [self.geometry] if arenas is None else [
-            ArenaGeometry(load_arena(a), self.params) for a in arenas
-        ]
+        geoms = [self.geometry] if arenas is None else [ArenaGeometry(load_arena(a), self.params) for a in arenas]
         a_n = self.num_agents
         chunks = np.array_split(np.arange(count), len(geoms))  # [m] per arena
         out = np.zeros((a_n, count, NUM_SENSORS))  # [A, M, 8]
@@ -375,18 +390,25 @@ class KheperaEnv:
     # ------------------------------------------------------------------ checkpoints and references
     def get_state(self, state: KheperaState) -> dict[str, torch.Tensor]:
         """A checkpointable dict of the state (poses and counters are all there is)."""
-        return {"pose": state.pose.clone(), "t": state.t.clone(), "episode": state.episode.clone(),
-                "clock": torch.tensor(state.clock, dtype=torch.int64)}  # [A, E, 3], [A, E] x2, []
+        return {
+            "pose": state.pose.clone(),
+            "t": state.t.clone(),
+            "episode": state.episode.clone(),
+            "clock": torch.tensor(state.clock, dtype=torch.int64),
+        }  # [A, E, 3], [A, E] x2, []
 
     def set_state(self, d: dict[str, torch.Tensor]) -> KheperaState:
         """Inverse of ``get_state``; the next ``step`` writes the poses into pymunk."""
         pose = torch.as_tensor(d["pose"], dtype=torch.float64).cpu().clone()  # [A, E, 3]
         if pose.shape != (self.num_agents, self.num_envs, 3):
-            raise ValueError(f"pose must have shape {(self.num_agents, self.num_envs, 3)}, "
-                             f"got {tuple(pose.shape)}")
-        return KheperaState(pose=pose, t=torch.as_tensor(d["t"]).long().cpu().clone(),
-                            episode=torch.as_tensor(d["episode"]).long().cpu().clone(), clock=int(d["clock"]),
-                            clearance=torch.from_numpy(self._clearance(pose.numpy())))  # [A, E] each
+            raise ValueError(f"pose must have shape {(self.num_agents, self.num_envs, 3)}, got {tuple(pose.shape)}")
+        return KheperaState(
+            pose=pose,
+            t=torch.as_tensor(d["t"]).long().cpu().clone(),
+            episode=torch.as_tensor(d["episode"]).long().cpu().clone(),
+            clock=int(d["clock"]),
+            clearance=torch.from_numpy(self._clearance(pose.numpy())),
+        )  # [A, E] each
 
     def observe(self, state: KheperaState) -> torch.Tensor:
         """Noise-free observation [A, E, 8] of ``state``'s poses."""
@@ -400,5 +422,6 @@ class KheperaEnv:
         return response(hits - rays.t_rim[None], self.params).mean(-1)  # [Q, 8]
 
     def __repr__(self) -> str:
-        return (f"KheperaEnv(arena={self.arena.name!r}, A={self.num_agents}, E={self.num_envs}, "
-                f"max_steps={self.max_steps})")
+        return (
+            f"KheperaEnv(arena={self.arena.name!r}, A={self.num_agents}, E={self.num_envs}, max_steps={self.max_steps})"
+        )

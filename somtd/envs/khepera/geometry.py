@@ -105,8 +105,13 @@ class _PoseCSR:
         sensor = np.repeat(np.tile(np.arange(kk), n_keys // kk), csr.counts)  # [nnz]
         first = np.zeros(csr.ids.shape[0], dtype=bool)  # [nnz]
         first[csr.offsets[:-1][csr.counts > 0]] = True
-        return _PoseCSR(offsets=csr.offsets[::kk].copy(), ids=csr.ids.astype(np.int32),
-                        sensor=sensor.astype(np.int8), first=first, num_sensors=kk)
+        return _PoseCSR(
+            offsets=csr.offsets[::kk].copy(),
+            ids=csr.ids.astype(np.int32),
+            sensor=sensor.astype(np.int8),
+            first=first,
+            num_sensors=kk,
+        )
 
     def expand(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For pose keys [Q]: (pose [T], sensor [T], primitive [T], group starts [G], groups [G]).
@@ -148,8 +153,12 @@ class ArenaGeometry:
         self.near_margin = max(NEAR_MARGIN, active_reach(params) + 0.01)
         # --- oriented one-sided segments for ray casting: border walls (normals inward), box edges (outward)
         p0, p1, nrm = [], [], []
-        for a, b, n in (((0, 0), (w, 0), (0, 1)), ((w, 0), (w, h), (-1, 0)), ((w, h), (0, h), (0, -1)),
-                        ((0, h), (0, 0), (1, 0))):
+        for a, b, n in (
+            ((0, 0), (w, 0), (0, 1)),
+            ((w, 0), (w, h), (-1, 0)),
+            ((w, h), (0, h), (0, -1)),
+            ((0, h), (0, 0), (1, 0)),
+        ):
             p0.append(a)
             p1.append(b)
             nrm.append(n)
@@ -184,8 +193,9 @@ class ArenaGeometry:
         self.circ_r = np.asarray([c.radius for c in arena.circles], dtype=np.float64).reshape(nc)  # [C]
         # --- packed per-primitive / per-ray tables for the kernels (one gather each)
         n, tg, p0s = self.seg_n, self.seg_t, self.seg_p0  # [S+1, 2] each
-        self._seg_tab = np.stack([n[:, 0], n[:, 1], (n * p0s).sum(1), tg[:, 0], tg[:, 1], (tg * p0s).sum(1),
-                                  self.seg_len])  # [7, S+1]
+        self._seg_tab = np.stack(
+            [n[:, 0], n[:, 1], (n * p0s).sum(1), tg[:, 0], tg[:, 1], (tg * p0s).sum(1), self.seg_len]
+        )  # [7, S+1]
         self._circ_tab = np.stack([self.circ_c[:, 0], self.circ_c[:, 1], self.circ_r**2])  # [3, C]
         r = self.rays
         if not np.allclose(r.origin, r.origin[:, :1, :]):
@@ -244,8 +254,12 @@ class ArenaGeometry:
             """(key, primitive) pairs for primitives with bounding boxes lo/hi [P, 2] and exact ``dist``."""
             keys, prims = [], []
             for i in range(lo.shape[0]):
-                near = np.flatnonzero((centers[:, 0] >= lo[i, 0] - grow) & (centers[:, 0] <= hi[i, 0] + grow)
-                                      & (centers[:, 1] >= lo[i, 1] - grow) & (centers[:, 1] <= hi[i, 1] + grow))  # [n]
+                near = np.flatnonzero(
+                    (centers[:, 0] >= lo[i, 0] - grow)
+                    & (centers[:, 0] <= hi[i, 0] + grow)
+                    & (centers[:, 1] >= lo[i, 1] - grow)
+                    & (centers[:, 1] <= hi[i, 1] + grow)
+                )  # [n]
                 qx = centers[near, 0][:, None] + dx[None, :]  # [n, BK]
                 qy = centers[near, 1][:, None] + dy[None, :]  # [n, BK]
                 hit = dist(i, qx, qy) <= reach[None, :]  # [n, BK]
@@ -258,13 +272,17 @@ class ArenaGeometry:
 
         n_keys = centers.shape[0] * bk
         p0, p1 = self.seg_p0[: self.num_segments], self.seg_p1[: self.num_segments]  # [S, 2]
-        k, i = pairs(np.minimum(p0, p1), np.maximum(p0, p1), lambda i, qx, qy: _point_segment_distance(
-            qx, qy, p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))  # [nnz] keys, [nnz] segment ids
+        k, i = pairs(
+            np.minimum(p0, p1),
+            np.maximum(p0, p1),
+            lambda i, qx, qy: _point_segment_distance(qx, qy, p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]),
+        )  # [nnz] keys, [nnz] segment ids
         kk = self.rays.t_rim.shape[0]
         self.ray_seg = _PoseCSR.from_csr(_CSR.from_pairs(k, i, n_keys), kk)
         cc, cr = self.circ_c, self.circ_r  # [C, 2], [C]
-        k, i = pairs(cc - cr[:, None], cc + cr[:, None],
-                     lambda i, qx, qy: np.hypot(qx - cc[i, 0], qy - cc[i, 1]) - cr[i])  # [nnz], [nnz]
+        k, i = pairs(
+            cc - cr[:, None], cc + cr[:, None], lambda i, qx, qy: np.hypot(qx - cc[i, 0], qy - cc[i, 1]) - cr[i]
+        )  # [nnz], [nnz]
         self.ray_circ = _PoseCSR.from_csr(_CSR.from_pairs(k, i, n_keys), kk)
 
     def _build_near_tables(self, centers: np.ndarray, half_diag: float) -> None:
@@ -274,9 +292,9 @@ class ArenaGeometry:
         for i in range(nb):
             box_mask[:, i] = self._box_sd(centers, i) <= reach
         circ_mask = (
-            np.hypot(centers[:, None, 0] - self.circ_c[None, :, 0],
-                     centers[:, None, 1] - self.circ_c[None, :, 1])
-            - self.circ_r[None, :] <= reach
+            np.hypot(centers[:, None, 0] - self.circ_c[None, :, 0], centers[:, None, 1] - self.circ_c[None, :, 1])
+            - self.circ_r[None, :]
+            <= reach
         )  # [NC, C]
         self.near_box = _CSR.from_mask(box_mask)
         self.near_circ = _CSR.from_mask(circ_mask)
@@ -292,8 +310,13 @@ class ArenaGeometry:
         """Mean and max candidates per (cell, heading bin), for profiling and the docs."""
         cs = np.diff(self.ray_seg.offsets)  # [NK]
         cc = np.diff(self.ray_circ.offsets)  # [NK]
-        return {"seg_mean": float(cs.mean()), "seg_max": int(cs.max()), "circ_mean": float(cc.mean()),
-                "circ_max": int(cc.max()) if cc.size else 0, "keys": int(cs.size)}
+        return {
+            "seg_mean": float(cs.mean()),
+            "seg_max": int(cs.max()),
+            "circ_mean": float(cc.mean()),
+            "circ_max": int(cc.max()) if cc.size else 0,
+            "keys": int(cs.size),
+        }
 
     # ------------------------------------------------------------------ queries
     def cell_index(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -462,9 +485,9 @@ class ArenaGeometry:
         np.clip(p[:, 1], r, self.height - r, out=p[:, 1])  # [Q]
         return p  # [Q, 2]
 
-    def sample_free_poses(self, u: np.ndarray, margin: float, region: tuple[float, float, float, float]) -> (
-        tuple[np.ndarray, np.ndarray]
-    ):
+    def sample_free_poses(
+        self, u: np.ndarray, margin: float, region: tuple[float, float, float, float]
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Poses from uniforms ``u`` [M, C, 3] in ``region`` (xmin, ymin, xmax, ymax): the first of each row's
         C candidates with clearance >= ``margin``. Returns poses [M, 3] and found [M] bool."""
         r = self.params.body_radius

@@ -44,8 +44,9 @@ def register() -> None:
     )
 
 
-def render_world(env: KheperaEnv, pose: np.ndarray, readings: np.ndarray | None = None,
-                 px_per_m: float = 500.0) -> np.ndarray:
+def render_world(
+    env: KheperaEnv, pose: np.ndarray, readings: np.ndarray | None = None, px_per_m: float = 500.0
+) -> np.ndarray:
     """Top-down RGB image [H, W, 3] uint8 of the arena with the robot at ``pose`` [3] and its sensor rays.
 
     Rays are drawn from the rim over the sensor range, red in proportion to the reading ``readings`` [8]
@@ -95,14 +96,20 @@ class KheperaGymEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, arena: Arena | str = "office", params: KheperaParams | None = None,
-                 max_steps: int = 50, render_mode: str | None = None):
+    def __init__(
+        self,
+        arena: Arena | str = "office",
+        params: KheperaParams | None = None,
+        max_steps: int = 50,
+        render_mode: str | None = None,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             modes = self.metadata["render_modes"]
             raise ValueError(f"render_mode must be one of {modes}, got {render_mode!r}")
         self.render_mode = render_mode
-        self.env = KheperaEnv(arena, params, num_agents=1, num_envs=1, max_steps=max_steps,
-                              seeds=torch.zeros(1, dtype=torch.int64))
+        self.env = KheperaEnv(
+            arena, params, num_agents=1, num_envs=1, max_steps=max_steps, seeds=torch.zeros(1, dtype=torch.int64)
+        )
         self.observation_space = spaces.Box(0.0, 1.0, (NUM_SENSORS,), dtype=np.float32)
         self.action_space = spaces.Discrete(NUM_ACTIONS)
         self._state: KheperaState | None = None
@@ -126,8 +133,13 @@ class KheperaGymEnv(gym.Env):
         self._state = res.state
         self._last_pose = res.info["pose"][0, 0].numpy().copy()  # [3]
         info = {k: v[0, 0].numpy() if v.dim() > 2 else v[0, 0].item() for k, v in res.info.items()}
-        return (res.next_obs[0, 0].numpy(), float(res.reward[0, 0]), bool(res.terminated[0, 0]),
-                bool(res.truncated[0, 0]), info)
+        return (
+            res.next_obs[0, 0].numpy(),
+            float(res.reward[0, 0]),
+            bool(res.terminated[0, 0]),
+            bool(res.truncated[0, 0]),
+            info,
+        )
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -140,14 +152,22 @@ class KheperaVectorEnv(VectorEnv):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int = 1, arena: Arena | str = "office", params: KheperaParams | None = None,
-                 max_steps: int = 50, render_mode: str | None = None, **kwargs: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        arena: Arena | str = "office",
+        params: KheperaParams | None = None,
+        max_steps: int = 50,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ):
         if kwargs:
             raise TypeError(f"unexpected arguments {sorted(kwargs)}")
         self.num_envs = num_envs
         self.render_mode = render_mode
-        self.env = KheperaEnv(arena, params, num_agents=1, num_envs=num_envs, max_steps=max_steps,
-                              seeds=torch.zeros(1, dtype=torch.int64))
+        self.env = KheperaEnv(
+            arena, params, num_agents=1, num_envs=num_envs, max_steps=max_steps, seeds=torch.zeros(1, dtype=torch.int64)
+        )
         self.single_observation_space = spaces.Box(0.0, 1.0, (NUM_SENSORS,), dtype=np.float32)
         self.single_action_space = spaces.Discrete(NUM_ACTIONS)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
@@ -172,8 +192,13 @@ class KheperaVectorEnv(VectorEnv):
         if done.any():
             info["final_obs"] = res.next_obs[0].numpy()  # [N, 8]
             info["_final_obs"] = done
-        return (res.obs[0].numpy(), res.reward[0].numpy().astype(np.float64), res.terminated[0].numpy(),
-                res.truncated[0].numpy(), info)
+        return (
+            res.obs[0].numpy(),
+            res.reward[0].numpy().astype(np.float64),
+            res.terminated[0].numpy(),
+            res.truncated[0].numpy(),
+            info,
+        )
 
     def render(self):
         if self.render_mode != "rgb_array" or self._state is None:

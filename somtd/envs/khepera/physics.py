@@ -98,8 +98,12 @@ def add_static_arena(space: pymunk.Space, arena: Arena, offset: tuple[float, flo
     sb = space.static_body
     shapes: list[pymunk.Shape] = []
     # inner faces on the desk edges; ends extended by r so the corners are closed
-    for a, b in (((-r, -r), (w + r, -r)), ((w + r, -r), (w + r, h + r)), ((w + r, h + r), (-r, h + r)),
-                 ((-r, h + r), (-r, -r))):
+    for a, b in (
+        ((-r, -r), (w + r, -r)),
+        ((w + r, -r), (w + r, h + r)),
+        ((w + r, h + r), (-r, h + r)),
+        ((-r, h + r), (-r, -r)),
+    ):
         shapes.append(pymunk.Segment(sb, (a[0] + ox, a[1] + oy), (b[0] + ox, b[1] + oy), r))
     for box in arena.boxes:
         shapes.append(pymunk.Poly(sb, [(float(x) + ox, float(y) + oy) for x, y in box.corners()], radius=0.0))
@@ -210,9 +214,9 @@ class PhysicsWorlds:
         for a, e in zip(*np.nonzero(mask & self.joined), strict=True):
             _update_position(self._ptrs[a][e], 0.0)  # p += (v + v_bias) * 0, then v_bias = 0
 
-    def step(self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None) -> (
-        tuple[np.ndarray, np.ndarray]
-    ):
+    def step(
+        self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Advance every world one env step from ``pose`` [A, E, 3] (local coordinates) under ``actions``
         [A, E].
 
@@ -271,8 +275,9 @@ class PhysicsWorlds:
             self._get_buf.clear()
             pb.get_space_bodies(space, pb.BodyFields.POSITION, self._get_buf)
             res = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64).reshape(-1, 2)  # [NB, 2]
-            got = np.stack([res[rr, 0] - self.offsets[worlds, 0], res[rr, 1] - self.offsets[worlds, 1]],
-                           axis=1)  # [Ea, 2]
+            got = np.stack(
+                [res[rr, 0] - self.offsets[worlds, 0], res[rr, 1] - self.offsets[worlds, 1]], axis=1
+            )  # [Ea, 2]
             moved = np.abs(got - out[a, worlds, :2]).max(axis=1) > SNAP  # [Ea] the physics did something
             out[a, worlds[moved], :2] = got[moved]  # (the heading stays the exact kinematic one)
             kinematic[a, worlds[moved]] = False

@@ -27,8 +27,14 @@ SENSOR_MAX = 1023.0
 
 # Webots Khepera1.proto ds0..ds7: (forward, left) position in metres and pointing direction in degrees.
 SENSOR_POSITIONS_WEBOTS = (
-    (0.012, 0.0245), (0.021, 0.0185), (0.027, 0.0075), (0.027, -0.0075),
-    (0.021, -0.0185), (0.012, -0.0245), (-0.026, -0.009), (-0.026, 0.009),
+    (0.012, 0.0245),
+    (0.021, 0.0185),
+    (0.027, 0.0075),
+    (0.027, -0.0075),
+    (0.021, -0.0185),
+    (0.012, -0.0245),
+    (-0.026, -0.009),
+    (-0.026, 0.009),
 )
 SENSOR_DIRECTIONS_DEG = (85.0, 45.0, 0.0, 0.0, -45.0, -85.0, 180.0, 180.0)
 
@@ -109,8 +115,15 @@ class KheperaParams:
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
                 raise ValueError(f"KheperaParams.{f.name} must be finite, got {v}")
-        for name in ("body_radius", "wheel_base", "mass", "step_duration", "sensor_range", "grid_cell",
-                     "collision_slop"):
+        for name in (
+            "body_radius",
+            "wheel_base",
+            "mass",
+            "step_duration",
+            "sensor_range",
+            "grid_cell",
+            "collision_slop",
+        ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"KheperaParams.{name} must be positive, got {getattr(self, name)}")
         if self.physics_substeps < 1 or self.sensor_rays < 1 or self.heading_bins < 1:
@@ -129,7 +142,7 @@ class KheperaParams:
                 f"radius; raise physics_substeps to at least "
                 f"{math.ceil(float(np.abs(v).max()) * self.step_duration / (self.body_radius / 4))}"
             )
-        for (vl, vr) in self.wheel_speeds:
+        for vl, vr in self.wheel_speeds:
             if max(abs(vl), abs(vr)) > self.max_wheel_speed:
                 raise ValueError(
                     f"wheel speed {max(abs(vl), abs(vr))} m/s exceeds max_wheel_speed {self.max_wheel_speed}"
