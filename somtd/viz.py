@@ -44,20 +44,8 @@ VALUE_CMAP = "viridis"
 WALL_COLOUR = "#202020"
 PATH_COLOUR = "#ff3b30"
 
-# Khepera I sensor layout (body frame: x forward, y left), the same numbers as somtd/envs/khepera/robot.py
-# (Webots Khepera1.proto ds0..ds7); used when that module is not importable.
-_SENSOR_POSITIONS = (
-    (0.012, 0.0245),
-    (0.021, 0.0185),
-    (0.027, 0.0075),
-    (0.027, -0.0075),
-    (0.021, -0.0185),
-    (0.012, -0.0245),
-    (-0.026, -0.009),
-    (-0.026, 0.009),
-)
-_SENSOR_DIRECTIONS_DEG = (85.0, 45.0, 0.0, 0.0, -45.0, -85.0, 180.0, 180.0)
-_BODY_RADIUS = 0.0275
+# the Khepera sensor layout comes from somtd/envs/khepera/robot.py (see _sensor_layout)
+_BODY_RADIUS = 0.0275  # KheperaParams().body_radius: Khepera I is 55 mm across
 
 
 # -- image plumbing ----------------------------------------------------------------------------------------
@@ -409,15 +397,12 @@ def khepera_trajectory_image(
 
 
 def _sensor_layout() -> tuple[np.ndarray, np.ndarray, float]:
-    try:
-        from somtd.envs.khepera import robot
+    """Sensor positions [8, 2] (forward, left; metres), directions [8] (radians) and body radius, from the env."""
+    from somtd.envs.khepera import robot
 
-        pos = np.asarray(robot.SENSOR_POSITIONS_WEBOTS, dtype=np.float64)  # [8, 2]
-        ang = np.radians(np.asarray(robot.SENSOR_DIRECTIONS_DEG, dtype=np.float64))  # [8]
-        return pos, ang, _BODY_RADIUS
-    except (ImportError, AttributeError):
-        pos = np.asarray(_SENSOR_POSITIONS, dtype=np.float64)  # [8, 2]
-        return pos, np.radians(np.asarray(_SENSOR_DIRECTIONS_DEG)), _BODY_RADIUS
+    pos = np.asarray(robot.SENSOR_POSITIONS_WEBOTS, dtype=np.float64)  # [8, 2]
+    ang = np.radians(np.asarray(robot.SENSOR_DIRECTIONS_DEG, dtype=np.float64))  # [8]
+    return pos, ang, _BODY_RADIUS
 
 
 def robot_glyph_polygons(
