@@ -182,43 +182,44 @@ def greedy_rollout(pop: Population, max_steps: int | None = None) -> dict[str, l
     cap = max_steps or c0.env.max_steps
     state, obs = env.reset()
     a = pop.num_agents
-    running = torch.ones(a, dtype=torch.bool)  # [A]
-    out: dict[str, list[Any]] = {
-        "length": [None] * a,
-        "return": [0.0] * a,
-        "collisions": [0.0] * a,
-        "path": [[o] for o in obs[:, 0].tolist()],
-        # envs with a pose (Khepera): the start pose, then the pose after each step; flags: contact on arrival
-        "poses": [[p] for p in state.pose[:, 0].tolist()] if hasattr(state, "pose") else [[] for _ in range(a)],
-        "collision_steps": [[False] if hasattr(state, "pose") else [] for _ in range(a)],
-    }
+    has_pose = hasattr(state, "pose")
+    running = torch.ones(a, dtype=torch.bool, device=obs.device)  # [A]
+    ret = torch.zeros(a, dtype=torch.float64, device=obs.device)  # [A]
+    col = torch.zeros(a, dtype=torch.float64, device=obs.device)  # [A]
+    length = torch.full((a,), -1, dtype=torch.int64, device=obs.device)  # [A], -1: did not terminate
+    steps = torch.zeros(a, dtype=torch.int64, device=obs.device)  # [A] moves while running
+    path = [obs[:, 0]]  # T+1 x [A, D]
+    poses = [state.pose[:, 0]] if has_pose else []  # T+1 x [A, 3]: start pose, then the pose after each step
+    hits = [torch.zeros(a, dtype=torch.bool)] if has_pose else []  # T+1 x [A]: contact on arrival
     for t in range(cap):
         actions = pop.learner.act(env, state, obs, t, greedy=True)  # [A, 1]
         res = env.step(state, actions)
-        poses = res.info["pose"][:, 0].tolist() if "pose" in res.info else None
-        rew = res.reward[:, 0].tolist()
-        term = res.terminated[:, 0].tolist()
-        trunc = res.truncated[:, 0].tolist()
-        col = res.info["collision"][:, 0].tolist() if "collision" in res.info else [0] * a
-        nxt = res.next_obs[:, 0].tolist()
-        for k in range(a):
-            if not running[k]:
-                continue
-            out["return"][k] += rew[k]
-            out["collisions"][k] += float(col[k])
-            out["path"][k].append(nxt[k])
-            if poses is not None:
-                out["poses"][k].append(poses[k])
-                out["collision_steps"][k].append(bool(col[k]))
-            if term[k]:
-                out["length"][k] = t + 1
-                running[k] = False
-            elif trunc[k]:
-                running[k] = False
+        c = res.info["collision"][:, 0] if "collision" in res.info else torch.zeros_like(running)  # [A]
+        ret += torch.where(running, res.reward[:, 0].double(), 0.0)  # [A]
+        col += (running & c.bool()).double()  # [A]
+        steps += running.long()  # [A]
+        path.append(res.next_obs[:, 0])  # [A, D]
+        if has_pose:
+            poses.append(res.info["pose"][:, 0])  # [A, 3]
+            hits.append(c.bool().cpu())  # [A]
+        ended = running & res.terminated[:, 0]  # [A]
+        length = torch.where(ended, t + 1, length)  # [A]
+        running = running & ~(res.terminated[:, 0] | res.truncated[:, 0])  # [A]
         if not bool(running.any()):
             break
         state, obs = res.state, res.obs
-    return out
+    n = steps.tolist()
+    path_t = torch.stack(path, dim=1).tolist()  # [A, T+1, D]
+    pose_t = torch.stack(poses, dim=1).tolist() if has_pose else None  # [A, T+1, 3]
+    hit_t = torch.stack(hits, dim=1).tolist() if has_pose else None  # [A, T+1]
+    return {
+        "length": [None if x < 0 else x for x in length.tolist()],
+        "return": ret.tolist(),
+        "collisions": col.tolist(),
+        "path": [path_t[k][: n[k] + 1] for k in range(a)],
+        "poses": [pose_t[k][: n[k] + 1] for k in range(a)] if has_pose else [[] for _ in range(a)],
+        "collision_steps": [hit_t[k][: n[k] + 1] for k in range(a)] if has_pose else [[] for _ in range(a)],
+    }
 
 
 # -- run directory ---------------------------------------------------------------------------------------------
