@@ -427,6 +427,7 @@ def save_checkpoint(path: Path, pop: Population, ls: LoopState, elapsed: float) 
         "config": config_to_dict(pop.cfgs[0]),
         "seeds": pop.seeds.cpu(),
         "value": pop.value.state_dict() if pop.value is not None else {},
+        "learner": pop.learner.state_dict() if hasattr(pop.learner, "state_dict") else {},
         "loop": {
             "step": ls.step,
             "env_state": _env_state_to_dict(pop.env, ls.env_state),
@@ -464,6 +465,8 @@ def load_checkpoint(path: Path, pop: Population, template: LoopState) -> LoopSta
     try:
         if pop.value is not None:
             pop.value.load_state_dict(payload["value"])
+        if hasattr(pop.learner, "load_state_dict"):
+            pop.learner.load_state_dict(payload["learner"])
         lp = payload["loop"]
         return LoopState(
             step=int(lp["step"]),

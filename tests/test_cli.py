@@ -201,3 +201,16 @@ def test_pretrain_arenas_are_checked(tmp_path, capsys):
         tmp_path, capsys, ["--config", GRID, "--set", "pretrain.arenas=[empty]", "--quiet", "--logdir", str(tmp_path)]
     )
     assert "pretrain.arenas: only the khepera env" in line
+
+
+def test_resume_with_planning_equals_uninterrupted_run(tmp_path):
+    # the planning learner's remembered look-aheads travel in the checkpoint
+    from somtd.config import load_config
+    from somtd.train import run_training
+
+    overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["episodes=8", "agent.planning_steps=2"]
+    cfg = load_config(GRID, overrides)
+    run_training(cfg, tmp_path / "full", progress=False)
+    run_training(cfg, tmp_path / "part", progress=False, stop_after_episodes=3)
+    assert main(["--resume", str(tmp_path / "part"), "--quiet"]) == 0
+    assert (tmp_path / "part" / "episodes.csv").read_text() == (tmp_path / "full" / "episodes.csv").read_text()

@@ -109,6 +109,14 @@ class PlanningTD0(TD0Model):
         self._ptr = (self._ptr + e) % self.capacity
         self._filled = min(self._filled + e, self.capacity)
 
+    def state_dict(self) -> dict[str, Any]:
+        """The remembered look-aheads, for checkpoints (a resumed run replays the same states)."""
+        return {"buf": dict(self._buf) if self._buf is not None else {}, "ptr": self._ptr, "filled": self._filled}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._buf = dict(state["buf"]) or None
+        self._ptr, self._filled = int(state["ptr"]), int(state["filled"])
+
     def plan(self, active: torch.Tensor) -> None:
         """``planning_steps`` batched backups on remembered states, for agents where ``active`` [A]."""
         buf = self._buf
