@@ -203,12 +203,18 @@ def test_pretrain_arenas_are_checked(tmp_path, capsys):
     assert "pretrain.arenas: only the khepera env" in line
 
 
-def test_resume_with_planning_equals_uninterrupted_run(tmp_path):
-    # the planning learner's remembered look-aheads travel in the checkpoint
+@pytest.mark.parametrize(
+    "option",
+    ["agent.planning_steps=2", "consolidation.enabled=true", "agent.learner=qlearning"],
+    ids=["planning", "consolidation", "qsom"],
+)
+def test_resume_with_each_option_equals_uninterrupted_run(tmp_path, option):
+    # learner and value state beyond the map (remembered look-aheads, dynamic neurons) travel in the checkpoint
     from somtd.config import load_config
     from somtd.train import run_training
 
-    overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["episodes=8", "agent.planning_steps=2"]
+    extra = ["consolidation.every=2"] if option.startswith("consolidation") else []
+    overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["episodes=8", option, *extra]
     cfg = load_config(GRID, overrides)
     run_training(cfg, tmp_path / "full", progress=False)
     run_training(cfg, tmp_path / "part", progress=False, stop_after_episodes=3)

@@ -195,6 +195,16 @@ class ConsolidationLearner:
     def act(self, env: Any, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         return self.inner.act(env, state, obs, step, greedy)  # [A, E]
 
+    def state_dict(self) -> dict[str, Any]:
+        """The episode counters that schedule consolidation (and the inner learner's state), for checkpoints."""
+        inner = self.inner.state_dict() if hasattr(self.inner, "state_dict") else {}
+        return {"episodes": self.episodes.clone() if self.episodes is not None else None, "inner": inner}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.episodes = state["episodes"].clone() if state["episodes"] is not None else None
+        if hasattr(self.inner, "load_state_dict"):
+            self.inner.load_state_dict(state["inner"])
+
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
         td = self.inner.learn(obs, result, active)  # [A, E]
         done = ((result.terminated | result.truncated) & active.view(-1, 1)).long().sum(dim=1)  # [A]
