@@ -294,6 +294,19 @@ class Config:
         _check(self.agents >= 1, "agents", f"must be >= 1, got {self.agents}")
 
 
+def config_warnings(cfg: Config) -> list[str]:
+    """Settings that make a swept key do nothing, one line each (somtd-sweep prints them when it sweeps
+    that key; nothing is changed)."""
+    out = []
+    a = cfg.agent
+    if a.learner != "random" and a.value == "som" and a.readout == "soft" and not cfg.online.refine:
+        out.append(
+            "online.sigma has no effect: the soft readout weights its update by input-space distance, and "
+            "online.refine is false (sweeping it changes nothing)"
+        )
+    return out
+
+
 # -- generic strict loading -----------------------------------------------------------------------------------
 
 

@@ -46,7 +46,15 @@ import torch
 import yaml
 
 from somtd.cliargs import OneLineParser, add_run_flags
-from somtd.config import Config, ConfigError, apply_override, config_from_dict, dump_config, read_yaml
+from somtd.config import (
+    Config,
+    ConfigError,
+    apply_override,
+    config_from_dict,
+    config_warnings,
+    dump_config,
+    read_yaml,
+)
 
 # -- objectives ----------------------------------------------------------------------------------------------
 
@@ -1035,6 +1043,9 @@ def main(argv: list[str] | None = None, *, _inject: Any = None) -> int:
             except ImportError:
                 raise SweepError("--search needs Optuna: pip install 'somtd[sweep]'") from None
         plan = _plan(args)
+        if not args.quiet and "online.sigma" in plan.keys:
+            for line in config_warnings(plan.base_cfg):
+                print(f"somtd-sweep: warning: {line}", file=sys.stderr)
         threads = args.threads or (1 if args.device == "cpu" else torch.get_num_threads())
         torch.set_num_threads(threads)
         with _Interrupt() as stop:

@@ -66,3 +66,12 @@ def test_yaml_syntax_error_names_file_and_line(tmp_path):
         read_yaml(p)
     with pytest.raises(ConfigError, match="config file not found"):
         read_yaml(tmp_path / "missing.yaml")
+
+
+def test_warnings_for_settings_that_do_nothing():
+    from somtd.config import config_warnings
+
+    assert any("online.sigma has no effect" in w for w in config_warnings(load_config("gridworld.yaml")))
+    assert config_warnings(load_config("gridworld.yaml", ["agent.readout=winner"])) == []
+    assert config_warnings(load_config("khepera.yaml")) == []  # winner readout with refinement
+    assert config_warnings(load_config("khepera.yaml", ["agent.learner=random"])) == []

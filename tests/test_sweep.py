@@ -388,3 +388,33 @@ def test_sweep_section_flags_override_and_linked_keys(tmp_path: Path):
     assert main(["--config", str(p), "--logdir", str(tmp_path), "--quiet"]) == 2
     with pytest.raises(SweepError, match="different types"):
         parse_grid("agent.som.rows+online.sigma=1,2")
+
+
+def test_sweeping_a_key_that_does_nothing_warns(tmp_path, capsys):
+    from pathlib import Path
+
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "gridworld.yaml"
+    argv = [
+        "--config",
+        str(cfg),
+        "--grid",
+        "online.sigma=0.1,0.5",
+        "--seeds",
+        "1",
+        "--set",
+        "env.map=tiny5",
+        "--set",
+        "episodes=2",
+        "--set",
+        "agent.som.rows=3",
+        "--set",
+        "agent.som.cols=3",
+        "--set",
+        "pretrain.epochs=2",
+        "--logdir",
+        str(tmp_path),
+        "--run-name",
+        "w",
+    ]
+    assert main(argv) == 0
+    assert "somtd-sweep: warning: online.sigma has no effect" in capsys.readouterr().err
