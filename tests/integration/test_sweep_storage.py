@@ -21,7 +21,7 @@ optuna = pytest.importorskip("optuna", reason="somtd[sweep] extra (optuna) not i
 
 from somtd.sweep import main  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 TINY = {
     "seed": 0,
     "episodes": 4,

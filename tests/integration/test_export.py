@@ -13,7 +13,7 @@ from somtd.api import load
 from somtd.cli import main as train_main
 from somtd.export import main
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 TINY = [
     "--config", str(REPO / "configs/gridworld.yaml"),
     "--set", "env.map=tiny5",

@@ -15,7 +15,7 @@ from somtd.api import load  # noqa: E402
 from somtd.cli import main as train_main  # noqa: E402
 from somtd.evaluate import evaluate, main  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

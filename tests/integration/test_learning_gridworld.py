@@ -9,7 +9,7 @@ from somtd.config import load_config
 from somtd.population import build_population, solo_configs
 from somtd.train import greedy_rollout, initial_loop_state, summarise, train_steps
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _train(config: str, *overrides: str) -> list[dict]:

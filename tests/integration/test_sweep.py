@@ -350,7 +350,7 @@ def test_repo_sweep_config_and_its_documented_command(tmp_path: Path):
     from somtd.config import load_config as load
     from somtd.sweep import _plan, build_parser
 
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     path = repo / "configs/sweep_gridworld.yaml"
     assert load(path).agents == 10  # a plain somtd-train config too
     (line,) = [ln for ln in path.read_text().splitlines() if ln.startswith("#   somtd-sweep ")]
@@ -393,7 +393,7 @@ def test_sweep_section_flags_override_and_linked_keys(tmp_path: Path):
 def test_sweeping_a_key_that_does_nothing_warns(tmp_path, capsys):
     from pathlib import Path
 
-    cfg = Path(__file__).resolve().parents[1] / "configs" / "gridworld.yaml"
+    cfg = Path(__file__).resolve().parents[2] / "configs" / "gridworld.yaml"
     argv = [
         "--config",
         str(cfg),

@@ -6,7 +6,7 @@ import pytest
 
 from somtd.config import Config, ConfigError, config_from_dict, dump_config, load_config, read_yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "configs").glob("*.yaml")), ids=lambda p: p.name)

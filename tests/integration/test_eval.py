@@ -13,7 +13,7 @@ import torch
 from somtd.cli import main as train_main
 from somtd.evaluate import greedy_episodes, main
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 TINY = [
     "--config", str(REPO / "configs/gridworld.yaml"),
     "--set", "env.map=tiny5",

@@ -10,7 +10,7 @@ import pytest
 from somtd.cli import main as train_main
 from somtd.evaluate import main as eval_main
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("value", ["som", "table"])

@@ -24,7 +24,7 @@ TINY = [
     "logging.checkpoint_every=2",
     "--quiet",
 ]
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GRID = str(ROOT / "configs" / "gridworld.yaml")
 
 

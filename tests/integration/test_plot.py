@@ -86,7 +86,7 @@ def test_smooth_matches_a_loop() -> None:
 def test_real_run(tmp_path: Path) -> None:
     from somtd.cli import main as train_main
 
-    config = Path(__file__).resolve().parent.parent / "configs/gridworld_table.yaml"
+    config = Path(__file__).resolve().parents[2] / "configs/gridworld_table.yaml"
     argv = ["--config", str(config), "--set", "env.map=tiny5", "--set", "episodes=5",
             "--set", "agents=2", "--set", "logging.tensorboard=false", "--quiet",
             "--logdir", str(tmp_path), "--run-name", "t"]  # fmt: skip

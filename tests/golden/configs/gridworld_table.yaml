@@ -1,0 +1,22 @@
+# The paper's baseline: a 289-entry look-up table on the 17x17 gridworld (eq. 5 with alpha = 1).
+# Run: somtd-train --config configs/gridworld_table.yaml
+seed: 0
+episodes: 100
+agents: 1
+
+env:
+  name: gridworld
+  map: paper17
+  num_envs: 1
+  max_steps: 1000
+
+agent:
+  learner: td0_model
+  value: table
+  table_alpha: 1.0
+  gamma: 1.0
+  epsilon: 0.0
+  value_init: 0.0
+
+logging:
+  checkpoint_every: 50
