@@ -8,19 +8,30 @@ with E envs each; every tensor carries the leading ``[A, E]`` dimensions. Finish
 Randomness comes from counter-based streams (``somtd.rng``): an env's random draws for agent ``a`` depend only on
 ``seeds[a]``, the stream id and counters, never on the other agents, so agent ``k`` of a population behaves
 exactly like a solo run with seed ``seed + k``.
+
+The protocol is ``EnvBase``: required members (``num_agents``, ``num_envs``, ``num_actions``, ``obs_dim``,
+``max_steps``, ``reset``, ``step``, ``representative_states``) and optional capabilities with defaults
+(``valid_actions``, ``valid_actions_obs``, ``observe``, ``state_from_obs``, ``get_state``/``set_state``,
+``model``, ``state_index``/``num_states``), of which ``supports(name)`` tells the really provided ones.
+``check_env`` runs once when an env is built: it checks an ``EnvBase`` subclass, and wraps any other object
+(a user's ``module:Class`` env written against the protocol without subclassing) in an adapter, so every
+consumer sees an ``EnvBase`` and never probes the env with ``hasattr``.
 """
 
 from __future__ import annotations
 
+import abc
+import dataclasses
+import numbers
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar
 
 import torch
 
 
 @dataclass
 class StepResult:
-    """What ``BatchedEnv.step`` returns. All tensors lead with ``[A, E]``."""
+    """What ``EnvBase.step`` returns. All tensors lead with ``[A, E]``."""
 
     state: Any
     """Env state after the step and after auto-reset of finished envs."""
@@ -40,7 +51,7 @@ class StepResult:
 
 @dataclass
 class ModelPrediction:
-    """What ``BatchedEnv.model`` returns: a one-step look-ahead for every action, without advancing the env."""
+    """What ``EnvBase.model`` returns: a one-step look-ahead for every action, without advancing the env."""
 
     next_obs: torch.Tensor
     """[A, E, K, D] predicted observation after each action."""
@@ -52,41 +63,259 @@ class ModelPrediction:
     """[A, E, K] bool: which actions are allowed in the current state (A(s) in the paper)."""
 
 
-@runtime_checkable
-class BatchedEnv(Protocol):
-    """Batched environment protocol used by all learners."""
+KINDS: tuple[str, ...] = ("gridworld", "khepera", "custom")
+"""Values of ``EnvBase.kind``: what the pictures and evaluations dispatch on."""
 
-    num_agents: int  # A
-    num_envs: int  # E
-    num_actions: int  # K
-    obs_dim: int  # D
-    num_states: int | None  # S, for look-up tables; None when the env has no discretisation
-    max_steps: int  # episode cap (truncation)
+REQUIRED_ATTRIBUTES: tuple[str, ...] = ("num_agents", "num_envs", "num_actions", "obs_dim", "max_steps")
+"""Integer attributes every env has (A, E, K, D and the episode cap), each >= 1."""
 
+REQUIRED_METHODS: dict[str, str] = {
+    "reset": "reset()",
+    "step": "step(state, actions)",
+    "representative_states": "representative_states(count)",
+}
+"""Methods every env has, by name, with the signature that error messages show."""
+
+CAPABILITIES: tuple[str, ...] = (
+    "valid_actions",
+    "valid_actions_obs",
+    "observe",
+    "state_from_obs",
+    "get_state",
+    "set_state",
+    "model",
+    "state_index",
+)
+"""Optional capabilities: ``EnvBase`` has a default for each; ``supports(name)`` tells whether an env provides
+its own."""
+
+
+class EnvProtocolError(ValueError):
+    """An env does not implement the protocol, or lacks an optional capability a caller needs (one line)."""
+
+
+class EnvBase(abc.ABC):
+    """Base class of the batched envs: A agents x E envs, explicit state, auto-reset inside ``step``.
+
+    Subclasses set the required attributes (class or instance attributes) and implement ``reset``, ``step``
+    and ``representative_states``; every optional capability has a default here, and ``supports(name)`` says
+    which ones a subclass overrides (decided once per class, in ``__init_subclass__``).
+    """
+
+    kind: ClassVar[str] = "custom"
+    """``gridworld``, ``khepera`` or ``custom``: which pictures and evaluation extras apply (``KINDS``)."""
+    num_agents: int
+    """A: independent agents."""
+    num_envs: int
+    """E: envs per agent."""
+    num_actions: int
+    """K: discrete actions."""
+    obs_dim: int
+    """D: observation features."""
+    max_steps: int
+    """Episode cap (truncation)."""
+    num_states: int | None = None
+    """S, the discrete states of a look-up table (with ``state_index``); None when the env has none."""
+    shortest_path_length: int | None = None
+    """Moves of an optimal episode where known (summary.json reports ``episodes_to_optimal``), else None."""
+    device: torch.device = torch.device("cpu")
+    """Where the env's tensors live."""
+
+    _capabilities: ClassVar[frozenset[str]] = frozenset()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Record once which optional capabilities the subclass overrides (what ``supports`` answers)."""
+        super().__init_subclass__(**kwargs)
+        cls._capabilities = frozenset(n for n in CAPABILITIES if getattr(cls, n) is not getattr(EnvBase, n))
+
+    def supports(self, name: str) -> bool:
+        """Whether the env really provides the optional capability ``name`` (one of ``CAPABILITIES``)."""
+        if name not in CAPABILITIES:
+            raise ValueError(f"unknown env capability {name!r}; expected one of {', '.join(CAPABILITIES)}")
+        return name in self._capabilities
+
+    def describe(self) -> str:
+        """The env's name in messages: its class name."""
+        return type(self).__name__
+
+    # -- required ------------------------------------------------------------------------------------------
+    @abc.abstractmethod
     def reset(self) -> tuple[Any, torch.Tensor]:
         """Reset every env; returns (state, obs [A, E, D])."""
-        ...
 
+    @abc.abstractmethod
     def step(self, state: Any, actions: torch.Tensor) -> StepResult:
         """Apply ``actions`` [A, E] long, auto-reset finished envs, return a ``StepResult``."""
-        ...
 
-    def valid_actions(self, state: Any) -> torch.Tensor:
-        """[A, E, K] bool mask of the actions allowed in ``state``."""
-        ...
-
-    def model(self, state: Any) -> ModelPrediction:
-        """One-step prediction for every action of every env, without changing ``state``."""
-        ...
-
-    def state_index(self, obs: torch.Tensor) -> torch.Tensor:
-        """Discretise observations [..., D] to state indices [...] long in [0, S), for look-up tables."""
-        ...
-
+    @abc.abstractmethod
     def representative_states(self, count: int) -> torch.Tensor:
         """[A, M, D] sample of observations for the SOM's pre-classification (section 4, first step).
 
         Agent ``a``'s sample depends only on its own seed. ``count`` may be ignored by envs whose representative
         set is fixed (the gridworld returns all free cells).
         """
-        ...
+
+    # -- optional, with defaults ---------------------------------------------------------------------------
+    def valid_actions(self, state: Any) -> torch.Tensor:
+        """[A, E, K] bool mask of the actions allowed in ``state``; default: every action."""
+        shape = (self.num_agents, self.num_envs, self.num_actions)
+        return torch.ones(shape, dtype=torch.bool, device=self.device)  # [A, E, K]
+
+    def valid_actions_obs(self, obs: torch.Tensor) -> torch.Tensor:
+        """[..., K] bool mask of the actions allowed in the state each observation [..., D] shows; default:
+        every action (what Q-learning's max over successor actions uses)."""
+        return torch.ones(*obs.shape[:-1], self.num_actions, dtype=torch.bool, device=obs.device)  # [..., K]
+
+    def observe(self, state: Any) -> torch.Tensor:
+        """Observation [A, E, D] of a batched ``state``; the default raises ``EnvProtocolError``."""
+        raise EnvProtocolError(f"{self.describe()} cannot make an observation from its state (no observe(state))")
+
+    def state_from_obs(self, obs: torch.Tensor) -> Any:
+        """A batched state [A, 1] (every agent in the same state) at observation ``obs`` [D]; the default raises
+        ``EnvProtocolError`` (a ``ValueError``): the observation does not determine the state."""
+        raise EnvProtocolError(
+            f"{self.describe()}: an observation does not determine the state; pass next_obs [K, D] "
+            "(the predicted next observation of each action) to act, or use act_state(state)"
+        )
+
+    def get_state(self, state: Any) -> dict[str, Any]:
+        """A checkpointable dict of ``state``; default: the fields of a dataclass state."""
+        return {f.name: getattr(state, f.name) for f in dataclasses.fields(state)}
+
+    def set_state(self, d: dict[str, Any], like: Any = None) -> Any:
+        """Inverse of ``get_state``; default: ``type(like)(**d)``, so ``like`` (a state of this env) is needed."""
+        if like is None:
+            raise TypeError(f"{self.describe()}.set_state needs like=, a state of this env to rebuild")
+        return type(like)(**d)
+
+    def model(self, state: Any) -> ModelPrediction:
+        """One-step prediction for every action of every env, without changing ``state``; the default raises
+        ``EnvProtocolError`` (the env has no model)."""
+        raise EnvProtocolError(f"{self.describe()} has no model(state)")
+
+    def state_index(self, obs: torch.Tensor) -> torch.Tensor:
+        """Discretise observations [..., D] to state indices [...] long in [0, S); the default raises
+        ``EnvProtocolError`` (no discrete states)."""
+        raise EnvProtocolError(f"{self.describe()} has no state_index(obs): no discrete states")
+
+
+BatchedEnv = EnvBase
+"""The protocol's former name (a ``typing.Protocol``); now the base class itself."""
+
+
+def _check_attributes(env: Any, label: str) -> dict[str, int]:
+    """The required integer attributes of ``env``; a missing or bad one raises ``EnvProtocolError``."""
+    out = {}
+    for attr in REQUIRED_ATTRIBUTES:
+        try:
+            v = getattr(env, attr)
+        except AttributeError:
+            raise EnvProtocolError(f"env {label} lacks required attribute {attr}") from None
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
+            raise EnvProtocolError(f"env {label}: {attr} must be an int >= 1, got {v!r}")
+        out[attr] = int(v)
+    return out
+
+
+class _EnvAdapter(EnvBase):
+    """An ``EnvBase`` around an object that implements the protocol without subclassing it.
+
+    What the object provides is decided once, here: required members and the optional capabilities it has are
+    bound as instance attributes (no forwarding call per step), the rest keep ``EnvBase``'s defaults. Other
+    attributes (``action_names``, ``obs_meaning``, ...) are read from the object.
+    """
+
+    def __init__(self, env: Any, label: str) -> None:
+        """Wrap ``env``; ``label`` names it in errors (``module:Class``)."""
+        self.__dict__["_env"] = env
+        self._label = label
+        for attr, v in _check_attributes(env, label).items():
+            setattr(self, attr, v)
+        for meth, signature in REQUIRED_METHODS.items():
+            fn = getattr(env, meth, None)
+            if not callable(fn):
+                raise EnvProtocolError(f"env {label} lacks required method {signature}")
+            setattr(self, meth, fn)
+        caps = set()
+        for cap in CAPABILITIES:
+            fn = getattr(env, cap, None)
+            if callable(fn):
+                caps.add(cap)
+                setattr(self, cap, self._set_state_dict_only if cap == "set_state" else fn)
+        # envs with discrete cells (the gridworld's cell_valid / cell_obs) keep what they had before the protocol
+        if "valid_actions_obs" not in caps and "state_index" in caps and callable(getattr(env, "cell_valid", None)):
+            caps.add("valid_actions_obs")
+            self.valid_actions_obs = self._cell_valid_actions_obs
+        if "observe" not in caps and callable(getattr(env, "cell_obs", None)):
+            caps.add("observe")
+            self.observe = self._cell_observe
+        self._capabilities = frozenset(caps)
+        self.num_states = getattr(env, "num_states", None)
+        self.shortest_path_length = getattr(env, "shortest_path_length", None)
+        self.device = torch.device(getattr(env, "device", "cpu"))
+
+    def __getattr__(self, name: str) -> Any:
+        """Attributes the protocol does not define come from the wrapped object."""
+        try:
+            env = self.__dict__["_env"]
+        except KeyError:
+            raise AttributeError(name) from None
+        return getattr(env, name)
+
+    def __repr__(self) -> str:
+        """The wrapped object's repr, marked as adapted."""
+        return f"EnvAdapter({self.__dict__['_env']!r})"
+
+    def describe(self) -> str:
+        """The wrapped object's class name."""
+        return type(self.__dict__["_env"]).__name__
+
+    @property
+    def wrapped(self) -> Any:
+        """The user's env object."""
+        return self.__dict__["_env"]
+
+    def reset(self) -> tuple[Any, torch.Tensor]:
+        """The wrapped ``reset`` (bound per instance in ``__init__``)."""
+        return self.wrapped.reset()
+
+    def step(self, state: Any, actions: torch.Tensor) -> StepResult:
+        """The wrapped ``step`` (bound per instance in ``__init__``)."""
+        return self.wrapped.step(state, actions)
+
+    def representative_states(self, count: int) -> torch.Tensor:
+        """The wrapped ``representative_states`` (bound per instance in ``__init__``)."""
+        return self.wrapped.representative_states(count)
+
+    def _set_state_dict_only(self, d: dict[str, Any], like: Any = None) -> Any:
+        """A user env's ``set_state(dict)`` takes the dict only (docs/envs.md)."""
+        return self.wrapped.set_state(d)
+
+    def _cell_valid_actions_obs(self, obs: torch.Tensor) -> torch.Tensor:
+        """``cell_valid(state_index(obs))``: [..., K] bool."""
+        return self.wrapped.cell_valid(self.wrapped.state_index(obs))  # [..., K]
+
+    def _cell_observe(self, state: Any) -> torch.Tensor:
+        """``cell_obs(state.cell)``: [A, E, D]."""
+        return self.wrapped.cell_obs(state.cell)  # [A, E, D]
+
+
+def env_label(env: Any) -> str:
+    """``module:Class`` of an env object, for messages."""
+    return f"{type(env).__module__}:{type(env).__qualname__}"
+
+
+def check_env(env: Any, name: str | None = None) -> EnvBase:
+    """Check an env once, when it is built, and return it as an ``EnvBase``.
+
+    An ``EnvBase`` instance is returned as it is after its required attributes are checked (its required
+    methods are abstract, so it cannot exist without them); any other object is wrapped in an adapter that
+    binds its required members and the optional capabilities it has. ``name`` labels the env in errors
+    (default ``module:Class``). A missing or bad required member raises ``EnvProtocolError`` with one line, e.g.
+    ``env tests.my_env:Corridor lacks required method step(state, actions)``.
+    """
+    label = name or env_label(env)
+    if isinstance(env, EnvBase):
+        _check_attributes(env, label)
+        return env
+    return _EnvAdapter(env, label)

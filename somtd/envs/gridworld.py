@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from somtd.envs.base import ModelPrediction, StepResult
+from somtd.envs.base import EnvBase, ModelPrediction, StepResult
 
 ACTIONS: tuple[str, ...] = ("up", "right", "down", "left")
 """Action names by index."""
@@ -277,8 +277,8 @@ class GridState:
     """[A, E] long: moves taken in the current episode."""
 
 
-class GridWorld:
-    """Batched gridworld (``somtd.envs.base.BatchedEnv``): A agents x E envs, stepped by a few tensor gathers.
+class GridWorld(EnvBase):
+    """Batched gridworld (``somtd.envs.base.EnvBase``): A agents x E envs, stepped by a few tensor gathers.
 
     ``step`` and ``model`` index precomputed [H*W*4] next-cell / valid tables, so their cost is independent of
     the map. ``StepResult.info`` holds ``t`` [A, E] long (the episode's move count after this move and before
@@ -286,6 +286,7 @@ class GridWorld:
     (the action was not in A(s); the agent stayed put).
     """
 
+    kind = "gridworld"
     num_actions = 4
     obs_dim = 2
 
@@ -350,7 +351,7 @@ class GridWorld:
         """A(s) masks [..., K] bool of flat cell indices [...]."""
         return self._valid[cells]  # [..., K]
 
-    # --- BatchedEnv -----------------------------------------------------------------------------------------
+    # --- EnvBase --------------------------------------------------------------------------------------------
 
     def reset(self) -> tuple[GridState, torch.Tensor]:
         cell = torch.full((self.num_agents, self.num_envs), self.start_index, dtype=torch.int64, device=self.device)
@@ -389,6 +390,25 @@ class GridWorld:
             terminated=nxt == self.goal_index,  # [A, E, K]
             valid=self._valid[state.cell],  # [A, E, K]
         )
+
+    def valid_actions_obs(self, obs: torch.Tensor) -> torch.Tensor:
+        """A(s) masks [..., K] bool of the cells that observations [..., D] show."""
+        return self.cell_valid(self.state_index(obs))  # [..., K]
+
+    def observe(self, state: GridState) -> torch.Tensor:
+        """Observations [A, E, D] of the state's cells."""
+        return self.cell_obs(state.cell)  # [A, E, D]
+
+    def state_from_obs(self, obs: torch.Tensor) -> GridState:
+        """A state [A, 1] (every agent in the same cell) at the cell nearest to observation ``obs`` [D].
+
+        Raises ``ValueError`` when that cell is a wall.
+        """
+        o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1)  # [D]
+        cell = self.state_index(o.view(1, 1, -1))  # [1, 1]
+        if bool(self.grid_map.walls.reshape(-1)[int(cell)]):
+            raise ValueError(f"observation {o.tolist()} is a wall cell")
+        return self.state_at(cell.expand(self.num_agents, 1).contiguous())  # [A, 1]
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
         """Nearest cell ``row * W + col`` [...] long of observations [..., 2] (clamped into the grid)."""

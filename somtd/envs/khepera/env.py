@@ -27,12 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ...rng import STREAM_NOISE, STREAM_RESET, STREAM_SAMPLE, normal, uniform
-from .. import base
-from .arena import Arena, load_arena
-from .geometry import ArenaGeometry
-from .physics import PhysicsWorlds
-from .robot import (
+from somtd.envs import base
+from somtd.envs.khepera.arena import Arena, load_arena
+from somtd.envs.khepera.geometry import ArenaGeometry
+from somtd.envs.khepera.physics import PhysicsWorlds
+from somtd.envs.khepera.robot import (
     NUM_ACTIONS,
     NUM_SENSORS,
     SENSOR_MAX,
@@ -42,6 +41,7 @@ from .robot import (
     apply_deltas,
     response,
 )
+from somtd.rng import STREAM_NOISE, STREAM_RESET, STREAM_SAMPLE, normal, uniform
 
 START_CANDIDATES = 32
 """Uniform candidate poses drawn per reset; the first collision-free one is used (else fresh draws)."""
@@ -71,9 +71,10 @@ class KheperaModelPrediction(base.ModelPrediction):
     pose: torch.Tensor  # [A, E, K, 3] float64
 
 
-class KheperaEnv:
-    """Batched Khepera env implementing ``somtd.envs.base.BatchedEnv`` (see the module docstring)."""
+class KheperaEnv(base.EnvBase):
+    """Batched Khepera env, an ``somtd.envs.base.EnvBase`` (see the module docstring)."""
 
+    kind = "khepera"
     num_actions = NUM_ACTIONS
     obs_dim = NUM_SENSORS
     num_states = 2**NUM_SENSORS
@@ -397,8 +398,8 @@ class KheperaEnv:
             "clock": torch.tensor(state.clock, dtype=torch.int64),
         }  # [A, E, 3], [A, E] x2, []
 
-    def set_state(self, d: dict[str, torch.Tensor]) -> KheperaState:
-        """Inverse of ``get_state``; the next ``step`` writes the poses into pymunk."""
+    def set_state(self, d: dict[str, torch.Tensor], like: KheperaState | None = None) -> KheperaState:
+        """Inverse of ``get_state`` (``like`` is not needed); the next ``step`` writes the poses into pymunk."""
         pose = torch.as_tensor(d["pose"], dtype=torch.float64).cpu().clone()  # [A, E, 3]
         if pose.shape != (self.num_agents, self.num_envs, 3):
             raise ValueError(f"pose must have shape {(self.num_agents, self.num_envs, 3)}, got {tuple(pose.shape)}")

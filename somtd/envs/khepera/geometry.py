@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .arena import Arena
-from .robot import SENSOR_MAX, KheperaParams, SensorRays, active_reach, response, sensor_rays
+from somtd.envs.khepera.arena import Arena
+from somtd.envs.khepera.robot import SENSOR_MAX, KheperaParams, SensorRays, active_reach, response, sensor_rays
 
 NEAR_MARGIN = 0.03
 """Minimum clearance (body surface to obstacle) below which ``clearance`` is exact; beyond, a lower bound."""

@@ -26,9 +26,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .arena import Arena
-from .env import KheperaEnv, KheperaState
-from .robot import NUM_ACTIONS, NUM_SENSORS, KheperaParams
+from somtd.envs.khepera.arena import Arena
+from somtd.envs.khepera.env import KheperaEnv, KheperaState
+from somtd.envs.khepera.robot import NUM_ACTIONS, NUM_SENSORS, KheperaParams
 
 ENV_ID = "somtd/Khepera-v0"
 

@@ -73,8 +73,8 @@ import pymunk
 import pymunk.batch as pb
 from pymunk._chipmunk_cffi import lib as _lib
 
-from .arena import Arena
-from .robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose
+from somtd.envs.khepera.arena import Arena
+from somtd.envs.khepera.robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose
 
 _update_position = _lib.cpBodyUpdatePosition
 SNAP = 1e-12
