@@ -16,7 +16,7 @@ from typing import Any
 
 import yaml
 
-from somtd.envs.khepera.robot import KheperaParams
+from somtd.envs.khepera.params import KheperaParams
 
 
 class ConfigError(ValueError):
@@ -122,10 +122,13 @@ class AgentConfig:
     """The map."""
 
     def validate(self, path: str) -> None:
+        from somtd.learners.registry import LEARNERS
+        from somtd.values.registry import VALUES
+
         _check(
-            self.learner in ("td0_model", "qlearning", "random"),
+            self.learner in LEARNERS,
             f"{path}.learner",
-            f"unknown {self.learner!r}; expected td0_model, qlearning or random",
+            f"unknown {self.learner!r}; expected one of {', '.join(LEARNERS)}",
         )
         _check(
             self.learner != "qlearning" or self.value == "som",
@@ -140,7 +143,7 @@ class AgentConfig:
         )
         _check(self.planning_batch >= 1, f"{path}.planning_batch", f"must be >= 1, got {self.planning_batch}")
         _check(self.planning_buffer >= 1, f"{path}.planning_buffer", f"must be >= 1, got {self.planning_buffer}")
-        _check(self.value in ("som", "table"), f"{path}.value", f"unknown {self.value!r}; expected som or table")
+        _check(self.value in VALUES, f"{path}.value", f"unknown {self.value!r}; expected one of {', '.join(VALUES)}")
         _check(0.0 <= self.gamma <= 1.0, f"{path}.gamma", f"must be in [0, 1], got {self.gamma}")
         _check(0.0 <= self.epsilon <= 1.0, f"{path}.epsilon", f"must be in [0, 1], got {self.epsilon}")
         _check(self.readout in ("winner", "soft"), f"{path}.readout", f"expected winner or soft, got {self.readout!r}")

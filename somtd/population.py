@@ -15,13 +15,11 @@ from typing import Any
 import torch
 
 from somtd.config import Config, ConfigError, config_to_dict, flatten
-from somtd.envs.base import BatchedEnv
-from somtd.learners import RandomPolicy, TD0Model
-from somtd.learners.planning import PlanningTD0
-from somtd.learners.qlearning import QLearning, successor_valid_fn
+from somtd.envs.base import EnvBase, EnvProtocolError, check_env
+from somtd.learners.consolidation import with_consolidation
+from somtd.learners.registry import LEARNERS, LearnerContext
 from somtd.som import grid_coords, grid_sq_dists, sample_init, train_offline, uniform_init
-from somtd.values.som_value import SomValueMap
-from somtd.values.table import TableValue
+from somtd.values.registry import VALUES, ValueContext
 
 # Hyperparameters that may differ between the agents of one population (each becomes an [A] tensor).
 PER_AGENT_KEYS = (
@@ -55,6 +53,7 @@ def group_key(cfg: Config) -> tuple[tuple[str, Any], ...]:
 
 
 def _per_agent(cfgs: list[Config], path: str, device: torch.device) -> torch.Tensor:
+    """The hyperparameter at key ``path`` of every config, as an [A] float32 tensor."""
     vals = []
     for c in cfgs:
         obj: Any = c
@@ -64,8 +63,12 @@ def _per_agent(cfgs: list[Config], path: str, device: torch.device) -> torch.Ten
     return torch.tensor(vals, dtype=torch.float32, device=device)  # [A]
 
 
-def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.device) -> BatchedEnv:
-    """Construct the batched env named by ``env.name``; bad maps/arenas raise ConfigError naming the key."""
+def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.device) -> EnvBase:
+    """Construct and check (``check_env``) the batched env named by ``env.name``.
+
+    Bad maps/arenas raise ConfigError naming the key; a ``module:Class`` env that cannot be loaded, raises in its
+    constructor or lacks a required member of the protocol raises ConfigError naming ``env.name`` (one line).
+    """
     e = cfg.env
     if e.name == "gridworld":
         from somtd.envs.gridworld import GridWorld, MapError, load_map
@@ -74,9 +77,10 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
             grid_map = load_map(e.map)
         except MapError as exc:
             raise ConfigError(f"env.map: {exc}") from None
-        return GridWorld(grid_map, num_agents, e.num_envs, e.max_steps, seeds, device=device)
+        return check_env(GridWorld(grid_map, num_agents, e.num_envs, e.max_steps, seeds, device=device), e.name)
     if e.name == "khepera":
-        from somtd.envs.khepera import ArenaError, KheperaEnv, load_arena
+        from somtd.envs.khepera.arena import ArenaError, load_arena
+        from somtd.envs.khepera.env import KheperaEnv
 
         try:
             arena = load_arena(e.arena)
@@ -85,20 +89,31 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
         params = dataclasses.replace(
             e.khepera, forward_reward=e.forward_reward, collision_ends_episode=e.collision_ends_episode
         )
-        return KheperaEnv(arena, params, num_agents, e.num_envs, e.max_steps, seeds, device=device)
+        env = KheperaEnv(arena, params, num_agents, e.num_envs, e.max_steps, seeds, device=device)
+        return check_env(env, e.name)
     if ":" in e.name:
         mod_name, _, cls_name = e.name.partition(":")
         try:
             cls = getattr(importlib.import_module(mod_name), cls_name)
         except (ImportError, AttributeError) as exc:
             raise ConfigError(f"env.name: cannot load {e.name!r}: {exc}") from None
-        return cls(num_agents=num_agents, num_envs=e.num_envs, max_steps=e.max_steps, seeds=seeds, device=device)
+        try:
+            env = cls(num_agents=num_agents, num_envs=e.num_envs, max_steps=e.max_steps, seeds=seeds, device=device)
+        except Exception as exc:  # a user's constructor: any failure is a bad env.name, reported in one line
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+            raise ConfigError(f"env.name: {e.name} failed to construct: {type(exc).__name__}: {msg}") from None
+        try:
+            return check_env(env, e.name)
+        except EnvProtocolError as exc:
+            raise ConfigError(f"env.name: {exc}") from None
     raise ConfigError(f"env.name: unknown env {e.name!r}; expected gridworld, khepera or module:Class")
 
 
-def pretrain_som(cfgs: list[Config], env: BatchedEnv, seeds: torch.Tensor, samples: torch.Tensor) -> torch.Tensor:
-    """Phase 1 (section 4): pre-classify a map per agent on ``samples`` [A, M, D], the env's representative
-    states. Returns the prototypes [A, N, D]."""
+def pretrain_som(cfgs: list[Config], env: EnvBase, seeds: torch.Tensor, samples: torch.Tensor) -> torch.Tensor:
+    """Phase 1 (section 4): pre-classify a map per agent on ``samples`` [A, M, D].
+
+    ``samples`` are the env's representative states. Returns the prototypes [A, N, D].
+    """
     c0 = cfgs[0]
     som, pre = c0.agent.som, c0.pretrain
     dev = samples.device
@@ -127,16 +142,45 @@ def pretrain_som(cfgs: list[Config], env: BatchedEnv, seeds: torch.Tensor, sampl
     )  # [A, N, D]
 
 
-def _samples_from_arenas(env: BatchedEnv, cfg: Config) -> torch.Tensor:
+def _samples_from_arenas(env: EnvBase, cfg: Config) -> torch.Tensor:
     """[A, M, D] pre-classification sample drawn in ``pretrain.arenas`` (Khepera only)."""
-    if cfg.env.name != "khepera":
+    if env.kind != "khepera":
         raise ConfigError(f"pretrain.arenas: only the khepera env has arenas, not {cfg.env.name!r}")
-    from somtd.envs.khepera import ArenaError
+    from somtd.envs.khepera.arena import ArenaError
 
     try:
         return env.representative_states(cfg.pretrain.sample, arenas=list(cfg.pretrain.arenas))  # [A, M, D]
     except ArenaError as exc:
         raise ConfigError(f"pretrain.arenas: {exc}") from None
+
+
+def _build_value(
+    cfgs: list[Config], env: EnvBase, seeds: torch.Tensor, per_agent: Any, *, action_values: bool
+) -> tuple[Any, torch.Tensor | None]:
+    """The value function named by ``agent.value`` (``VALUES``) and the pre-classification sample [A, M, D]
+    (None unless the value is built from pre-classified prototypes)."""
+    c0 = cfgs[0]
+    entry = VALUES[c0.agent.value]
+    if entry.discrete_states and (env.num_states is None or not env.supports("state_index")):
+        raise ConfigError(f"agent.value: env {c0.env.name!r} has no discrete states for a look-up table")
+    samples = w = None
+    if entry.prototypes:
+        if c0.pretrain.arenas:  # pre-classify on other arenas' situations (Khepera)
+            samples = _samples_from_arenas(env, c0)  # [A, M, D]
+        else:
+            samples = env.representative_states(c0.pretrain.sample)  # [A, M, D]
+        w = pretrain_som(cfgs, env, seeds, samples)  # [A, N, D]
+    ctx = ValueContext(
+        agent=c0.agent,
+        online=c0.online,
+        per_agent=per_agent,
+        num_actions=env.num_actions,
+        num_states=env.num_states,
+        state_index=env.state_index,
+        prototypes=w,
+        action_values=action_values,
+    )
+    return entry.build(ctx), samples
 
 
 @dataclass
@@ -145,14 +189,15 @@ class Population:
 
     cfgs: list[Config]
     seeds: torch.Tensor  # [A] int64
-    env: BatchedEnv
-    value: Any  # ValueFunction | None (random policy)
-    learner: Any  # Learner
+    env: EnvBase
+    value: Any  # ValueFunction | ActionValueFunction | None (random policy)
+    learner: Any  # LearnerBase
     episodes: torch.Tensor  # [A] long: episode budget per agent
     samples: torch.Tensor | None = None  # [A, M, D] the pre-classification sample (SOM value maps)
 
     @property
     def num_agents(self) -> int:
+        """A, the agents of the population."""
         return int(self.seeds.shape[0])
 
 
@@ -169,93 +214,25 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
     a = len(cfgs)
     seeds = torch.tensor([c.seed for c in cfgs], dtype=torch.int64, device=device)  # [A]
     env = build_env(c0, a, seeds, device)
+
+    def per_agent(path: str) -> torch.Tensor:
+        return _per_agent(cfgs, path, device)  # [A]
+
+    learner_entry = LEARNERS[c0.agent.learner]
+    if learner_entry.needs_model and not env.supports("model"):
+        raise ConfigError(f"agent.learner: {c0.agent.learner} needs an env model; {env.describe()} has no model(state)")
     value: Any = None
     samples = None
-    if c0.agent.learner != "random":
-        if c0.agent.value == "table":
-            if env.num_states is None:
-                raise ConfigError(f"agent.value: env {c0.env.name!r} has no discrete states for a look-up table")
-            value = TableValue(
-                env.num_states,
-                env.state_index,
-                value_init=_per_agent(cfgs, "agent.value_init", device),
-                alpha=_per_agent(cfgs, "agent.table_alpha", device),
-            )
-        else:
-            if c0.pretrain.arenas:  # pre-classify on other arenas' situations (Khepera)
-                samples = _samples_from_arenas(env, c0)  # [A, M, D]
-            else:
-                samples = env.representative_states(c0.pretrain.sample)  # [A, M, D]
-            w = pretrain_som(cfgs, env, seeds, samples)  # [A, N, D]
-            som_cls: Any = SomValueMap
-            extra: dict[str, Any] = {}
-            if c0.agent.learner == "qlearning":
-                from somtd.values.qsom import QSomMap
+    if learner_entry.needs_value:
+        value, samples = _build_value(cfgs, env, seeds, per_agent, action_values=learner_entry.action_values)
 
-                som_cls, extra = QSomMap, {"num_actions": env.num_actions}
-            value = som_cls(
-                w,
-                c0.agent.som.rows,
-                c0.agent.som.cols,
-                value_init=_per_agent(cfgs, "agent.value_init", device),
-                sigma=_per_agent(cfgs, "online.sigma", device),
-                eta=_per_agent(cfgs, "online.eta", device),
-                eta2=_per_agent(cfgs, "online.eta2", device),
-                refine=c0.online.refine,
-                readout=c0.agent.readout,
-                soft_width=_per_agent(cfgs, "agent.soft_width", device),
-                neighbourhood_name=c0.agent.som.neighbourhood,
-                **extra,
-            )
-    if c0.agent.learner == "random":
-        learner: Any = RandomPolicy(seeds)
-    elif c0.agent.learner == "qlearning":
-        learner = QLearning(
-            value,
-            gamma=_per_agent(cfgs, "agent.gamma", device),
-            epsilon=_per_agent(cfgs, "agent.epsilon", device),
-            seeds=seeds,
-            next_valid=successor_valid_fn(env),
-            bootstrap_truncated=c0.agent.bootstrap_truncated,
-        )
-    else:
-        td0_kwargs: dict[str, Any] = {}
-        td0_cls: Any = TD0Model
-        if c0.agent.planning_steps > 0:
-            td0_cls = PlanningTD0
-            td0_kwargs = {
-                "planning_steps": c0.agent.planning_steps,
-                "planning_batch": c0.agent.planning_batch,
-                "planning_buffer": c0.agent.planning_buffer,
-                "lower_only": c0.agent.planning_lower_only,
-            }
-        learner = td0_cls(
-            value,
-            gamma=_per_agent(cfgs, "agent.gamma", device),
-            epsilon=_per_agent(cfgs, "agent.epsilon", device),
-            seeds=seeds,
-            model_reward=c0.agent.model_reward,
-            bootstrap_truncated=c0.agent.bootstrap_truncated,
-            **td0_kwargs,
-        )
+    def build_learner(v: Any) -> Any:
+        return learner_entry.build(LearnerContext(agent=c0.agent, per_agent=per_agent, seeds=seeds, env=env, value=v))
+
     if c0.consolidation.enabled:
-        from somtd.values.consolidation import ConsolidatingValue, ConsolidationLearner
-
-        cc = c0.consolidation
-        value = ConsolidatingValue(
-            value,
-            threshold=cc.threshold,
-            buffer=cc.buffer,
-            epochs=cc.epochs,
-            sigma_start=cc.sigma_start,
-            sigma_end=cc.sigma_end,
-            eta_start=cc.eta_start,
-            eta_end=cc.eta_end,
-            ridge=cc.ridge,
-            seeds=seeds,
-        )
-        learner.value = value
-        learner = ConsolidationLearner(learner, every=cc.every)
+        value, learner = with_consolidation(c0.consolidation, seeds, value, build_learner)
+    else:
+        learner = build_learner(value)
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
     return Population(cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes, samples=samples)
 

@@ -20,16 +20,37 @@ _GOLDEN = 0x9E3779B97F4A7C15
 _C1 = 0xBF58476D1CE4E5B9
 _C2 = 0x94D049BB133111EB
 
-# Named streams, so two consumers never share random numbers by accident.
+# Named streams, so two consumers never share random numbers by accident. The ids are part of the recorded
+# behaviour (they key every draw): never renumber one; a new consumer takes a new id.
 STREAM_EXPLORE = 1
+"""Epsilon-greedy draws: tie-breaking, the exploration coin and the random action (``learners.td0``)."""
 STREAM_EXPLORE_ACTION = 2
-STREAM_TIEBREAK = 3
+"""The random policy's uniform valid action (``learners.td0.RandomPolicy``)."""
 STREAM_RESET = 4
+"""Khepera start poses."""
 STREAM_NOISE = 5
+"""Khepera sensor noise."""
 STREAM_SOM_INIT = 6
+"""Initial SOM prototypes (``som.init``)."""
 STREAM_SOM_ORDER = 7
+"""Sample order of the online SOM rule (``som.update``)."""
 STREAM_SAMPLE = 8
-STREAM_ENV = 9
+"""Khepera representative states."""
+STREAM_PLANNING = 101
+"""Which remembered look-aheads a Dyna backup replays (``learners.planning``)."""
+
+STREAMS: dict[str, int] = {
+    "explore": STREAM_EXPLORE,
+    "explore_action": STREAM_EXPLORE_ACTION,
+    "reset": STREAM_RESET,
+    "noise": STREAM_NOISE,
+    "som_init": STREAM_SOM_INIT,
+    "som_order": STREAM_SOM_ORDER,
+    "sample": STREAM_SAMPLE,
+    "planning": STREAM_PLANNING,
+}
+"""The stream registry: consumer name -> stream id (ids are distinct)."""
+assert len(set(STREAMS.values())) == len(STREAMS), "two consumers share a random stream"
 
 
 def _signed(x: int) -> int:

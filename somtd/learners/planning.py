@@ -22,8 +22,10 @@ the model itself; under a changing value function they re-evaluate it with the c
 ``model_reward: false`` the look-ahead scores only gamma * V(f) and the backup target adds no reward either
 (a backup cannot see the reward a model does not predict), as in the acting rule.
 
-The buffer lives in the learner, not the value function, so it is not in checkpoints: a resumed run with
-planning starts with an empty buffer and is not bit-for-bit the uninterrupted run.
+The buffer lives in the learner, not the value function; ``state_dict``/``load_state_dict`` carry it (the
+remembered look-aheads, the write pointer and the fill count), and the training loop saves the learner's
+``state_dict`` in checkpoints, so a resumed run with planning replays the same states as the uninterrupted
+run. The draws use ``somtd.rng.STREAM_PLANNING`` keyed by the step of the last training act.
 """
 
 from __future__ import annotations
@@ -33,11 +35,9 @@ from typing import Any
 import torch
 
 from somtd import rng
-from somtd.envs.base import BatchedEnv, StepResult
+from somtd.envs.base import EnvBase, StepResult
 from somtd.learners.td0 import TD0Model, epsilon_greedy
 from somtd.values.base import ValueFunction
-
-STREAM_PLANNING = 101  # not one of somtd.rng's named streams (1-9), so no other consumer shares it
 
 
 class PlanningTD0(TD0Model):
@@ -53,6 +53,7 @@ class PlanningTD0(TD0Model):
         lower_only: bool = True,
         **kwargs: Any,
     ) -> None:
+        """``TD0Model(value, **kwargs)`` plus the planning options (``agent.planning_*``, see the module doc)."""
         super().__init__(value, **kwargs)
         if planning_steps < 0 or planning_batch < 1 or planning_buffer < 1:
             raise ValueError("planning_steps >= 0, planning_batch >= 1 and planning_buffer >= 1 are required")
@@ -66,7 +67,8 @@ class PlanningTD0(TD0Model):
         self._filled = 0  # slots holding a look-ahead
         self._step = 0  # the training step of the last act (keys the planning draws)
 
-    def act(self, env: BatchedEnv, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+    def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+        """``TD0Model.act``, remembering the training act's look-ahead for the buffer."""
         if greedy:
             return super().act(env, state, obs, step, greedy=True)
         pred = env.model(state)
@@ -114,6 +116,7 @@ class PlanningTD0(TD0Model):
         return {"buf": dict(self._buf) if self._buf is not None else {}, "ptr": self._ptr, "filled": self._filled}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore the remembered look-aheads of ``state_dict``."""
         self._buf = dict(state["buf"]) or None
         self._ptr, self._filled = int(state["ptr"]), int(state["filled"])
 
@@ -124,7 +127,7 @@ class PlanningTD0(TD0Model):
         mask = active.view(-1, 1).expand(-1, m)  # [A, M]
         for j in range(self.planning_steps):
             counter = self._step * self.planning_steps + j
-            idx = rng.randint(self.seeds, STREAM_PLANNING, counter, (m,), self._filled)  # [A, M]
+            idx = rng.randint(self.seeds, rng.STREAM_PLANNING, counter, (m,), self._filled)  # [A, M]
             obs = torch.gather(buf["obs"], 1, idx.unsqueeze(-1).expand(-1, -1, buf["obs"].shape[-1]))  # [A, M, D]
             k, d = buf["next_obs"].shape[2], buf["next_obs"].shape[3]  # K, D
             ix4 = idx.view(*idx.shape, 1, 1).expand(-1, -1, k, d)  # [A, M, K, D]
@@ -143,6 +146,7 @@ class PlanningTD0(TD0Model):
             self.value.update(obs, y, ok)  # [A, M]
 
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
+        """The real TD(0) update, then remember this step's look-aheads and plan; returns the TD error [A, E]."""
         td = super().learn(obs, result, active)  # [A, E]
         if self._pending is not None:
             self._remember(obs)

@@ -9,10 +9,10 @@ bootstraps unless ``bootstrap_truncated`` is off), and Q(s, a) moves toward y on
 
 Valid actions of the successor s'. ``StepResult`` has ``next_obs`` only, and after an auto-reset ``result.state``
 is the start state, not s'. So the mask of s' comes from a function of ``next_obs`` [A, E, D] -> [A, E, K] bool,
-``successor_valid_fn(env)``: for envs with discrete cells (``cell_valid`` and ``state_index``, the gridworld)
-it is ``cell_valid(state_index(next_obs))``; an env may instead provide ``valid_actions_obs(obs)``; otherwise
-every action is taken to be valid (Khepera: all 3 actions always are). Invalid actions get -inf in the max, so
-their never-updated (optimistic) values cannot leak into the target.
+the env's ``valid_actions_obs`` (``somtd.envs.base.EnvBase``): the gridworld's is
+``cell_valid(state_index(next_obs))``; the default takes every action to be valid (Khepera: all 3 actions always
+are). Invalid actions get -inf in the max, so their never-updated (optimistic) values cannot leak into the
+target.
 """
 
 from __future__ import annotations
@@ -22,42 +22,21 @@ from typing import Any
 
 import torch
 
-from somtd.envs.base import BatchedEnv, StepResult
+from somtd.envs.base import EnvBase, StepResult
+from somtd.learners.base import LearnerBase
 from somtd.learners.td0 import epsilon_greedy
-from somtd.values.qsom import QSomMap
+from somtd.values.base import ActionValueFunction
 
 ValidFn = Callable[[torch.Tensor], torch.Tensor]
+"""obs [A, E, D] -> valid-action mask [A, E, K] bool of the state each observation shows."""
 
 
-def successor_valid_fn(env: BatchedEnv) -> ValidFn:
-    """obs [A, E, D] -> valid-action mask [A, E, K] bool for the state each observation shows (see module doc)."""
-    if hasattr(env, "valid_actions_obs"):
-        return env.valid_actions_obs
-    if hasattr(env, "cell_valid") and hasattr(env, "state_index"):
-        return lambda obs: env.cell_valid(env.state_index(obs))  # [A, E, K]
-    k = env.num_actions
-
-    def all_valid(obs: torch.Tensor) -> torch.Tensor:
-        return torch.ones(*obs.shape[:-1], k, dtype=torch.bool, device=obs.device)  # [A, E, K]
-
-    return all_valid
-
-
-def observe(env: BatchedEnv, state: Any) -> torch.Tensor:
-    """Observation [A, E, D] of a batched ``state`` for callers that pass ``obs=None`` (``api.act_state``)."""
-    if hasattr(env, "observe"):
-        return env.observe(state)  # [A, E, D]
-    if hasattr(env, "cell_obs"):
-        return env.cell_obs(state.cell)  # [A, E, D]
-    raise ValueError("Q-learning needs the observation: this env cannot make one from its state")
-
-
-class QLearning:
-    """Model-free Q-learning on a ``QSomMap``; hyperparameters are [A] tensors."""
+class QLearning(LearnerBase):
+    """Model-free Q-learning on an ``ActionValueFunction`` (the Q-SOM); hyperparameters are [A] tensors."""
 
     def __init__(
         self,
-        value: QSomMap,
+        value: ActionValueFunction,
         *,
         gamma: torch.Tensor,
         epsilon: torch.Tensor,
@@ -65,6 +44,8 @@ class QLearning:
         next_valid: ValidFn,
         bootstrap_truncated: bool = True,
     ) -> None:
+        """Learner of ``value`` with per-agent ``gamma``, ``epsilon``, ``seeds`` [A]; ``next_valid`` gives the
+        successor's valid actions (the env's ``valid_actions_obs``)."""
         self.value = value
         self.gamma = gamma  # [A]
         self.epsilon = epsilon  # [A]
@@ -73,9 +54,10 @@ class QLearning:
         self.bootstrap_truncated = bootstrap_truncated
         self._actions: torch.Tensor | None = None  # [A, E] the actions of the last training step
 
-    def act(self, env: BatchedEnv, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+    def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+        """Epsilon-greedy actions [A, E] over Q(obs, .); ``obs`` None: the env observes ``state``."""
         if obs is None:
-            obs = observe(env, state)  # [A, E, D]
+            obs = env.observe(state)  # [A, E, D]
         q = self.value.q_values(obs)  # [A, E, K]
         valid = env.valid_actions(state)  # [A, E, K]
         actions = epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
@@ -96,6 +78,7 @@ class QLearning:
         return result.reward + self.gamma.view(-1, 1) * best  # [A, E]
 
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
+        """Move Q(obs, a) of the taken actions toward the targets for active agents; returns the TD error [A, E]."""
         if self._actions is None:
             raise RuntimeError("QLearning.learn needs the actions of a preceding act(greedy=False)")
         y = self.targets(result)  # [A, E]

@@ -15,7 +15,8 @@ from typing import Any
 import torch
 
 from somtd import rng
-from somtd.envs.base import BatchedEnv, StepResult
+from somtd.envs.base import EnvBase, StepResult
+from somtd.learners.base import LearnerBase
 from somtd.values.base import ValueFunction
 
 
@@ -47,7 +48,7 @@ def epsilon_greedy(
     return torch.where(explore, a_random, a_greedy)  # [A, E]
 
 
-class TD0Model:
+class TD0Model(LearnerBase):
     """TD(0) with one-step model look-ahead, batched over agents and envs; hyperparameters are [A] tensors."""
 
     def __init__(
@@ -60,6 +61,11 @@ class TD0Model:
         model_reward: bool = True,
         bootstrap_truncated: bool = True,
     ) -> None:
+        """Learner of ``value`` with per-agent ``gamma``, ``epsilon`` and ``seeds`` [A].
+
+        ``model_reward``: the look-ahead adds r(s, a) (eq. 6); ``bootstrap_truncated``: bootstrap from V(s')
+        at truncation.
+        """
         self.value = value
         self.gamma = gamma  # [A]
         self.epsilon = epsilon  # [A]
@@ -67,7 +73,7 @@ class TD0Model:
         self.model_reward = model_reward
         self.bootstrap_truncated = bootstrap_truncated
 
-    def lookahead(self, env: BatchedEnv, state: Any) -> tuple[torch.Tensor, torch.Tensor]:
+    def lookahead(self, env: EnvBase, state: Any) -> tuple[torch.Tensor, torch.Tensor]:
         """Scores r(s, a) + gamma * V(f(s, a)) [A, E, K] and the valid mask [A, E, K]."""
         pred = env.model(state)
         a, e, k, d = pred.next_obs.shape  # A, E, K, D
@@ -78,7 +84,8 @@ class TD0Model:
             q = q + pred.reward  # [A, E, K]
         return q, pred.valid
 
-    def act(self, env: BatchedEnv, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+    def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+        """Epsilon-greedy actions [A, E] over the model's look-ahead scores."""
         q, valid = self.lookahead(env, state)  # [A, E, K], [A, E, K]
         return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
 
@@ -92,20 +99,24 @@ class TD0Model:
         return result.reward + self.gamma.view(-1, 1) * v_next  # [A, E]
 
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
+        """TD(0) update of V(obs) toward r + gamma * V(s') for active agents; returns the TD error [A, E]."""
         y = self.targets(result)  # [A, E]
         mask = active.view(-1, 1).expand_as(y)  # [A, E]
         return self.value.update(obs, y, mask)  # [A, E]
 
 
-class RandomPolicy:
+class RandomPolicy(LearnerBase):
     """Uniform over the valid actions, learns nothing: the baseline of the Khepera experiment."""
 
     def __init__(self, seeds: torch.Tensor) -> None:
+        """Random policy of agents with ``seeds`` [A]."""
         self.seeds = seeds  # [A]
 
-    def act(self, env: BatchedEnv, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+    def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+        """A uniformly random valid action [A, E] per env."""
         valid = env.valid_actions(state)  # [A, E, K]
         return rng.choose_masked(self.seeds, rng.STREAM_EXPLORE_ACTION, step, valid)  # [A, E]
 
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
+        """Nothing to learn: zeros [A, E]."""
         return torch.zeros_like(result.reward)  # [A, E]

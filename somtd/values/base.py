@@ -1,4 +1,5 @@
-"""The interface shared by every value function: batched values, updates toward targets with a mask."""
+"""The interfaces of value functions: batched state values (``ValueFunction``: SOM value map, table) and action
+values (``ActionValueFunction``: the Q-SOM), each updated toward targets under a mask."""
 
 from __future__ import annotations
 
@@ -30,16 +31,59 @@ class ValueFunction(Protocol):
         """Parameters of one agent's value function (the paper's memory comparison)."""
         ...
 
-    def state_dict(self) -> dict[str, torch.Tensor]: ...
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """The learned tensors, for checkpoints."""
+        ...
 
-    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None: ...
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore what ``state_dict`` returned (shapes must match)."""
+        ...
+
+
+@runtime_checkable
+class ActionValueFunction(Protocol):
+    """Action-value function Q(s, a) for A agents and K actions (model-free learners, e.g. Q-learning).
+
+    Batched like ``ValueFunction``: ``obs`` [A, M, D], actions, targets and masks [A, M].
+    """
+
+    num_agents: int  # A
+    num_actions: int  # K
+
+    def q_values(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q(obs, .) for obs [A, M, D]; returns [A, M, K]."""
+        ...
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """max_a Q(obs, a) [A, M] (the greedy state value, for pictures and exports)."""
+        ...
+
+    def update_q(
+        self, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor, mask: torch.Tensor
+    ) -> torch.Tensor:
+        """Move Q(obs, action) toward ``target`` [A, M] where ``mask`` [A, M]; returns the TD error before the
+        update [A, M] (0 where masked out)."""
+        ...
+
+    def num_parameters(self) -> int:
+        """Parameters of one agent's action-value function."""
+        ...
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """The learned tensors, for checkpoints."""
+        ...
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore what ``state_dict`` returned (shapes must match)."""
+        ...
 
 
 def normalised_update(
     kernel: torch.Tensor, targets: torch.Tensor, current: torch.Tensor, step: torch.Tensor
 ) -> torch.Tensor:
-    """Increment for parameters ``current`` [A, N, C] pulled toward ``targets`` [A, M, C] with weights
-    ``kernel`` [A, M, N] and step size ``step`` [A]:
+    """Increment for parameters ``current`` [A, N, C] pulled toward ``targets`` [A, M, C].
+
+    Weights ``kernel`` [A, M, N], step size ``step`` [A]:
 
         delta_i = step * sum_m k_mi (t_m - c_i) / max(1, sum_m k_mi)
 

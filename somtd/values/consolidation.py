@@ -7,7 +7,8 @@ that pattern's target instead (y += eta2 * (target - y)); once the buffer is ful
 never grows past B). Dynamic neurons answer value queries: a query nearer to a dynamic neuron than to its winner
 prototype reads the dynamic neuron's stored value.
 
-Offline phase (``consolidate``, every ``every`` episodes of an agent, triggered by ``ConsolidationLearner``):
+Offline phase (``consolidate``, every ``every`` episodes of an agent, triggered by
+``somtd.learners.consolidation.ConsolidationLearner``):
 
 1. the composite value V_old (map + dynamic neurons) is recorded at the sample set: the current prototypes
    (value V_old(w_i)) and the stored patterns (their stored targets);
@@ -28,7 +29,6 @@ from typing import Any
 
 import torch
 
-from somtd.envs.base import StepResult
 from somtd.som import sq_distances, train_offline
 from somtd.som.quality import mean_neighbour_spacing
 from somtd.values.som_value import SomValueMap
@@ -176,43 +176,3 @@ class ConsolidatingValue:
             if state[key].shape != getattr(self, key).shape:
                 raise ValueError(f"dynamic-neuron {key} shape {tuple(state[key].shape)} does not match")
             getattr(self, key).copy_(state[key])
-
-
-class ConsolidationLearner:
-    """Wraps a learner whose value is a ``ConsolidatingValue``: after every ``every`` finished episodes of an agent
-    (counted while it learns), that agent's map is consolidated."""
-
-    def __init__(self, inner: Any, every: int) -> None:
-        if every < 1:
-            raise ValueError(f"every must be >= 1, got {every}")
-        self.inner = inner
-        self.every = every
-        self.episodes: torch.Tensor | None = None  # [A] long
-
-    def __getattr__(self, name: str) -> Any:  # gamma, epsilon, value, seeds ... of the inner learner
-        return getattr(self.__dict__["inner"], name)
-
-    def act(self, env: Any, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
-        return self.inner.act(env, state, obs, step, greedy)  # [A, E]
-
-    def state_dict(self) -> dict[str, Any]:
-        """The episode counters that schedule consolidation (and the inner learner's state), for checkpoints."""
-        inner = self.inner.state_dict() if hasattr(self.inner, "state_dict") else {}
-        return {"episodes": self.episodes.clone() if self.episodes is not None else None, "inner": inner}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.episodes = state["episodes"].clone() if state["episodes"] is not None else None
-        if hasattr(self.inner, "load_state_dict"):
-            self.inner.load_state_dict(state["inner"])
-
-    def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
-        td = self.inner.learn(obs, result, active)  # [A, E]
-        done = ((result.terminated | result.truncated) & active.view(-1, 1)).long().sum(dim=1)  # [A]
-        if self.episodes is None:
-            self.episodes = torch.zeros_like(done)  # [A]
-        before = self.episodes // self.every  # [A]
-        self.episodes = self.episodes + done  # [A]
-        due = (self.episodes // self.every) > before  # [A]
-        if bool(due.any()):
-            self.inner.value.consolidate(due)
-        return td

@@ -19,21 +19,27 @@ action's column only (eq. 7 per column):
 ``v`` [A, N] is kept equal to max_k q_ik after every update, so the pictures, exports and the NaN guard that
 read a state-value map see the greedy value of each neuron. ``value(obs)`` is max_k Q(obs, k) over all K
 actions (it does not know which actions are valid in obs).
+
+``QSomMap`` is an ``somtd.values.base.ActionValueFunction``: it learns through ``update_q`` and has no
+state-value ``update``.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import torch
 
 from somtd.som import sq_distances
 from somtd.values.base import normalised_update
-from somtd.values.som_value import SomValueMap
+from somtd.values.som_value import SomMapBase
 
 
-class QSomMap(SomValueMap):
+class QSomMap(SomMapBase):
     """A Q-SOM for A agents: prototypes ``w`` [A, N, D], action values ``q`` [A, N, K]."""
 
-    def __init__(self, weights: torch.Tensor, rows: int, cols: int, *, num_actions: int, **kwargs) -> None:
+    def __init__(self, weights: torch.Tensor, rows: int, cols: int, *, num_actions: int, **kwargs: Any) -> None:
+        """A map as ``SomMapBase`` (same keywords) whose neurons carry ``num_actions`` output weights each."""
         super().__init__(weights, rows, cols, **kwargs)
         if num_actions < 1:
             raise ValueError(f"num_actions must be >= 1, got {num_actions}")
@@ -58,16 +64,15 @@ class QSomMap(SomValueMap):
         return torch.bmm(self._kernel(d2), self.q)  # [A, M, K]
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """max_k Q(obs, k) [A, M] for obs [A, M, D] (over all K actions)."""
         return self.q_values(obs).amax(dim=-1)  # [A, M]
 
     # -- learning --------------------------------------------------------------------------------------------
-    def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        raise TypeError("QSomMap learns action values: call update_q(obs, action, target, mask)")
-
     def update_q(
         self, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor, mask: torch.Tensor
     ) -> torch.Tensor:
         """Move Q(obs, action) toward ``target`` where ``mask``; obs [A, M, D], action/target/mask [A, M].
+
         Returns the TD error target - Q(obs, action) before the update [A, M] (0 where masked out)."""
         d2 = sq_distances(obs, self.w)  # [A, M, N]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
@@ -100,13 +105,16 @@ class QSomMap(SomValueMap):
 
     # -- bookkeeping -----------------------------------------------------------------------------------------
     def num_parameters(self) -> int:
+        """Prototypes plus K output weights per neuron of one agent's map."""
         n, d = self.w.shape[1], self.w.shape[2]
         return n * d + n * self.num_actions
 
     def state_dict(self) -> dict[str, torch.Tensor]:
+        """Copies of ``w``, ``q`` and ``tau`` for checkpoints."""
         return {"w": self.w.clone(), "q": self.q.clone(), "tau": self.tau.clone()}
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore ``w``, ``q`` and ``tau`` in place (``v`` = max_k q); a shape mismatch raises ``ValueError``."""
         for key in ("w", "q", "tau"):
             if state[key].shape != getattr(self, key).shape:
                 raise ValueError(

@@ -33,15 +33,16 @@ from somtd.som import (
     sq_distances,
     winners,
 )
+from somtd.som.update import _H_TINY, _LOG_H_TINY  # weights below 1e-30 are 0 (no subnormal floats)
 from somtd.values.base import normalised_update
 
 READOUTS = ("winner", "soft")
-_H_TINY = 1e-30  # weights below this are 0: they cannot move v or w, and subnormal floats are ~40x slower on x86
-_LOG_H_TINY = math.log(_H_TINY)
 
 
-class SomValueMap:
-    """A SOM value function for A agents: prototypes ``w`` [A, N, D] and output weights ``v`` [A, N]."""
+class SomMapBase:
+    """What the SOM value maps share: prototypes ``w`` [A, N, D], output weights ``v`` [A, N], the grid, the
+    online neighbourhood tables and the soft readout's width. ``SomValueMap`` (state values) and
+    ``somtd.values.qsom.QSomMap`` (action values) add the readout and the update."""
 
     def __init__(
         self,
@@ -58,6 +59,11 @@ class SomValueMap:
         soft_width: torch.Tensor | None = None,
         neighbourhood_name: str = "gaussian",
     ) -> None:
+        """Map of A agents from pre-classified ``weights`` [A, N, D] on a ``rows`` x ``cols`` grid.
+
+        ``value_init``, ``sigma``, ``eta``, ``eta2`` and ``soft_width`` are [A] tensors (per-agent
+        hyperparameters); ``refine`` turns on the online prototype refinement (eq. 3).
+        """
         if readout not in READOUTS:
             raise ValueError(f"unknown readout {readout!r}; expected one of {', '.join(READOUTS)}")
         self.w = weights.to(torch.float32).clone()  # [A, N, D]
@@ -93,7 +99,12 @@ class SomValueMap:
         z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
         return torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
 
+
+class SomValueMap(SomMapBase):
+    """A SOM value function for A agents: prototypes ``w`` [A, N, D] and output weights ``v`` [A, N]."""
+
     def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """V(s) for obs [A, M, D]; returns [A, M]."""
         if self.readout == "winner":
             c, _ = winners(obs, self.w)  # [A, M] (blocked search: ~3x faster than distances + argmin)
             return torch.gather(self.v, 1, c)  # [A, M]
@@ -103,6 +114,8 @@ class SomValueMap:
 
     # -- learning --------------------------------------------------------------------------------------------
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M] (eq. 7, optional eq. 3 refinement);
+        returns the TD error before the update [A, M] (0 where masked out)."""
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         d2 = sq_distances(obs, self.w) if self.readout == "soft" else None  # [A, M, N]
         if self.readout == "winner" or self.refine:  # the soft readout without refinement needs no winner
@@ -127,13 +140,16 @@ class SomValueMap:
 
     # -- bookkeeping -----------------------------------------------------------------------------------------
     def num_parameters(self) -> int:
+        """Prototypes plus output weights of one agent's map."""
         n, d = self.w.shape[1], self.w.shape[2]
         return n * d + n
 
     def state_dict(self) -> dict[str, torch.Tensor]:
+        """Copies of ``w``, ``v`` and ``tau`` for checkpoints."""
         return {"w": self.w.clone(), "v": self.v.clone(), "tau": self.tau.clone()}
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore ``w``, ``v`` and ``tau`` in place; a shape mismatch raises ``ValueError``."""
         for key in ("w", "v", "tau"):
             if state[key].shape != getattr(self, key).shape:
                 raise ValueError(

@@ -37,7 +37,7 @@ def test_agent_stream_does_not_depend_on_the_batch():
     assert torch.equal(full[1:2], rng.uniform(seeds[1:2], rng.STREAM_EXPLORE, 42, (4, 3)))
     assert not torch.equal(full[0], full[1])
     assert not torch.equal(full, rng.uniform(seeds, rng.STREAM_EXPLORE, 43, (4, 3)))
-    assert not torch.equal(full, rng.uniform(seeds, rng.STREAM_TIEBREAK, 42, (4, 3)))
+    assert not torch.equal(full, rng.uniform(seeds, rng.STREAM_EXPLORE_ACTION, 42, (4, 3)))
 
 
 def test_uniform_and_choices_are_uniform():
@@ -50,3 +50,8 @@ def test_uniform_and_choices_are_uniform():
     assert counts[1] == 0 and all(abs(c / 30_000 - 1 / 3) < 0.02 for c in counts[[0, 2, 3]].tolist())
     n = rng.normal(torch.tensor([3]), 1, 0, (100_000,))
     assert abs(n.mean().item()) < 0.02 and abs(n.std().item() - 1) < 0.02
+
+
+def test_stream_registry_ids_are_distinct_and_planning_kept():
+    assert len(set(rng.STREAMS.values())) == len(rng.STREAMS)
+    assert rng.STREAMS["planning"] == rng.STREAM_PLANNING == 101
