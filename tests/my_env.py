@@ -102,3 +102,17 @@ class Corridor:
     def representative_states(self, count: int) -> torch.Tensor:
         cells = torch.arange(self.length, device=self.device)  # [M]
         return self._obs(cells).unsqueeze(0).expand(self.num_agents, -1, -1).clone()  # [A, M, 1]
+
+
+class NoStepCorridor(Corridor):
+    """A corridor that lacks ``step``: ``check_env`` refuses it (tests/unit/test_env_protocol.py)."""
+
+    step = None  # not a method: the protocol's required step(state, actions) is missing
+
+
+class BrokenCorridor(Corridor):
+    """A corridor whose constructor fails: ``build_env`` reports it as a one-line ConfigError."""
+
+    def __init__(self, **kwargs: object) -> None:
+        """Fail with a two-line message (the ConfigError must still be one line)."""
+        raise ValueError("corridor length must be >= 2\nsee docs/envs.md")
