@@ -17,7 +17,7 @@ machine hits both sides of a ratio alike):
    seconds); rates are per env-step, so the ratio compares different batch sizes (each at a size it is used
    at). Random *valid* actions are recorded in an untimed pass and replayed (the dynamics are deterministic,
    so the replay visits the same states); ``step+choose`` also draws the valid action inside the loop.
-3. ``train``: SOM-TD agent-steps/s of ``somtd.train.train_steps`` (act + env step + TD(0) update +
+3. ``train``: SOM-TD agent-steps/s of ``somtd.run.loop.train_steps`` (act + env step + TD(0) update +
    bookkeeping) for A x E = 1024 (A=1,E=1024; A=64,E=16; A=1024,E=1), readouts ``soft`` and ``winner`` of
    ``configs/gridworld.yaml`` (paper17, 10x10 SOM) and the look-up table of ``configs/gridworld_table.yaml``.
    The SOM is pre-trained once per shape as the config says; the other readout and the other thread counts
@@ -236,7 +236,7 @@ class TrainCase:
 
     def __init__(self, kind: str, a: int, e: int, som_state: dict[str, torch.Tensor] | None, sz: Sizes):
         from somtd.population import build_population, solo_configs
-        from somtd.train import initial_loop_state
+        from somtd.run.loop import initial_loop_state
 
         self.kind, self.a, self.e = kind, a, e
         t0 = time.perf_counter()
@@ -248,7 +248,7 @@ class TrainCase:
         self.ls = initial_loop_state(self.pop)
 
     def run(self, n: int) -> None:
-        from somtd.train import train_steps
+        from somtd.run.loop import train_steps
 
         target = self.ls.step + n
         train_steps(self.pop, self.ls, should_stop=lambda s: s.step >= target)

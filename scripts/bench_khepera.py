@@ -4,7 +4,7 @@ queries one ray at a time, in the same process.
 
 Usage: .venv/bin/python scripts/bench_khepera.py [--worlds 1 16 256] [--steps 100] [--ref-steps 10] [--quick]
 
-The loop is ``somtd.train.train_steps`` on ``configs/khepera.yaml`` (30x30 SOM, winner readout, online
+The loop is ``somtd.run.loop.train_steps`` on ``configs/khepera.yaml`` (30x30 SOM, winner readout, online
 refinement) with A = 1 agent and E = W worlds. The reference runs the same learner, and replaces the env's
 batched work by the straightforward version: the pymunk physics step plus the successor's and the 3
 look-ahead poses' readings, each ray a ``segment_query_first``. Its rate is W / (learner time per step +
@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 from somtd.config import load_config  # noqa: E402
 from somtd.population import build_population, solo_configs  # noqa: E402
-from somtd.train import initial_loop_state, train_steps  # noqa: E402
+from somtd.run.loop import initial_loop_state, train_steps  # noqa: E402
 
 
 class _Timed:

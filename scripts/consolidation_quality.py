@@ -17,7 +17,7 @@ import torch
 from somtd.config import load_config
 from somtd.population import build_population, solo_configs
 from somtd.som import quantization_error, topographic_error
-from somtd.train import initial_loop_state, train_steps
+from somtd.run.loop import initial_loop_state, train_steps
 
 SEEDS, EPISODES, LAST = 10, 60, 10
 
@@ -42,7 +42,7 @@ def measure(arena: str, consolidation: bool) -> str:
     som = getattr(pop.value, "base", pop.value)  # the map under the dynamic neurons
     qe, te = quantization_error(visited, som.w), topographic_error(visited, som.w, som.coords)  # [A], [A]
     qs, ts = quantization_error(pop.samples, som.w), topographic_error(pop.samples, som.w, som.coords)  # [A]
-    last = [[r[5] for r in ls.rows if r[0] == k][-LAST:] for k in range(SEEDS)]
+    last = [[r.collisions for r in ls.rows if r.agent == k][-LAST:] for k in range(SEEDS)]
     col = sum(sum(c) / len(c) for c in last) / SEEDS
     return (
         f"| {arena} | {'with' if consolidation else 'without'} | {qe.mean():.4f} | {te.mean():.4f} "

@@ -27,7 +27,8 @@ sys.path.insert(0, str(ROOT))
 
 from somtd.config import load_config  # noqa: E402
 from somtd.population import build_population, solo_configs  # noqa: E402
-from somtd.train import greedy_rollout, initial_loop_state, train_steps  # noqa: E402
+from somtd.run.loop import initial_loop_state, train_steps
+from somtd.run.rollout import greedy_rollout  # noqa: E402
 
 MAPS = ("paper17", "rooms17", "open17")
 ARENAS = ("office", "cluttered")
@@ -88,10 +89,10 @@ def grid_part(seeds: int, episodes: int, methods: list[str], maps: list[str]) ->
             path, extra = GRID_METHODS[name]
             pop, rows, secs = _run(path, [*extra, f"env.map={m}", f"agents={seeds}", f"episodes={episodes}"])
             sp = pop.env.shortest_path_length
-            greedy = greedy_rollout(pop)["length"]
+            greedy = greedy_rollout(pop).greedy_lengths()
             eto = []
             for k in range(pop.num_agents):
-                rets = [r[3] for r in rows if r[0] == k]
+                rets = [r.ret for r in rows if r.agent == k]
                 eto.append(next((i + 1 for i, r in enumerate(rets) if r == -sp), None))
             failed = 0
             out[f"{m}/{name}"] = {
@@ -118,11 +119,11 @@ def khepera_part(seeds: int, episodes: int, methods: list[str]) -> dict:
             )
             col, dist, col_first = [], [], []
             for k in range(pop.num_agents):
-                mine = [r for r in rows if r[0] == k]
+                mine = [r for r in rows if r.agent == k]
                 last = mine[-10:]
-                col.append(sum(r[5] for r in last) / len(last))
-                dist.append(sum(r[6] for r in last) / len(last))
-                col_first.append(sum(r[5] for r in mine[:10]) / len(mine[:10]))
+                col.append(sum(r.collisions for r in last) / len(last))
+                dist.append(sum(r.distance for r in last) / len(last))
+                col_first.append(sum(r.collisions for r in mine[:10]) / len(mine[:10]))
             out[f"{arena}/{name}"] = {
                 "arena": arena,
                 "method": name,

@@ -27,9 +27,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from somtd.config import load_config  # noqa: E402
-from somtd.plot import plot_runs  # noqa: E402
+from somtd.run.plot import plot_runs  # noqa: E402
 from somtd.population import build_population, solo_configs  # noqa: E402
-from somtd.train import run_training  # noqa: E402
+from somtd.run.training import run_training  # noqa: E402
 from somtd.viz import save_png  # noqa: E402
 
 METHODS = {

@@ -28,9 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from somtd.config import load_config  # noqa: E402
-from somtd.plot import plot_runs  # noqa: E402
+from somtd.run.plot import plot_runs  # noqa: E402
 from somtd.population import build_population, solo_configs  # noqa: E402
-from somtd.train import run_training  # noqa: E402
+from somtd.run.training import run_training  # noqa: E402
 from somtd.viz import khepera_prototypes_image, save_png  # noqa: E402
 
 METHODS = {
@@ -91,13 +91,13 @@ def main(argv: list[str] | None = None) -> int:
         res = run_training(cfg, runs / name, progress=False, pop=pop)
         secs = time.perf_counter() - t0
         rows = res.rows
-        per_agent = {k: [r for r in rows if r[0] == k] for k in range(args.seeds)}
+        per_agent = {k: [r for r in rows if r.agent == k] for k in range(args.seeds)}
         results[name] = {
             "seconds": secs,
             "steps": args.seeds * args.episodes * cfg.env.max_steps,
-            "first10": [_mean([r[5] for r in per_agent[k][:10]]) for k in range(args.seeds)],
-            "last10": [_mean([r[5] for r in per_agent[k][-10:]]) for k in range(args.seeds)],
-            "dist10": [_mean([r[6] for r in per_agent[k][-10:]]) for k in range(args.seeds)],
+            "first10": [_mean([r.collisions for r in per_agent[k][:10]]) for k in range(args.seeds)],
+            "last10": [_mean([r.collisions for r in per_agent[k][-10:]]) for k in range(args.seeds)],
+            "dist10": [_mean([r.distance for r in per_agent[k][-10:]]) for k in range(args.seeds)],
             "params": pop.value.num_parameters() if pop.value is not None else 0,
         }
         if name == "som":

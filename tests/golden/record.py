@@ -21,7 +21,7 @@ def run_case(name: str, workdir: Path) -> tuple[str, list[dict]]:
     import torch
 
     from somtd.config import load_config
-    from somtd.train import run_training
+    from somtd.run.training import run_training
 
     torch.set_num_threads(1)
     cfg_file, overrides = CASES[name]

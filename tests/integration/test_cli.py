@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from somtd.cli import main
+from somtd.cli.train import main
 
 TINY = [
     "--set",
@@ -81,7 +81,7 @@ def test_agent_k_of_a_population_equals_solo_run(tmp_path, value):
 
 def test_resume_equals_uninterrupted_run(tmp_path):
     from somtd.config import load_config
-    from somtd.train import run_training
+    from somtd.run.training import run_training
 
     overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["agent.epsilon=0.2", "episodes=8"]
     cfg = load_config(GRID, overrides)
@@ -211,7 +211,7 @@ def test_pretrain_arenas_are_checked(tmp_path, capsys):
 def test_resume_with_each_option_equals_uninterrupted_run(tmp_path, option):
     # learner and value state beyond the map (remembered look-aheads, dynamic neurons) travel in the checkpoint
     from somtd.config import load_config
-    from somtd.train import run_training
+    from somtd.run.training import run_training
 
     extra = ["consolidation.every=2"] if option.startswith("consolidation") else []
     overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["episodes=8", option, *extra]

@@ -6,7 +6,7 @@ import torch
 
 from somtd.config import load_config
 from somtd.population import build_population, solo_configs
-from somtd.train import initial_loop_state, train_steps
+from somtd.run.loop import initial_loop_state, train_steps
 from somtd.values.consolidation import ConsolidatingValue, ConsolidationLearner
 
 

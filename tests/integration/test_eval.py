@@ -4,41 +4,27 @@ from __future__ import annotations
 
 import importlib.util
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from somtd.cli import main as train_main
-from somtd.evaluate import greedy_episodes, main
+from somtd.cli.eval import main
+from somtd.run.rollout import greedy_episodes
 
 REPO = Path(__file__).resolve().parents[2]
-TINY = [
-    "--config", str(REPO / "configs/gridworld.yaml"),
-    "--set", "env.map=tiny5",
-    "--set", "episodes=20",
-    "--set", "agent.som.rows=4",
-    "--set", "agent.som.cols=4",
-    "--set", "pretrain.epochs=5",
-    "--set", "logging.tensorboard=false",
-    "--quiet",
-]  # fmt: skip
-
-
-def _train(logdir: Path, name: str, *extra: str) -> Path:
-    assert train_main([*TINY, *extra, "--logdir", str(logdir), "--run-name", name]) == 0
-    return logdir / name
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _train(tmp_path_factory.mktemp("eval"), "som", "--set", "agents=2")
+def run(tmp_path_factory: pytest.TempPathFactory, train_tiny: Callable[..., Path]) -> Path:
+    return train_tiny(tmp_path_factory.mktemp("eval"), "som", "agents=2")
 
 
 @pytest.fixture(scope="module")
-def table_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _train(tmp_path_factory.mktemp("eval_table"), "table", "--set", "agent.value=table")
+def table_run(tmp_path_factory: pytest.TempPathFactory, train_tiny: Callable[..., Path]) -> Path:
+    return train_tiny(tmp_path_factory.mktemp("eval_table"), "table", "agent.value=table")
 
 
 def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
@@ -72,10 +58,10 @@ def test_eval_reproduces_greedy_length_of_summary(run: Path, tmp_path: Path, cap
 
 
 def test_greedy_episodes_records_paths(run: Path) -> None:
-    from somtd.api import load_population
+    from somtd.run.agents import load_population
 
     loaded = load_population(run, num_envs=2)
-    recs = greedy_episodes(loaded.pop)
+    recs = greedy_episodes(loaded.pop.learner, loaded.pop.env, loaded.pop.seeds).records()
     summary = json.loads((run / "summary.json").read_text())
     for k, agent_recs in enumerate(recs):
         for r in agent_recs:
@@ -85,13 +71,13 @@ def test_greedy_episodes_records_paths(run: Path) -> None:
 
 
 def test_fresh_env_and_act_state(run: Path) -> None:
-    from somtd.api import load
-    from somtd.evaluate import fresh_env
+    from somtd.run.agents import load
+    from somtd.run.rollout import fresh_env
 
     agents = load(run)
     env = fresh_env(agents.pop, num_envs=3)
     assert env is not agents.env and env.num_envs == 3
-    recs = greedy_episodes(agents.pop, env=env)
+    recs = greedy_episodes(agents.pop.learner, env, agents.pop.seeds).records()
     assert len(recs) == 2 and len(recs[0]) == 3
     state, obs = env.reset()
     for k, a in enumerate(agents):
@@ -196,11 +182,13 @@ def test_mp4_without_ffmpeg_is_a_clear_error(run: Path, tmp_path: Path, capsys) 
 def test_agent_images_for_tensorboard(run: Path, tmp_path: Path) -> None:
     from torch.utils.tensorboard import SummaryWriter
 
-    from somtd.api import load_population
-    from somtd.evaluate import agent_images
+    from somtd.run.agents import load_population
+    from somtd.run.rollout import greedy_rollout
+    from somtd.run.tblog import pictures
 
     pop = load_population(run).pop
-    imgs = agent_images(pop)
+    greedy = greedy_rollout(pop)
+    imgs = [pictures(pop, k, greedy) for k in range(pop.num_agents)]
     assert len(imgs) == 2 and all(set(d) == {"value", "neurons"} for d in imgs)
     with SummaryWriter(str(tmp_path)) as w:
         for tag, img in imgs[0].items():

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from somtd.cli import main as train_main
-from somtd.evaluate import main as eval_main
+from somtd.cli.eval import main as eval_main
+from somtd.cli.train import main as train_main
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -35,7 +35,7 @@ def test_corridor_learns_the_optimal_path(value: str, tmp_path: Path, monkeypatc
     assert summary["shortest_path"] == 6  # from cell 3 to cell 9
     assert agent["greedy_length"] == 6 and agent["greedy_return"] == -6.0
     # the learned values order the cells: closer to the goal is better
-    from somtd.api import load
+    from somtd.run.agents import load
 
     a = load(run)[0]
     cells = [[c / 9] for c in range(3, 9)]

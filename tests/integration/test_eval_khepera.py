@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -11,29 +12,17 @@ import pytest
 pytest.importorskip("somtd.envs.khepera")
 pytest.importorskip("pymunk")
 
-from somtd.api import load  # noqa: E402
-from somtd.cli import main as train_main  # noqa: E402
-from somtd.evaluate import evaluate, main  # noqa: E402
+from somtd.cli.eval import main
+from somtd.run.agents import load  # noqa: E402
+from somtd.run.evaluate import evaluate  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def run(tmp_path_factory: pytest.TempPathFactory, train_tiny: Callable[..., Path]) -> Path:
     logdir = tmp_path_factory.mktemp("kh")
-    argv = [
-        "--config", str(REPO / "configs/khepera.yaml"),
-        "--set", "episodes=3",
-        "--set", "env.max_steps=20",
-        "--set", "agent.som.rows=4",
-        "--set", "agent.som.cols=4",
-        "--set", "pretrain.sample=200",
-        "--set", "pretrain.epochs=5",
-        "--set", "logging.tensorboard=false",
-        "--quiet", "--logdir", str(logdir), "--run-name", "kh",
-    ]  # fmt: skip
-    assert train_main(argv) == 0
-    return logdir / "kh"
+    return train_tiny(logdir, "kh", config="khepera")
 
 
 def test_eval_with_training_seed_reproduces_summary(run: Path) -> None:
@@ -71,16 +60,18 @@ def test_load_act_needs_a_prediction(run: Path) -> None:
 
 
 def test_agent_images(run: Path) -> None:
-    from somtd.api import load_population
-    from somtd.evaluate import agent_images
+    from somtd.run.agents import load_population
+    from somtd.run.rollout import greedy_rollout
+    from somtd.run.tblog import pictures
 
-    (imgs,) = agent_images(load_population(run).pop)
+    pop = load_population(run).pop
+    imgs = pictures(pop, 0, greedy_rollout(pop))
     assert set(imgs) == {"prototypes", "trajectory"}
     assert all(img.dtype == np.uint8 and img.ndim == 3 for img in imgs.values())
 
 
 def test_export_khepera(run: Path, tmp_path: Path) -> None:
-    from somtd.export import main as export_main
+    from somtd.cli.export import main as export_main
 
     assert export_main([str(run), "--out", str(tmp_path / "k.npz")]) == 0
     p = np.load(tmp_path / "k.npz")

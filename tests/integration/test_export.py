@@ -3,35 +3,25 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import somtd
-from somtd.api import load
-from somtd.cli import main as train_main
-from somtd.export import main
+from somtd.cli.export import main
+from somtd.run.agents import load
 
 REPO = Path(__file__).resolve().parents[2]
-TINY = [
-    "--config", str(REPO / "configs/gridworld.yaml"),
-    "--set", "env.map=tiny5",
-    "--set", "episodes=20",
-    "--set", "agent.som.rows=4",
-    "--set", "agent.som.cols=4",
-    "--set", "pretrain.epochs=5",
-    "--set", "logging.tensorboard=false",
-    "--quiet",
-]  # fmt: skip
 
 
 @pytest.fixture(scope="module", params=["soft", "winner"])
-def run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def run(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory, train_tiny: Callable[..., Path]
+) -> Path:
     logdir = tmp_path_factory.mktemp(f"export_{request.param}")
-    argv = [*TINY, "--set", f"agent.readout={request.param}", "--set", "agents=2"]
-    assert train_main([*argv, "--logdir", str(logdir), "--run-name", "r"]) == 0
-    return logdir / "r"
+    return train_tiny(logdir, "r", f"agent.readout={request.param}", "agents=2")
 
 
 def docs_policy(npz: Path) -> dict:
@@ -108,8 +98,7 @@ def test_export_errors(run: Path, tmp_path: Path, capsys) -> None:
     _error(capsys)
 
 
-def test_table_runs_do_not_export(tmp_path: Path, capsys) -> None:
-    argv = [*TINY, "--set", "agent.value=table", "--logdir", str(tmp_path), "--run-name", "t"]
-    assert train_main(argv) == 0
+def test_table_runs_do_not_export(tmp_path: Path, capsys, train_tiny: Callable[..., Path]) -> None:
+    train_tiny(tmp_path, "t", "agent.value=table")
     assert main([str(tmp_path / "t"), "--out", str(tmp_path / "p.npz")]) == 2
     assert "only SOM value maps" in _error(capsys)

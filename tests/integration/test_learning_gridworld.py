@@ -7,7 +7,9 @@ import torch
 
 from somtd.config import load_config
 from somtd.population import build_population, solo_configs
-from somtd.train import greedy_rollout, initial_loop_state, summarise, train_steps
+from somtd.run.loop import initial_loop_state, train_steps
+from somtd.run.metrics import summarise
+from somtd.run.rollout import greedy_rollout
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -4,7 +4,7 @@ import pytest
 
 from somtd.config import load_config
 from somtd.population import build_population, solo_configs
-from somtd.train import initial_loop_state, train_steps
+from somtd.run.loop import initial_loop_state, train_steps
 
 SMALL = ["agent.som.rows=4", "agent.som.cols=4", "pretrain.sample=300", "pretrain.epochs=10", "env.arena=cluttered"]
 
@@ -36,7 +36,7 @@ def test_learned_som_policy_halves_collisions_of_the_random_policy():
     _, ls_rand = _run([*base, "agent.learner=random"])
 
     def last10(ls):
-        per = [[r[5] for r in ls.rows if r[0] == k][-10:] for k in range(3)]
+        per = [[r.collisions for r in ls.rows if r.agent == k][-10:] for k in range(3)]
         return sum(sum(p) / len(p) for p in per) / 3
 
     assert last10(ls_som) <= 0.5 * last10(ls_rand), (last10(ls_som), last10(ls_rand))

@@ -9,7 +9,8 @@ from somtd.config import ConfigError, load_config
 from somtd.learners.planning import PlanningTD0
 from somtd.learners.td0 import TD0Model
 from somtd.population import build_population, solo_configs
-from somtd.train import greedy_rollout, initial_loop_state, train_steps
+from somtd.run.loop import initial_loop_state, train_steps
+from somtd.run.rollout import greedy_rollout
 
 
 def _pop(cfg_path: str, overrides: list[str]):
@@ -67,7 +68,7 @@ def test_planning_is_deterministic_and_agents_match_solo_runs():
     def run(extra):
         pop = _pop("configs/gridworld.yaml", [*over, *extra])
         ls = train_steps(pop, initial_loop_state(pop))
-        return pop.value.v.clone(), [r[:5] for r in ls.rows if r[0] == (1 if "agents=3" in extra else 0)]
+        return pop.value.v.clone(), [r[:5] for r in ls.rows if r.agent == (1 if "agents=3" in extra else 0)]
 
     v1, rows1 = run(["agents=3", "seed=4"])
     v2, rows2 = run(["agents=3", "seed=4"])
@@ -86,8 +87,8 @@ def test_table_planning_reaches_the_optimum_within_10_episodes():
     pop = _pop("configs/gridworld_table.yaml", ["agents=4", "episodes=10", "agent.planning_steps=4"])
     ls = train_steps(pop, initial_loop_state(pop))
     for k in range(4):
-        assert any(r[3] == -52 for r in ls.rows if r[0] == k), k
-    assert greedy_rollout(pop)["length"] == [52] * 4
+        assert any(r.ret == -52 for r in ls.rows if r.agent == k), k
+    assert greedy_rollout(pop).greedy_lengths() == [52] * 4
 
 
 @pytest.mark.slow
@@ -97,6 +98,6 @@ def test_som_planning_reaches_the_optimum_within_10_episodes():
     (measured on seeds 0-7: first optimal episode 4-9, greedy path 52 on 8/8; the paper's learner: median 20.5)."""
     pop = _pop("configs/gridworld.yaml", ["agents=4", "episodes=10", "agent.planning_steps=4"])
     ls = train_steps(pop, initial_loop_state(pop))
-    hit = [any(r[3] == -52 for r in ls.rows if r[0] == k) for k in range(4)]
+    hit = [any(r.ret == -52 for r in ls.rows if r.agent == k) for k in range(4)]
     assert sum(hit) >= 3, hit
-    assert sum(n == 52 for n in greedy_rollout(pop)["length"]) >= 3
+    assert sum(n == 52 for n in greedy_rollout(pop).greedy_lengths()) >= 3

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from somtd.plot import aggregate, main, plot_runs, read_curves, smooth
+from somtd.cli.plot import main
+from somtd.run.plot import aggregate, plot_runs, read_curves, smooth
 
 
 def _fake_run(root: Path, name: str, returns: list[list[float]], shortest: int | None = 14) -> Path:
@@ -84,7 +85,7 @@ def test_smooth_matches_a_loop() -> None:
 
 
 def test_real_run(tmp_path: Path) -> None:
-    from somtd.cli import main as train_main
+    from somtd.cli.train import main as train_main
 
     config = Path(__file__).resolve().parents[2] / "configs/gridworld_table.yaml"
     argv = ["--config", str(config), "--set", "env.map=tiny5", "--set", "episodes=5",

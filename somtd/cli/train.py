@@ -9,8 +9,20 @@ from pathlib import Path
 
 import torch
 
-from somtd.cliargs import OneLineParser, UsageError, add_run_flags
-from somtd.config import Config, ConfigError, load_config, read_yaml
+from somtd.cli.args import OneLineParser, UsageError, add_run_flags
+from somtd.config import (
+    Config,
+    ConfigError,
+    builtin_configs,
+    config_from_dict,
+    describe_config,
+    dump_config,
+    load_config,
+    read_yaml,
+)
+from somtd.population import build_population, solo_configs
+from somtd.run.rundir import CheckpointError
+from somtd.run.training import run_training
 
 
 class CliError(UsageError):
@@ -18,6 +30,7 @@ class CliError(UsageError):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The somtd-train parser."""
     p = OneLineParser(
         error_class=CliError,
         prog="somtd-train",
@@ -42,8 +55,6 @@ def _resolve(args: argparse.Namespace) -> tuple[Config, Path, bool]:
         if args.config or args.overrides:
             raise CliError("--resume takes the run's own config.yaml; do not pass --config or --set")
         data = read_yaml(run_dir / "config.yaml")
-        from somtd.config import config_from_dict
-
         return config_from_dict(data), run_dir, True
     if not args.config:
         raise CliError("the following arguments are required: --config (or --resume RUN_DIR)")
@@ -73,6 +84,7 @@ def _print_table(summary: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of somtd-train: 0 done, 2 bad input (one line on stderr), 130 interrupted."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -81,26 +93,18 @@ def main(argv: list[str] | None = None) -> int:
         if args.device == "cuda" and not torch.cuda.is_available():
             raise CliError("--device cuda: CUDA is not available on this machine")
         if args.list_configs:
-            from somtd.config import builtin_configs, describe_config
-
             for name, path in builtin_configs().items():
                 print(f"{name:<24} {describe_config(path)}")
             return 0
         if args.print_config:
             if not args.config:
                 raise CliError("--print-config needs --config")
-            from somtd.config import dump_config
-
             print(dump_config(load_config(args.config, args.overrides)), end="")
             return 0
         cfg, run_dir, resume = _resolve(args)
         threads = args.threads or (1 if args.device == "cpu" else torch.get_num_threads())
         torch.set_num_threads(threads)
-        from somtd.population import build_population, solo_configs
-
         pop = build_population(solo_configs(cfg), device=args.device)
-        from somtd.train import CheckpointError, run_training
-
         result = run_training(
             cfg,
             run_dir,
@@ -110,10 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.quiet,
             pop=pop,
         )
-    except (CliError, ConfigError) as exc:
-        print(f"somtd-train: error: {exc}", file=sys.stderr)
-        return 2
-    except CheckpointError as exc:
+    except (CliError, ConfigError, CheckpointError) as exc:
         print(f"somtd-train: error: {exc}", file=sys.stderr)
         return 2
     if result.interrupted:

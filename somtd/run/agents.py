@@ -32,6 +32,8 @@ import numpy as np
 import torch
 
 from somtd.config import Config, ConfigError, apply_override, config_from_dict, config_to_dict, read_yaml
+from somtd.population import Population, build_population, solo_configs
+from somtd.run.rundir import CheckpointError, read_checkpoint
 
 STRUCTURAL_KEYS = (
     "agents",
@@ -75,25 +77,13 @@ def read_run_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] 
     return trained, cfg
 
 
-def read_checkpoint(run_dir: str | Path, trained: Config) -> dict[str, Any]:
-    """The checkpoint payload of a run, checked against its config (safe load: tensors and containers)."""
-    from somtd.population import solo_configs
-    from somtd.train import CHECKPOINT_VERSION
-
+def read_run_checkpoint(run_dir: str | Path, trained: Config) -> dict[str, Any]:
+    """The checkpoint payload of a run, checked against its config (``rundir.read_checkpoint``: safe load)."""
     path = Path(run_dir) / "checkpoint.pt"
-    if not path.is_file():
-        raise RunLoadError(f"{path}: no checkpoint (was the run started?)")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # corrupt file: zip, pickle and unpickler errors all land here
-        raise RunLoadError(f"{path}: cannot read checkpoint ({exc.__class__.__name__})") from None
-    if not isinstance(payload, dict) or payload.get("version") != CHECKPOINT_VERSION:
-        raise RunLoadError(f"{path}: not a somtd checkpoint of version {CHECKPOINT_VERSION}")
-    if payload.get("config") != config_to_dict(solo_configs(trained)[0]):
-        raise RunLoadError(f"{path}: checkpoint was written for a different config than {Path(run_dir)}/config.yaml")
-    if not isinstance(payload.get("value"), dict):
-        raise RunLoadError(f"{path}: checkpoint has no value function")
-    return payload
+        return read_checkpoint(path, config_to_dict(solo_configs(trained)[0]))
+    except CheckpointError as exc:
+        raise RunLoadError(str(exc)) from None
 
 
 @dataclass
@@ -103,7 +93,7 @@ class LoadedRun:
     run_dir: Path
     trained_config: Config
     config: Config  # with the overrides applied (what the env was built from)
-    pop: Any  # somtd.population.Population
+    pop: Population
     payload: dict[str, Any]
 
 
@@ -117,10 +107,8 @@ def load_population(
     """Rebuild a run's population (``num_envs`` envs per agent, env seeds ``seed + k`` if given, else the
     run's) and restore its value function from ``checkpoint.pt``. The phase-1 pre-classification is skipped:
     the checkpoint holds the trained prototypes."""
-    from somtd.population import build_population, solo_configs
-
     trained, cfg = read_run_config(run_dir, overrides)
-    payload = read_checkpoint(run_dir, trained)
+    payload = read_run_checkpoint(run_dir, trained)
     build = dataclasses.replace(
         cfg,
         seed=cfg.seed if seed is None else seed,
@@ -270,13 +258,8 @@ class TrainedAgents:
     def state_from_obs(self, obs: Any) -> Any:
         """A batched env state [A, 1] at observation ``obs`` [D] (every agent in the same state)."""
         o = _as_tensor(obs, self.device).reshape(-1)  # [D]
-        if hasattr(self.env, "state_from_obs"):
+        if self.env.supports("state_from_obs"):
             return self.env.state_from_obs(o)
-        if hasattr(self.env, "state_at") and hasattr(self.env, "grid_map"):
-            cell = self.env.state_index(o.view(1, 1, -1))  # [1, 1]
-            if bool(np.asarray(self.env.grid_map.walls).reshape(-1)[int(cell)]):
-                raise ValueError(f"observation {o.tolist()} is a wall cell")
-            return self.env.state_at(cell.expand(self.num_agents, 1).contiguous())
         raise ValueError(
             f"{type(self.env).__name__}: an observation does not determine the state; pass next_obs [K, D] "
             "(the predicted next observation of each action) to act, or use act_state(state)"
@@ -304,6 +287,6 @@ __all__ = [
     "TrainedAgents",
     "load",
     "load_population",
-    "read_checkpoint",
+    "read_run_checkpoint",
     "read_run_config",
 ]

@@ -28,16 +28,13 @@ Look-up tables are not exported (their index is the env's own discretisation). E
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import somtd
-from somtd.api import LoadedRun, RunLoadError, load_population
-from somtd.cliargs import OneLineParser
+from somtd.run.agents import LoadedRun, RunLoadError, load_population
 
 EXPORT_FORMAT = 1
 
@@ -99,30 +96,3 @@ def export(run_dir: str | Path, out: str | Path, agent: int = 0) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(out, **arrays)
     return out
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(
-        error_class=ExportError,
-        prog="somtd-export",
-        description="Export one agent's SOM value map as a numpy .npz file.",
-    )
-    p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--out", required=True, help="the .npz file to write")
-    p.add_argument("--agent", type=int, default=0, help="which agent of the run (default 0)")
-    return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    try:
-        args = build_parser().parse_args(argv)
-        path = export(args.run_dir, args.out, args.agent)
-    except (ExportError, RunLoadError) as exc:
-        print(f"somtd-export: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

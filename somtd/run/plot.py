@@ -15,10 +15,8 @@ Errors are one line ``somtd-plot: error: ...``, exit 2.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,6 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from somtd import viz
-from somtd.cliargs import OneLineParser
 
 METRICS = {"return": "return", "collisions": "collisions", "length": "length"}
 YLABELS = {
@@ -160,45 +157,3 @@ def plot_runs(
     ax.legend(fontsize=8, frameon=False)
     fig.tight_layout()
     return fig
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(
-        error_class=PlotError,
-        prog="somtd-plot",
-        description="Overlay the learning curves of somtd runs (episodes.csv).",
-    )
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--metric", choices=tuple(METRICS), default="return", help="what to plot (default return)")
-    p.add_argument("--out", default=None, help="PNG to write (default plot_<metric>.png)")
-    p.add_argument("--smooth", type=int, default=1, metavar="W", help="moving average over W episodes")
-    p.add_argument(
-        "--label",
-        dest="labels",
-        nargs="+",
-        default=None,
-        metavar="NAME",
-        help="legend names, one per run in order (default the run directories' names)",
-    )
-    p.add_argument("--band", choices=("iqr", "minmax", "none"), default="iqr", help="spread over agents (default iqr)")
-    p.add_argument("--title", default=None)
-    return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    try:
-        args = build_parser().parse_args(argv)
-        fig = plot_runs(args.run_dirs, args.metric, args.labels, args.smooth, args.band, args.title)
-        out = Path(args.out or f"plot_{args.metric}.png")
-        if out.suffix.lower() != ".png":
-            raise PlotError(f"--out {out}: expected a .png file")
-        viz.save_png(fig, out)
-    except PlotError as exc:
-        print(f"somtd-plot: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {out}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

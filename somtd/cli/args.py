@@ -1,8 +1,10 @@
-"""Flags and error handling shared by the somtd command-line tools (wiring only)."""
+"""Flags, parser and error boundary shared by the somtd command-line tools (wiring only)."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Callable
 
 
 class UsageError(Exception):
@@ -14,10 +16,12 @@ class OneLineParser(argparse.ArgumentParser):
     input (flag, config, file) reaches the same one-line handler."""
 
     def __init__(self, *args, error_class: type[Exception] = UsageError, **kwargs) -> None:
+        """An ``ArgumentParser`` whose errors raise ``error_class``."""
         super().__init__(*args, **kwargs)
         self.error_class = error_class
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        """Raise ``error_class(message)`` instead of printing usage and exiting."""
         raise self.error_class(message)
 
 
@@ -33,3 +37,12 @@ def add_run_flags(p: argparse.ArgumentParser, what: str, default_name: str) -> N
     p.add_argument("--run-name", help=f"{what} directory name (default: {default_name})")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="torch device (default: cpu)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: 1 on CPU)")
+
+
+def one_line_errors(prog: str, body: Callable[[], int], expected: tuple[type[BaseException], ...]) -> int:
+    """Run a command's ``body``; an ``expected`` error becomes one line ``<prog>: error: ...`` and exit 2."""
+    try:
+        return body()
+    except expected as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2

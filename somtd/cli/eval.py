@@ -1,0 +1,63 @@
+"""``somtd-eval``: the greedy policy of a trained run on fresh seeds (``somtd.run.evaluate``).
+
+    somtd-eval RUN_DIR [--episodes N] [--render png|gif|mp4|none] [--out PATH] [--set K=V ...] [--seed S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import torch
+
+from somtd.cli.args import OneLineParser, add_set_flag, one_line_errors
+from somtd.run.agents import RunLoadError
+from somtd.run.evaluate import EVAL_SEED_OFFSET, EvalError, evaluate, format_table
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The somtd-eval parser."""
+    p = OneLineParser(
+        error_class=EvalError, prog="somtd-eval", description="Evaluate the greedy policy of a trained somtd run."
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", help="run directory (config.yaml + checkpoint.pt)")
+    p.add_argument("--episodes", type=int, default=1, help="greedy episodes per agent (default 1)")
+    p.add_argument(
+        "--render",
+        choices=("png", "gif", "mp4", "none"),
+        default="png",
+        help="what to write of each agent's first episode (default png)",
+    )
+    p.add_argument("--out", help="output file (default RUN_DIR/eval.<ext>; one per agent with several agents)")
+    add_set_flag(p, "evaluate on another setting, e.g. --set env.map=open17 (repeatable)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help=f"env seed of agent 0 (agent k: S + k; default the run's seed + {EVAL_SEED_OFFSET})",
+    )
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of somtd-eval: 0 on success, 2 on bad input (one line on stderr)."""
+
+    def body() -> int:
+        args = build_parser().parse_args(argv)
+        if args.device == "cuda" and not torch.cuda.is_available():
+            raise EvalError("--device cuda: CUDA is not available on this machine")
+        result = evaluate(args.run_dir, args.episodes, args.overrides, args.seed, args.render, args.out, args.device)
+        cfg = result.run.config
+        where = cfg.env.map if cfg.env.name == "gridworld" else cfg.env.arena if cfg.env.name == "khepera" else ""
+        print(f"{result.run.run_dir}: greedy policy on {cfg.env.name} {where}".rstrip())
+        print(format_table(result.table()))
+        for p in result.outputs:
+            print(f"wrote {p}")
+        return 0
+
+    return one_line_errors("somtd-eval", body, (EvalError, RunLoadError))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

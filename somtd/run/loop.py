@@ -1,0 +1,170 @@
+"""The training loop (CleanRL-style: one readable loop over batched tensors) and its state.
+
+``train_steps`` runs the online phase of a population: act (model look-ahead, epsilon-greedy), step every env,
+learn, and record finished episodes as ``EpisodeRow``. ``LoopState`` is everything the loop needs to continue
+besides the value function and the env, so a checkpoint of it resumes a run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import torch
+
+from somtd.population import Population
+
+EPISODE_COLUMNS = ("agent", "env", "episode", "return", "length", "collisions", "distance")
+"""The columns of ``episodes.csv`` (one row per finished episode)."""
+
+
+class EpisodeRow(NamedTuple):
+    """One finished training episode, a line of ``episodes.csv`` (columns ``EPISODE_COLUMNS``)."""
+
+    agent: int
+    """Agent index in the population."""
+    env: int
+    """Env index of the agent."""
+    episode: int
+    """Episode number of the agent, from 1, in completion order."""
+    ret: float
+    """Return (sum of rewards)."""
+    length: int
+    """Steps."""
+    collisions: float
+    """Steps that ended in contact (Khepera; 0 elsewhere)."""
+    distance: float
+    """Metres driven (Khepera; 0 elsewhere), rounded to 1e-6."""
+
+
+@dataclass
+class LoopState:
+    """Everything the loop needs to continue, besides the value function and the env."""
+
+    step: int
+    """Global step counter (keys the random streams)."""
+    env_state: Any
+    """The batched env state the agents act in next."""
+    obs: torch.Tensor  # [A, E, D]
+    """Observations of ``env_state``."""
+    ep_return: torch.Tensor  # [A, E]
+    """Return of each env's running episode."""
+    ep_length: torch.Tensor  # [A, E]
+    """Steps of each env's running episode."""
+    ep_collisions: torch.Tensor  # [A, E]
+    """Collisions of each env's running episode."""
+    ep_distance: torch.Tensor  # [A, E]
+    """Distance of each env's running episode."""
+    episodes_done: torch.Tensor  # [A] long
+    """Finished episodes per agent."""
+    rows: list[EpisodeRow] = field(default_factory=list)
+    """Finished episodes in completion order."""
+    td_abs_sum: torch.Tensor | None = None  # [A]
+    """Sum of |TD error| per agent since its last finished episode."""
+    elapsed: float = 0.0
+    """Seconds of training before this process (resume)."""
+    failed: torch.Tensor | None = None  # [A] bool
+    """Agents whose values became NaN/inf: masked out of learning from then on."""
+
+
+def initial_loop_state(pop: Population) -> LoopState:
+    """The loop state of a population before its first step: every env reset, every counter zero."""
+    env_state, obs = pop.env.reset()
+    a, e = obs.shape[0], obs.shape[1]  # A, E
+    z = torch.zeros(a, e, dtype=torch.float32, device=obs.device)  # [A, E]
+    return LoopState(
+        step=0,
+        env_state=env_state,
+        obs=obs,
+        ep_return=z.clone(),
+        ep_length=torch.zeros(a, e, dtype=torch.int64, device=obs.device),  # [A, E]
+        ep_collisions=z.clone(),
+        ep_distance=z.clone(),
+        episodes_done=torch.zeros(a, dtype=torch.int64),  # [A]
+        td_abs_sum=torch.zeros(a, dtype=torch.float32, device=obs.device),  # [A]
+    )
+
+
+def train_steps(
+    pop: Population,
+    ls: LoopState,
+    on_episodes: Callable[[list[EpisodeRow]], None] | None = None,
+    should_stop: Callable[[LoopState], bool] | None = None,
+) -> LoopState:
+    """Run the online phase until every agent has completed its episode budget (or ``should_stop``).
+
+    Each step: act (model look-ahead, epsilon-greedy), step all envs, TD(0) update for agents still training,
+    bookkeeping of finished episodes. Agents that reached their budget are masked out of learning; their envs
+    keep stepping so the batch keeps its shape. ``on_episodes`` sees the rows of each step that finished
+    episodes; ``should_stop`` is asked before every step.
+    """
+    env, learner = pop.env, pop.learner
+    if ls.failed is None:
+        ls.failed = torch.zeros(pop.num_agents, dtype=torch.bool)  # [A]
+    # a failed agent's budget shrinks to the episodes it completed: it stops learning and logging
+    budget = torch.where(ls.failed, ls.episodes_done, pop.episodes)  # [A]
+    while bool((ls.episodes_done < budget).any()):
+        if should_stop is not None and should_stop(ls):
+            break
+        active = (ls.episodes_done < budget).to(ls.obs.device)  # [A]
+        actions = learner.act(env, ls.env_state, ls.obs, ls.step)  # [A, E]
+        res = env.step(ls.env_state, actions)
+        td = learner.learn(ls.obs, res, active)  # [A, E]
+        bad = nonfinite_agents(pop.value, td).cpu()  # [A]
+        if bool(bad.any()):
+            ls.failed |= bad  # [A]
+            budget = torch.where(ls.failed, torch.minimum(ls.episodes_done, budget), budget)  # [A]
+        ls.td_abs_sum += td.abs().sum(dim=1)  # [A]
+        ls.ep_return += res.reward  # [A, E]
+        ls.ep_length += 1  # [A, E]
+        if "collision" in res.info:
+            ls.ep_collisions += res.info["collision"].to(ls.ep_collisions.dtype)  # [A, E]
+        if "distance" in res.info:
+            ls.ep_distance += res.info["distance"].to(ls.ep_distance.dtype)  # [A, E]
+        done = res.terminated | res.truncated  # [A, E]
+        ls.step += 1
+        if bool(done.any()):
+            new_rows = _finish_episodes(ls, done, budget)
+            if new_rows and on_episodes is not None:
+                on_episodes(new_rows)
+        ls.env_state, ls.obs = res.state, res.obs
+    return ls
+
+
+def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
+    """[A] bool: agents whose TD errors ``td`` [A, E] or value parameters (``v``, ``w``) hold NaN or inf."""
+    # One pass per tensor: a row sum is NaN/inf iff the row holds a NaN or inf (or overflows float32, which a
+    # value function that large has in effect already done); isfinite(..).all() costs three passes + a copy.
+    bad = ~torch.isfinite(td.sum(dim=1))  # [A]
+    names = ("v", "w") if getattr(value, "refine", True) else ("v",)  # w only moves when refined
+    for name in names:
+        t = getattr(value, name, None)
+        if isinstance(t, torch.Tensor):
+            bad = bad | ~torch.isfinite(t.reshape(t.shape[0], -1).sum(dim=1))  # [A]
+    return bad
+
+
+def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) -> list[EpisodeRow]:
+    """Record finished episodes (completion order: by agent, then env index) and reset their accumulators."""
+    idx = done.nonzero().tolist()  # [[a, e], ...] row-major
+    ret = ls.ep_return.tolist()
+    length = ls.ep_length.tolist()
+    col = ls.ep_collisions.tolist()
+    dist = ls.ep_distance.tolist()
+    new_rows = []
+    for a, e in idx:
+        if int(ls.episodes_done[a]) >= int(budget[a]):
+            continue
+        ls.episodes_done[a] += 1
+        row = EpisodeRow(a, e, int(ls.episodes_done[a]), ret[a][e], length[a][e], col[a][e], round(dist[a][e], 6))
+        new_rows.append(row)
+    ls.rows.extend(new_rows)
+    ls.ep_return[done] = 0.0
+    ls.ep_length[done] = 0
+    ls.ep_collisions[done] = 0.0
+    ls.ep_distance[done] = 0.0
+    return new_rows
+
+
+__all__ = ["EPISODE_COLUMNS", "EpisodeRow", "LoopState", "initial_loop_state", "nonfinite_agents", "train_steps"]

@@ -1,0 +1,108 @@
+"""The one TensorBoard board: one run per agent (``agent_XXX/``, or ``member_XXXX/`` in a sweep), tags
+grouped CleanRL-style (``charts/``, ``losses/``, ``eval/``, ``som/``, ``images/``, ``summary/``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from torch.utils.tensorboard import SummaryWriter
+from torch.utils.tensorboard.summary import hparams as hparams_summary
+
+from somtd import viz
+from somtd.population import Population
+from somtd.run.loop import EpisodeRow
+from somtd.run.metrics import map_quality
+from somtd.run.rollout import GreedyEpisodes, greedy_rollout
+
+
+def pictures(pop: Population, k: int, greedy: GreedyEpisodes) -> dict[str, Any]:
+    """TensorBoard pictures of agent ``k`` (tag -> [H, W, 3] uint8) for the env kinds that have them."""
+    env, title = pop.env, f"agent {k}"
+    if env.kind == "gridworld":
+        return viz.gridworld_images(env, pop.value, agent=k, path_obs=greedy.path(k), title=title)
+    if env.kind == "khepera":
+        poses = greedy.pose_path(k) or None
+        cols = greedy.collided_path(k) or None
+        return viz.khepera_images(env, pop.value, agent=k, poses=poses, collisions=cols, title=title)
+    return {}
+
+
+class AgentBoard:
+    """One ``SummaryWriter`` per agent under ``run_dir/<name>``.
+
+    Pictures (``images/...``) go to the first ``max_image_agents`` agents only: rendering costs ~0.1 s each.
+    ``purge_steps[k]`` (resume) drops agent k's events past that episode, so a resumed run repeats no step.
+    """
+
+    max_image_agents = 4
+
+    def __init__(self, run_dir: Path, names: list[str], purge_steps: list[int] | None = None) -> None:
+        """Open one writer per name; ``purge_steps`` [A] episodes already done (resume)."""
+        self.writers = [
+            SummaryWriter(
+                str(run_dir / name),
+                purge_step=(purge_steps[k] + 1) if purge_steps and purge_steps[k] > 0 else None,
+            )
+            for k, name in enumerate(names)
+        ]
+
+    @classmethod
+    def for_agents(cls, run_dir: Path, num_agents: int, purge_steps: list[int] | None = None) -> AgentBoard:
+        """The board of a training run: ``agent_000``, ``agent_001``, ..."""
+        return cls(run_dir, [f"agent_{k:03d}" for k in range(num_agents)], purge_steps)
+
+    def episode(self, k: int, row: EpisodeRow, sps: float | None = None, td_error: float | None = None) -> None:
+        """``charts/*`` of a finished episode of writer ``k`` (and ``losses/td_error``), at its episode number."""
+        w = self.writers[k]
+        ep = row.episode
+        w.add_scalar("charts/episodic_return", row.ret, ep)
+        w.add_scalar("charts/episodic_length", row.length, ep)
+        w.add_scalar("charts/collisions", row.collisions, ep)
+        w.add_scalar("charts/distance", row.distance, ep)
+        if sps is not None:
+            w.add_scalar("charts/SPS", sps, ep)
+        if td_error is not None:
+            w.add_scalar("losses/td_error", td_error, ep)
+
+    def evaluation(self, pop: Population, steps: list[int], images: bool) -> None:
+        """Greedy evaluation (``eval/greedy_return``, ``eval/collisions``), map quality (``som/...``) and, with
+        ``images``, pictures of what was learned, for every agent at its current episode count."""
+        if pop.value is None:
+            return
+        greedy = greedy_rollout(pop)
+        quality = map_quality(pop)
+        for k, w in enumerate(self.writers):
+            w.add_scalar("eval/greedy_return", float(greedy.ret[k, 0]), steps[k])
+            w.add_scalar("eval/collisions", float(greedy.collisions[k, 0]), steps[k])
+            length = greedy.greedy_length(k)
+            if length is not None:
+                w.add_scalar("eval/greedy_length", length, steps[k])
+            for name, vals in quality.items():
+                w.add_scalar(f"som/{name}", vals[k], steps[k])
+        if images:
+            for k, w in enumerate(self.writers[: self.max_image_agents]):
+                for tag, img in pictures(pop, k, greedy).items():
+                    w.add_image(f"images/{tag}", img, steps[k], dataformats="HWC")
+
+    def hparams(self, k: int, hp: dict[str, Any], metrics: dict[str, float], text: bool = True) -> None:
+        """The HPARAMS entry of writer ``k`` (``hp`` name -> scalar, ``metrics`` tag -> value), the metrics as
+        scalars at step 0, and (``text``) a TEXT table ``hyperparameters``."""
+        w = self.writers[k]
+        hp = {key: (v if isinstance(v, int | float | str | bool) else str(v)) for key, v in hp.items()}
+        if text:
+            table = "|param|value|\n|-|-|\n" + "\n".join(f"|{key}|{v}|" for key, v in hp.items())
+            w.add_text("hyperparameters", table)
+        for part in hparams_summary(hp, metrics):
+            w.file_writer.add_summary(part)
+        for m, v in metrics.items():
+            w.add_scalar(m, v, 0)
+
+    def close(self) -> None:
+        """Flush and close every writer."""
+        for w in self.writers:
+            w.flush()
+            w.close()
+
+
+__all__ = ["AgentBoard", "pictures"]
