@@ -8,9 +8,11 @@ import pytest
 import torch
 
 from somtd.config import ConfigError, load_config
-from somtd.learners.qlearning import QLearning, successor_valid_fn
+from somtd.learners.qlearning import QLearning
 from somtd.population import build_population, solo_configs
-from somtd.train import greedy_rollout, initial_loop_state, train_steps
+from somtd.run.loop import initial_loop_state, train_steps
+from somtd.run.rollout import greedy_rollout
+from somtd.values.base import ActionValueFunction
 from somtd.values.qsom import QSomMap
 
 
@@ -112,8 +114,8 @@ def test_q_values_readouts():
     qs = soft.q_values(torch.tensor([[[0.5, 0.5]], [[0.5, 0.5]]]))  # [A, 1, K]
     assert bool((qs[0, 0] <= soft.q[0].amax(dim=0)).all()) and bool((qs[0, 0] >= soft.q[0].amin(dim=0)).all())
     torch.testing.assert_close(soft.value(torch.tensor([[[0.5, 0.5]], [[0.5, 0.5]]])), qs.amax(dim=-1))
-    with pytest.raises(TypeError):
-        soft.update(torch.zeros(2, 1, 2), torch.zeros(2, 1), torch.ones(2, 1, dtype=torch.bool))
+    # an action-value function: it learns through update_q only
+    assert isinstance(soft, ActionValueFunction) and not hasattr(soft, "update")
 
 
 def test_qsom_state_dict_roundtrip():
@@ -158,7 +160,8 @@ def _qpop(cfg_path: str, overrides: list[str]):
 def test_successor_mask_gridworld():
     _, pop = _qpop("configs/gridworld.yaml", ["agents=1", "pretrain.epochs=1"])
     env = pop.env
-    fn = successor_valid_fn(env)
+    fn = env.valid_actions_obs
+    assert env.supports("valid_actions_obs")
     cells = torch.tensor([[0, 1, 18]])  # [A, E]
     torch.testing.assert_close(fn(env.cell_obs(cells)), env.cell_valid(cells))
 
@@ -187,11 +190,12 @@ def test_population_agent_equals_solo_run():
 def test_qsom_learns_paper17_without_a_model():
     """Budget: 80 episodes, 4 seeds, 10x10 soft Q-SOM (configs/gridworld.yaml + learner qlearning); the greedy path
     must be within 10% of the 52-move optimum on at least 3 of 4 seeds (measured: optimal on 4/4, first optimal
-    training episode ~50)."""
+    training episode ~50).
+    """
     _, pop = _qpop("configs/gridworld.yaml", ["agents=4", "episodes=80"])
     train_steps(pop, initial_loop_state(pop))
     pop.env = pop.env._env  # the rollout builds its own env; nothing left to guard
-    lengths = greedy_rollout(pop)["length"]
+    lengths = greedy_rollout(pop).greedy_lengths()
     ok = sum(n is not None and n <= 57 for n in lengths)
     assert ok >= 3, lengths
 
@@ -212,5 +216,9 @@ def test_qsom_khepera_collides_less_than_random():
     ls_r = train_steps(rand, initial_loop_state(rand))
     _, pop = _qpop("configs/khepera.yaml", common)
     ls_q = train_steps(pop, initial_loop_state(pop))
-    last = lambda rows: sum(r[5] for r in rows if r[2] > 20) / max(1, sum(1 for r in rows if r[2] > 20))  # noqa: E731
+
+    def last(rows):
+        late = [r.collisions for r in rows if r.episode > 20]
+        return sum(late) / max(1, len(late))
+
     assert last(ls_q.rows) < 0.5 * last(ls_r.rows), (last(ls_q.rows), last(ls_r.rows))
