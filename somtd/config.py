@@ -52,6 +52,7 @@ class EnvConfig:
     name."""
 
     def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         _check(self.num_envs >= 1, f"{path}.num_envs", f"must be >= 1, got {self.num_envs}")
         _check(self.max_steps >= 1, f"{path}.max_steps", f"must be >= 1, got {self.max_steps}")
         _check(bool(self.name), f"{path}.name", "must not be empty")
@@ -71,6 +72,7 @@ class SomConfig:
     """Initial prototypes: ``uniform`` in the sample's bounding box, or ``sample`` (drawn from the sample)."""
 
     def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         from somtd.som import NEIGHBOURHOODS
 
         _check(self.rows >= 1, f"{path}.rows", f"must be >= 1, got {self.rows}")
@@ -122,6 +124,7 @@ class AgentConfig:
     """The map."""
 
     def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         from somtd.learners.registry import LEARNERS
         from somtd.values.registry import VALUES
 
@@ -178,6 +181,7 @@ class PretrainConfig:
     """Step size at the end (online mode)."""
 
     def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         from somtd.som import SCHEDULES
 
         _check(self.sample >= 1, f"{path}.sample", f"must be >= 1, got {self.sample}")
@@ -207,6 +211,7 @@ class OnlineConfig:
     """Refine the prototypes at visited states (eq. 3); false keeps the pre-classified map fixed."""
 
     def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         _check(self.sigma > 0, f"{path}.sigma", f"must be > 0, got {self.sigma}")
         _check(0 <= self.eta <= 1, f"{path}.eta", f"must be in [0, 1], got {self.eta}")
         _check(0 < self.eta2 <= 1, f"{path}.eta2", f"must be in (0, 1], got {self.eta2}")
@@ -214,8 +219,10 @@ class OnlineConfig:
 
 @dataclass(frozen=True)
 class ConsolidationConfig:
-    """Dynamic neurons and offline consolidation of the SOM value map (paper section 6, the "REM phase"; see
-    ``somtd.values.consolidation``). Needs ``agent.value: som`` and ``agent.learner: td0_model``."""
+    """Dynamic neurons and offline consolidation of the SOM value map (paper section 6, the "REM phase").
+
+    See ``somtd.values.consolidation``. Needs ``agent.value: som`` and ``agent.learner: td0_model``.
+    """
 
     enabled: bool = False
     """Keep critical patterns in dynamic neurons and consolidate the map every ``every`` episodes."""
@@ -239,6 +246,7 @@ class ConsolidationConfig:
     """Weight of the old value at a neuron's new position when the values are carried over."""
 
     def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         _check(self.threshold > 0, f"{path}.threshold", f"must be > 0, got {self.threshold}")
         for name in ("buffer", "every"):
             _check(getattr(self, name) >= 1, f"{path}.{name}", f"must be >= 1, got {getattr(self, name)}")
@@ -261,6 +269,7 @@ class LoggingConfig:
     """Run a greedy evaluation episode every this many episodes; 0 turns it off."""
 
     def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         for name in ("checkpoint_every", "image_every", "eval_every"):
             _check(getattr(self, name) >= 0, f"{path}.{name}", f"must be >= 0, got {getattr(self, name)}")
 
@@ -289,6 +298,7 @@ class Config:
     """Dynamic neurons and offline consolidation (off by default)."""
 
     def validate(self, path: str = "") -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         if self.consolidation.enabled:
             _check(self.agent.value == "som", "consolidation.enabled", "needs agent.value: som")
             _check(self.agent.learner == "td0_model", "consolidation.enabled", "needs agent.learner: td0_model")
@@ -298,8 +308,10 @@ class Config:
 
 
 def config_warnings(cfg: Config) -> list[str]:
-    """Settings that make a swept key do nothing, one line each (somtd-sweep prints them when it sweeps
-    that key; nothing is changed)."""
+    """Settings that make a swept key do nothing, one line each.
+
+    somtd-sweep prints them when it sweeps that key; nothing is changed.
+    """
     out = []
     a = cfg.agent
     if a.learner != "random" and a.value == "som" and a.readout == "soft" and not cfg.online.refine:
@@ -496,4 +508,5 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def dump_config(cfg: Config) -> str:
+    """The config as YAML text (config.yaml)."""
     return yaml.safe_dump(config_to_dict(cfg), sort_keys=False)

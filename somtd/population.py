@@ -157,8 +157,10 @@ def _samples_from_arenas(env: EnvBase, cfg: Config) -> torch.Tensor:
 def _build_value(
     cfgs: list[Config], env: EnvBase, seeds: torch.Tensor, per_agent: Any, *, action_values: bool
 ) -> tuple[Any, torch.Tensor | None]:
-    """The value function named by ``agent.value`` (``VALUES``) and the pre-classification sample [A, M, D]
-    (None unless the value is built from pre-classified prototypes)."""
+    """The value function named by ``agent.value`` (``VALUES``) and the pre-classification sample.
+
+    The sample is [A, M, D], None unless the value is built from pre-classified prototypes.
+    """
     c0 = cfgs[0]
     entry = VALUES[c0.agent.value]
     if entry.discrete_states and (env.num_states is None or not env.supports("state_index")):

@@ -45,6 +45,7 @@ class Corridor:
         length: int = 10,
         start: int = 3,
     ) -> None:
+        """Build it; the arguments are described in the class docstring."""
         self.num_agents, self.num_envs, self.max_steps = num_agents, num_envs, max_steps
         self.seeds = torch.as_tensor(seeds, dtype=torch.int64)  # [A] (deterministic env: unused)
         self.device = torch.device(device)
@@ -58,6 +59,7 @@ class Corridor:
         return (pos.to(torch.float32) / (self.length - 1)).unsqueeze(-1)  # [..., 1]
 
     def reset(self) -> tuple[CorridorState, torch.Tensor]:
+        """Reset; see the class docstring."""
         pos = torch.full((self.num_agents, self.num_envs), self.start, dtype=torch.int64, device=self.device)
         state = CorridorState(pos=pos, t=torch.zeros_like(pos))  # [A, E], [A, E]
         return state, self._obs(pos)  # [A, E, 1]
@@ -68,10 +70,12 @@ class Corridor:
         return nxt.clamp(0, self.length - 1)  # [..., K]
 
     def valid_actions(self, state: CorridorState) -> torch.Tensor:
+        """[A, E, K] bool mask of the actions allowed in ``state``."""
         nxt = state.pos.unsqueeze(-1) + self._moves  # [A, E, K]
         return (nxt >= 0) & (nxt <= self.length - 1)  # [A, E, K]
 
     def model(self, state: CorridorState) -> ModelPrediction:
+        """One-step look-ahead of every action, without changing ``state``."""
         nxt = self._next(state.pos)  # [A, E, K]
         return ModelPrediction(
             next_obs=self._obs(nxt),  # [A, E, K, 1]
@@ -81,6 +85,7 @@ class Corridor:
         )
 
     def step(self, state: CorridorState, actions: torch.Tensor) -> StepResult:
+        """Step; see the class docstring."""
         nxt = torch.gather(self._next(state.pos), -1, actions.unsqueeze(-1)).squeeze(-1)  # [A, E]
         t = state.t + 1  # [A, E]
         terminated = nxt == self.goal  # [A, E]
@@ -97,9 +102,11 @@ class Corridor:
         )
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
+        """Discretise observations [..., D] to state indices [...] long."""
         return torch.round(obs[..., 0] * (self.length - 1)).long().clamp(0, self.length - 1)  # [...]
 
     def representative_states(self, count: int) -> torch.Tensor:
+        """[A, M, D] observations for the pre-classification."""
         cells = torch.arange(self.length, device=self.device)  # [M]
         return self._obs(cells).unsqueeze(0).expand(self.num_agents, -1, -1).clone()  # [A, M, 1]
 

@@ -162,8 +162,10 @@ class EnvBase(abc.ABC):
         return torch.ones(shape, dtype=torch.bool, device=self.device)  # [A, E, K]
 
     def valid_actions_obs(self, obs: torch.Tensor) -> torch.Tensor:
-        """[..., K] bool mask of the actions allowed in the state each observation [..., D] shows; default:
-        every action (what Q-learning's max over successor actions uses)."""
+        """[..., K] bool mask of the actions allowed in the state each observation [..., D] shows.
+
+        Default: every action (what Q-learning's max over successor actions uses).
+        """
         return torch.ones(*obs.shape[:-1], self.num_actions, dtype=torch.bool, device=obs.device)  # [..., K]
 
     def observe(self, state: Any) -> torch.Tensor:
@@ -171,8 +173,10 @@ class EnvBase(abc.ABC):
         raise EnvProtocolError(f"{self.describe()} cannot make an observation from its state (no observe(state))")
 
     def state_from_obs(self, obs: torch.Tensor) -> Any:
-        """A batched state [A, 1] (every agent in the same state) at observation ``obs`` [D]; the default raises
-        ``EnvProtocolError`` (a ``ValueError``): the observation does not determine the state."""
+        """A batched state [A, 1] (every agent in the same state) at observation ``obs`` [D].
+
+        The default raises ``EnvProtocolError`` (a ``ValueError``): the observation does not determine the state.
+        """
         raise EnvProtocolError(
             f"{self.describe()}: an observation does not determine the state; pass next_obs [K, D] "
             "(the predicted next observation of each action) to act, or use act_state(state)"
@@ -189,13 +193,17 @@ class EnvBase(abc.ABC):
         return type(like)(**d)
 
     def model(self, state: Any) -> ModelPrediction:
-        """One-step prediction for every action of every env, without changing ``state``; the default raises
-        ``EnvProtocolError`` (the env has no model)."""
+        """One-step prediction for every action of every env, without changing ``state``.
+
+        The default raises ``EnvProtocolError`` (the env has no model).
+        """
         raise EnvProtocolError(f"{self.describe()} has no model(state)")
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
-        """Discretise observations [..., D] to state indices [...] long in [0, S); the default raises
-        ``EnvProtocolError`` (no discrete states)."""
+        """Discretise observations [..., D] to state indices [...] long in [0, S).
+
+        The default raises ``EnvProtocolError`` (no discrete states).
+        """
         raise EnvProtocolError(f"{self.describe()} has no state_index(obs): no discrete states")
 
 

@@ -108,6 +108,7 @@ class GridMap:
     width: int = field(init=False)
 
     def __post_init__(self) -> None:
+        """Validate the parameters (``ValueError`` naming the field)."""
         walls = np.array(self.walls, dtype=bool, copy=True)  # [H, W]
         src = self.source or self.name
         if walls.ndim != 2 or walls.size == 0:
@@ -133,11 +134,13 @@ class GridMap:
             raise MapError(f"{src}: goal {goal} is unreachable from start {start}")
 
     def __eq__(self, other: object) -> bool:
+        """Same layout (walls, start, goal)."""
         if not isinstance(other, GridMap):
             return NotImplemented
         return self.start == other.start and self.goal == other.goal and np.array_equal(self.walls, other.walls)
 
     def __hash__(self) -> int:
+        """Hash of the layout."""
         return hash((self.start, self.goal, self.walls.shape, self.walls.tobytes()))
 
     def free_cells(self) -> list[tuple[int, int]]:
@@ -246,9 +249,12 @@ def load_map(name_or_path: str | Path) -> GridMap:
 
 
 def transition_tables(grid_map: GridMap) -> tuple[list[list[int]], list[list[bool]]]:
-    """Plain-Python ``(next_cell, valid)``, each [H*W][4]: the cell index after each action (the same cell
-    when the move is blocked) and whether the move is allowed. Wall cells map to themselves with no valid
-    move."""
+    """Plain-Python ``(next_cell, valid)``, each [H*W][4].
+
+    The cell index after each action (the same cell when the move is blocked) and whether the move is
+    allowed. Wall cells map to themselves with no valid
+    move.
+    """
     h, w = grid_map.height, grid_map.width
     walls = grid_map.walls.tolist()
     next_cell: list[list[int]] = []
@@ -268,8 +274,11 @@ def transition_tables(grid_map: GridMap) -> tuple[list[list[int]], list[list[boo
 
 @dataclass
 class GridState:
-    """Batched gridworld state. ``cell`` is the flat cell index ``row * W + col``; use ``GridWorld.positions``
-    for (row, col) and ``GridWorld.state_at`` to build a state at given cells."""
+    """Batched gridworld state.
+
+    ``cell`` is the flat cell index ``row * W + col``; use ``GridWorld.positions`` for (row, col) and
+    ``GridWorld.state_at`` to build a state at given cells.
+    """
 
     cell: torch.Tensor
     """[A, E] long: current cell (never the goal: finished envs are already reset)."""
@@ -299,6 +308,7 @@ class GridWorld(EnvBase):
         seeds: torch.Tensor,
         device: str | torch.device = "cpu",
     ) -> None:
+        """Build it; the arguments are described in the class docstring."""
         if num_agents < 1 or num_envs < 1 or max_steps < 1:
             raise ValueError(f"need num_agents, num_envs, max_steps >= 1, got {num_agents}, {num_envs}, {max_steps}")
         seeds = torch.as_tensor(seeds, dtype=torch.int64, device=device)  # [A]
@@ -354,6 +364,7 @@ class GridWorld(EnvBase):
     # --- EnvBase --------------------------------------------------------------------------------------------
 
     def reset(self) -> tuple[GridState, torch.Tensor]:
+        """Reset; see the class docstring."""
         cell = torch.full((self.num_agents, self.num_envs), self.start_index, dtype=torch.int64, device=self.device)
         state = GridState(cell=cell, t=torch.zeros_like(cell))  # [A, E], [A, E]
         return state, self._obs[cell]  # [A, E, D]
@@ -379,6 +390,7 @@ class GridWorld(EnvBase):
         )
 
     def valid_actions(self, state: GridState) -> torch.Tensor:
+        """[A, E, K] bool mask of the actions allowed in ``state``."""
         return self._valid[state.cell]  # [A, E, K]
 
     def model(self, state: GridState) -> ModelPrediction:
@@ -428,8 +440,11 @@ class GridWorld(EnvBase):
         return self._free.clone()  # [M]
 
     def optimal_values(self) -> torch.Tensor:
-        """[S] float32 V*(s) = -(moves to the goal) under the optimal policy; 0 at the goal, NaN for walls and
-        cells that cannot reach the goal. Index with ``state_index`` to score a learnt value function."""
+        """[S] float32 V*(s) = -(moves to the goal) under the optimal policy.
+
+        0 at the goal, NaN for walls and cells that cannot reach the goal. Index with ``state_index`` to score a learnt
+        value function.
+        """
         dist = self.grid_map.distances_to_goal()
         flat = [float("nan") if d is None else -float(d) for row in dist for d in row]
         return torch.tensor(flat, dtype=torch.float32, device=self.device)  # [S]

@@ -55,6 +55,7 @@ class GridWorldEnv(gymnasium.Env):
         render_mode: str | None = None,
         cell_pixels: int = 16,
     ) -> None:
+        """Build it; the arguments are described in the class docstring."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.grid_map = _as_map(map_name)
@@ -86,12 +87,14 @@ class GridWorldEnv(gymnasium.Env):
         return self._pos
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset; see the class docstring."""
         super().reset(seed=seed)
         self._pos = self.grid_map.start
         self._t = 0
         return self._obs(), {"action_mask": self._mask(), "t": 0}
 
     def step(self, action):
+        """Step; see the class docstring."""
         a = int(action)
         if not 0 <= a < 4:
             raise ValueError(f"action must be in 0..3, got {action!r}")
@@ -107,6 +110,7 @@ class GridWorldEnv(gymnasium.Env):
         return self._obs(), -1.0, terminated, truncated, info
 
     def render(self):
+        """Render; see the class docstring."""
         if self.render_mode == "ansi":
             rows = [list(line) for line in self.grid_map.to_text().splitlines()]
             rows[self._pos[0]][self._pos[1]] = "A"
@@ -139,6 +143,7 @@ class GridWorldVectorEnv(VectorEnv):
         device: str | torch.device = "cpu",
         render_mode: str | None = None,
     ) -> None:
+        """Build it; the arguments are described in the class docstring."""
         if render_mode is not None:
             raise ValueError("GridWorldVectorEnv does not render")
         self.grid_map = _as_map(map_name)
@@ -164,6 +169,7 @@ class GridWorldVectorEnv(VectorEnv):
         return self.env.cell_valid(cells).to(torch.int8).cpu().numpy()  # [E, K]
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        """Reset; see the class docstring."""
         if isinstance(seed, (list, tuple)):
             seed = seed[0] if seed else None
         super().reset(seed=seed)
@@ -187,6 +193,7 @@ class GridWorldVectorEnv(VectorEnv):
         return obs, info
 
     def step(self, actions):
+        """Step; see the class docstring."""
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         a = torch.as_tensor(np.asarray(actions), dtype=torch.int64, device=self.env.device)  # [E]

@@ -1,5 +1,7 @@
-"""Learners: TD(0) with a model (the paper), with Dyna planning, model-free Q-learning on a Q-SOM, a random
-baseline."""
+"""Learners.
+
+TD(0) with a model (the paper), with Dyna planning, model-free Q-learning on a Q-SOM, a random baseline.
+"""
 
 from somtd.learners.planning import PlanningTD0
 from somtd.learners.qlearning import QLearning

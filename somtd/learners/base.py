@@ -10,8 +10,11 @@ from somtd.envs.base import EnvBase, StepResult
 
 
 class LearnerBase:
-    """Base of the learners: ``act`` and ``learn`` to implement, ``state_dict``/``load_state_dict`` for
-    checkpoints (default: no state of its own; the value function is checkpointed separately)."""
+    """Base of the learners.
+
+    ``act`` and ``learn`` to implement, ``state_dict``/``load_state_dict`` for checkpoints (default: no state of its
+    own; the value function is checkpointed separately).
+    """
 
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         """Actions [A, E] long for the current ``state``/``obs`` [A, E, D].

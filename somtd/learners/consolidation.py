@@ -22,8 +22,10 @@ if TYPE_CHECKING:
 
 
 class ConsolidationLearner(LearnerBase):
-    """Wraps a learner whose value is a ``ConsolidatingValue``: after every ``every`` finished episodes of an agent
-    (counted while it learns), that agent's map is consolidated."""
+    """Wraps a learner whose value is a ``ConsolidatingValue``.
+
+    After every ``every`` finished episodes of an agent (counted while it learns), that agent's map is consolidated.
+    """
 
     def __init__(self, inner: LearnerBase, every: int) -> None:
         """Wrap ``inner``; consolidate each agent's map after every ``every`` of its episodes."""
@@ -58,8 +60,11 @@ class ConsolidationLearner(LearnerBase):
         self.inner.load_state_dict(state["inner"])
 
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
-        """The inner learner's update, then the offline pass for agents whose episode count crossed a multiple
-        of ``every``; returns the TD error [A, E]."""
+        """The inner learner's update.
+
+        Then the offline pass for agents whose episode count crossed a multiple of ``every``; returns the TD error [A,
+        E].
+        """
         td = self.inner.learn(obs, result, active)  # [A, E]
         done = ((result.terminated | result.truncated) & active.view(-1, 1)).long().sum(dim=1)  # [A]
         if self.episodes is None:
@@ -78,9 +83,11 @@ def with_consolidation(
     value: Any,
     build_learner: Callable[[Any], LearnerBase],
 ) -> tuple[ConsolidatingValue, ConsolidationLearner]:
-    """The value with dynamic neurons around ``value`` (a ``SomValueMap``) and the learner built on it by
-    ``build_learner(value)``, wrapped to consolidate every ``cc.every`` episodes. ``seeds`` [A] key the offline
-    passes' sample order."""
+    """The consolidating value around ``value`` and the consolidating learner built on it.
+
+    ``value`` is a ``SomValueMap``; the learner is ``build_learner(consolidating value)``, wrapped to consolidate
+    every ``cc.every`` episodes. ``seeds`` [A] key the offline passes' sample order.
+    """
     cv = ConsolidatingValue(
         value,
         threshold=cc.threshold,

@@ -80,7 +80,7 @@ class PlanningTD0(TD0Model):
     def _score(
         self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor, valid: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """r + gamma * V(next) [A, M, K] of look-aheads next_obs [A, M, K, D]; the mask passes through."""
+        """R + gamma * V(next) [A, M, K] of look-aheads next_obs [A, M, K, D]; the mask passes through."""
         a, m, k, d = next_obs.shape  # A, M, K, D
         v_next = self.value.value(next_obs.reshape(a, m * k, d)).view(a, m, k)  # [A, M, K]
         v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)  # [A, M, K]

@@ -44,8 +44,10 @@ class QLearning(LearnerBase):
         next_valid: ValidFn,
         bootstrap_truncated: bool = True,
     ) -> None:
-        """Learner of ``value`` with per-agent ``gamma``, ``epsilon``, ``seeds`` [A]; ``next_valid`` gives the
-        successor's valid actions (the env's ``valid_actions_obs``)."""
+        """Learner of ``value`` with per-agent ``gamma``, ``epsilon``, ``seeds`` [A].
+
+        ``next_valid`` gives the successor's valid actions (the env's ``valid_actions_obs``).
+        """
         self.value = value
         self.gamma = gamma  # [A]
         self.epsilon = epsilon  # [A]
@@ -66,7 +68,7 @@ class QLearning(LearnerBase):
         return actions
 
     def targets(self, result: StepResult) -> torch.Tensor:
-        """y = r + gamma * max_{a' valid in s'} Q(s', a'); no bootstrap at terminal (and truncated) s'."""
+        """Y = r + gamma * max_{a' valid in s'} Q(s', a'); no bootstrap at terminal (and truncated) s'."""
         q_next = self.value.q_values(result.next_obs)  # [A, E, K]
         valid = self.next_valid(result.next_obs)  # [A, E, K]
         q_next = torch.where(valid, q_next, torch.full_like(q_next, -torch.inf))  # [A, E, K]

@@ -90,7 +90,7 @@ class TD0Model(LearnerBase):
         return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
 
     def targets(self, result: StepResult) -> torch.Tensor:
-        """y = r + gamma * V(s'), V(s') = 0 at terminal states (and at truncation unless bootstrapping)."""
+        """Y = r + gamma * V(s'), V(s') = 0 at terminal states (and at truncation unless bootstrapping)."""
         v_next = self.value.value(result.next_obs)  # [A, E]
         boot = ~result.terminated  # [A, E]
         if not self.bootstrap_truncated:

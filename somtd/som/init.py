@@ -21,7 +21,7 @@ def uniform_init(seeds: torch.Tensor, n: int, low: torch.Tensor, high: torch.Ten
 
 
 def sample_indices(seeds: torch.Tensor, m: int, n: int, mask: torch.Tensor | None = None) -> torch.Tensor:
-    """n sample indices in [0, M) per map, without replacement while n <= (valid) M, [A, N] long.
+    """N sample indices in [0, M) per map, without replacement while n <= (valid) M, [A, N] long.
 
     A random permutation of the (valid) samples, from ``rng.STREAM_SOM_INIT`` counter 1; if n exceeds the
     number of valid samples the permutation is reused cyclically. ``mask`` [A, M] bool restricts the choice to

@@ -66,13 +66,13 @@ def get_schedule(name: str) -> Callable[[Value, Value, Value], Value]:
 
 
 def _as_float_tensor(v: Value, device: torch.device | None) -> torch.Tensor:
-    """v as a tensor on device; integer tensors become float32."""
+    """V as a tensor on device; integer tensors become float32."""
     t = torch.as_tensor(v, device=device)  # [*]
     return t if t.is_floating_point() else t.to(torch.float32)  # [*]
 
 
 def progress(t: Value, T: Value) -> Value:
-    """t / T clamped to [0, 1], and 0 where T <= 0."""
+    """T / T clamped to [0, 1], and 0 where T <= 0."""
     if not isinstance(t, torch.Tensor) and not isinstance(T, torch.Tensor):
         return 0.0 if T <= 0 else min(max(float(t) / float(T), 0.0), 1.0)
     dev = t.device if isinstance(t, torch.Tensor) else T.device

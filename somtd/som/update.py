@@ -77,7 +77,7 @@ def _per_map(v: PerMap, a: int, ref: torch.Tensor) -> torch.Tensor:
 
 
 def _flush_tiny(h: torch.Tensor) -> torch.Tensor:
-    """h with entries of magnitude below _H_TINY set to 0 (keeps the loops free of subnormals)."""
+    """H with entries of magnitude below _H_TINY set to 0 (keeps the loops free of subnormals)."""
     return h.masked_fill(h.abs() < _H_TINY, 0.0)  # [*]
 
 
@@ -94,8 +94,11 @@ def _h_table(neighbourhood: str, grid_d2: torch.Tensor, sigma: torch.Tensor) -> 
 
 
 def _online_group(n: int, d: int) -> int:
-    """Maps per group in the online loop: [g, D, N] buffers of at most _GROUP_ELEMS elements and a
-    [g, N, N] table of at most _TABLE_MAX_ELEMS (at least one map)."""
+    """Maps per group in the online loop.
+
+    [g, D, N] buffers of at most _GROUP_ELEMS elements and a [g, N, N] table of at most _TABLE_MAX_ELEMS (at
+    least one map).
+    """
     return max(1, min(_GROUP_ELEMS // max(1, d * n), _TABLE_MAX_ELEMS // max(1, n * n)))
 
 

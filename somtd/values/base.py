@@ -1,5 +1,7 @@
-"""The interfaces of value functions: batched state values (``ValueFunction``: SOM value map, table) and action
-values (``ActionValueFunction``: the Q-SOM), each updated toward targets under a mask."""
+"""The interfaces of value functions, each batched over agents and updated toward targets under a mask.
+
+``ValueFunction``: state values (SOM value map, table); ``ActionValueFunction``: action values (the Q-SOM).
+"""
 
 from __future__ import annotations
 
@@ -23,8 +25,10 @@ class ValueFunction(Protocol):
         ...
 
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M] is True; returns the TD error
-        ``target - V(obs)`` before the update [A, M] (0 where masked out)."""
+        """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M] is True.
+
+        Returns the TD error ``target - V(obs)`` before the update [A, M] (0 where masked out).
+        """
         ...
 
     def num_parameters(self) -> int:
@@ -61,8 +65,10 @@ class ActionValueFunction(Protocol):
     def update_q(
         self, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor, mask: torch.Tensor
     ) -> torch.Tensor:
-        """Move Q(obs, action) toward ``target`` [A, M] where ``mask`` [A, M]; returns the TD error before the
-        update [A, M] (0 where masked out)."""
+        """Move Q(obs, action) toward ``target`` [A, M] where ``mask`` [A, M].
+
+        Returns the TD error before the update [A, M] (0 where masked out).
+        """
         ...
 
     def num_parameters(self) -> int:

@@ -51,6 +51,7 @@ class ConsolidatingValue:
         ridge: float = 1e-2,
         seeds: torch.Tensor | None = None,
     ) -> None:
+        """Build it; the arguments are described in the class docstring."""
         if buffer < 1 or threshold <= 0 or epochs < 0 or ridge <= 0:
             raise ValueError("need buffer >= 1, threshold > 0, epochs >= 0 and ridge > 0")
         self.base = base
@@ -69,11 +70,13 @@ class ConsolidatingValue:
         self.seeds = seeds
         self.consolidations = torch.zeros(a, dtype=torch.int64)  # [A] passes done, for logs and tests
 
-    def __getattr__(self, name: str) -> Any:  # w, v, coords, refine, readout ... of the map
+    def __getattr__(self, name: str) -> Any:
+        """Attributes of the map (``w``, ``v``, ``coords``, ``refine``, ``readout``, ...)."""
         return getattr(self.__dict__["base"], name)
 
     # -- dynamic neurons -------------------------------------------------------------------------------------
     def _dyn_valid(self) -> torch.Tensor:
+        """Attributes of the wrapped object."""
         slots = torch.arange(self.capacity, device=self.dyn_x.device)  # [B]
         return slots.view(1, -1) < self.dyn_n.view(-1, 1)  # [A, B]
 
@@ -85,6 +88,7 @@ class ConsolidatingValue:
         return best.sqrt(), idx
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """V(s) for obs [A, M, D]; returns [A, M]."""
         v = self.base.value(obs)  # [A, M]
         d_win = sq_distances(obs, self.base.w).amin(dim=-1).sqrt()  # [A, M]
         d_dyn, idx = self._nearest_dyn(obs)  # [A, M], [A, M]
@@ -92,6 +96,7 @@ class ConsolidatingValue:
         return torch.where(d_dyn < d_win, v_dyn, v)  # [A, M]
 
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M]; returns the TD error before the update [A, M]."""
         before = self.value(obs)  # [A, M]
         d_win = sq_distances(obs, self.base.w).amin(dim=-1).sqrt()  # [A, M]
         critical = mask & (d_win > self.radius.view(-1, 1))  # [A, M]
@@ -160,9 +165,11 @@ class ConsolidatingValue:
 
     # -- bookkeeping -----------------------------------------------------------------------------------------
     def num_parameters(self) -> int:
+        """Parameters of one agent's value function."""
         return self.base.num_parameters() + self.capacity * (self.dyn_x.shape[-1] + 1)
 
     def state_dict(self) -> dict[str, torch.Tensor]:
+        """The learned tensors, for checkpoints."""
         return {
             **self.base.state_dict(),
             "dyn_x": self.dyn_x.clone(),
@@ -171,6 +178,7 @@ class ConsolidatingValue:
         }
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore what ``state_dict`` returned (shapes must match)."""
         self.base.load_state_dict({k: state[k] for k in ("w", "v", "tau")})
         for key in ("dyn_x", "dyn_y", "dyn_n"):
             if state[key].shape != getattr(self, key).shape:

@@ -1,5 +1,6 @@
-"""Q-SOM (paper section 6, "a combination of Q-Learning with the modified SOM"): a SOM whose neurons carry one
-output weight per action, ``q`` [A, N, K], so Q(s, a) needs no model of the environment.
+"""Q-SOM (paper section 6, "a combination of Q-Learning with the modified SOM").
+
+A SOM whose neurons carry one output weight per action, ``q`` [A, N, K], so Q(s, a) needs no model of the environment.
 
 Readouts are those of ``SomValueMap`` (``agent.readout``):
 
@@ -73,7 +74,8 @@ class QSomMap(SomMapBase):
     ) -> torch.Tensor:
         """Move Q(obs, action) toward ``target`` where ``mask``; obs [A, M, D], action/target/mask [A, M].
 
-        Returns the TD error target - Q(obs, action) before the update [A, M] (0 where masked out)."""
+        Returns the TD error target - Q(obs, action) before the update [A, M] (0 where masked out).
+        """
         d2 = sq_distances(obs, self.w)  # [A, M, N]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         onehot = torch.nn.functional.one_hot(action, self.num_actions).to(self.w.dtype)  # [A, M, K]

@@ -57,8 +57,10 @@ class ValueEntry:
 
 
 def build_som(ctx: ValueContext) -> SomValueMap | QSomMap:
-    """The SOM value map of ``agent.som`` on ``ctx.prototypes``, a Q-SOM with K outputs per neuron when the
-    learner wants action values."""
+    """The SOM value map of ``agent.som`` on ``ctx.prototypes``.
+
+    A Q-SOM with K outputs per neuron when the learner wants action values.
+    """
     a, o = ctx.agent, ctx.online
     extra: dict[str, Any] = {"num_actions": ctx.num_actions} if ctx.action_values else {}
     cls: Any = QSomMap if ctx.action_values else SomValueMap

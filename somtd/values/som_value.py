@@ -40,9 +40,12 @@ READOUTS = ("winner", "soft")
 
 
 class SomMapBase:
-    """What the SOM value maps share: prototypes ``w`` [A, N, D], output weights ``v`` [A, N], the grid, the
-    online neighbourhood tables and the soft readout's width. ``SomValueMap`` (state values) and
-    ``somtd.values.qsom.QSomMap`` (action values) add the readout and the update."""
+    """What the SOM value maps share.
+
+    Prototypes ``w`` [A, N, D], output weights ``v`` [A, N], the grid, the online neighbourhood tables and the soft
+    readout's width. ``SomValueMap`` (state values) and ``somtd.values.qsom.QSomMap`` (action values) add the readout
+    and the update.
+    """
 
     def __init__(
         self,
@@ -93,8 +96,10 @@ class SomMapBase:
 
     # -- readout ---------------------------------------------------------------------------------------------
     def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
-        """Logits shifted so each row's max is 0, entries below log(1e-30) sent to -inf: the softmax then never
-        makes subnormal weights, and no weight >= 1e-30 changes."""
+        """Logits shifted so each row's max is 0, entries below log(1e-30) sent to -inf.
+
+        The softmax then never makes subnormal weights, and no weight >= 1e-30 changes.
+        """
         z = d2 * (-0.5 / self.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
         z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
         return torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
@@ -114,8 +119,10 @@ class SomValueMap(SomMapBase):
 
     # -- learning --------------------------------------------------------------------------------------------
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M] (eq. 7, optional eq. 3 refinement);
-        returns the TD error before the update [A, M] (0 where masked out)."""
+        """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M] (eq.
+
+        7, optional eq. 3 refinement); returns the TD error before the update [A, M] (0 where masked out).
+        """
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         d2 = sq_distances(obs, self.w) if self.readout == "soft" else None  # [A, M, N]
         if self.readout == "winner" or self.refine:  # the soft readout without refinement needs no winner

@@ -20,6 +20,7 @@ class TableValue:
         value_init: torch.Tensor,
         alpha: torch.Tensor,
     ) -> None:
+        """Build it; the arguments are described in the class docstring."""
         self.num_agents = value_init.shape[0]  # A
         self.num_states = num_states  # S
         self.index_fn = index_fn
@@ -27,10 +28,12 @@ class TableValue:
         self.alpha = alpha.to(self.v)  # [A]
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """V(s) for obs [A, M, D]; returns [A, M]."""
         idx = self.index_fn(obs)  # [A, M]
         return torch.gather(self.v, 1, idx)  # [A, M]
 
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M]; returns the TD error before the update [A, M]."""
         idx = self.index_fn(obs)  # [A, M]
         before = torch.gather(self.v, 1, idx)  # [A, M]
         m = mask.to(self.v.dtype)  # [A, M]
@@ -42,12 +45,15 @@ class TableValue:
         return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
 
     def num_parameters(self) -> int:
+        """Parameters of one agent's value function."""
         return self.num_states
 
     def state_dict(self) -> dict[str, torch.Tensor]:
+        """The learned tensors, for checkpoints."""
         return {"v": self.v.clone()}
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore what ``state_dict`` returned (shapes must match)."""
         if state["v"].shape != self.v.shape:
             raise ValueError(f"table shape {tuple(state['v'].shape)} does not match {tuple(self.v.shape)}")
         self.v.copy_(state["v"])

@@ -145,7 +145,7 @@ def test_importing_the_config_does_not_import_pymunk():
 
 
 def test_importing_somtd_registers_the_gym_ids():
-    """import somtd alone makes the gymnasium ids available."""
+    """Import somtd alone makes the gymnasium ids available."""
     code = (
         "import somtd, gymnasium, sys\n"
         "assert 'somtd/GridWorld-v0' in gymnasium.registry and 'somtd/Khepera-v0' in gymnasium.registry\n"

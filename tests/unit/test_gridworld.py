@@ -46,7 +46,8 @@ def test_protocol_and_shapes():
 @pytest.mark.parametrize("map_name, max_steps", [("tiny5", 16), ("paper17", 60), ("rooms17", 40), (CUSTOM, 18)])
 def test_step_matches_plain_python_env(map_name, max_steps):
     """A=2 x E=3 envs: a greedy (terminates), a mostly greedy and a uniformly random (any action, invalid ones
-    included; truncates) policy, each compared move by move with its own GridWorldEnv stepped in a loop."""
+    included; truncates) policy, each compared move by move with its own GridWorldEnv stepped in a loop.
+    """
     env = make(map_name, num_agents=2, num_envs=3, max_steps=max_steps)
     gm = env.grid_map
     dist = gm.distances_to_goal()

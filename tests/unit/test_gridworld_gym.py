@@ -111,7 +111,8 @@ def test_make_vec_vector_entry_point():
 
 def test_vector_env_equals_sync_vector_env():
     """The native vector env and SyncVectorEnv (SAME_STEP) over GridWorldEnv give identical obs, rewards,
-    flags and infos (final_obs / final_info included) for random actions with frequent episode ends."""
+    flags and infos (final_obs / final_info included) for random actions with frequent episode ends.
+    """
     n, kwargs = 6, {"map_name": "tiny5", "max_episode_steps": 20}
     native = GridWorldVectorEnv(n, **kwargs)
     sync = SyncVectorEnv([lambda: GridWorldEnv(**kwargs) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)

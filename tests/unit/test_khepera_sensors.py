@@ -24,7 +24,8 @@ def _env(params, arena=EMPTY, worlds=1):
 def _expected(params, sensor, wall_gap, ray_offsets_deg):
     """Independent trig: a robot facing a flat wall (perpendicular to ``sensor``'s axis) at distance
     ``wall_gap`` from its centre; the reading is the mean over rays of 1023 (1 - d / range)^exponent, d the
-    distance along the ray from where it leaves the body to the wall."""
+    distance along the ray from where it leaves the body to the wall.
+    """
     r, inset = params.body_radius, params.ray_inset
     fx, fy = SENSOR_POSITIONS_WEBOTS[sensor]
     psi = math.atan2(fy, fx)

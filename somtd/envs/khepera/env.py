@@ -89,6 +89,7 @@ class KheperaEnv(base.EnvBase):
         seeds: torch.Tensor | None = None,
         device: str | torch.device = "cpu",
     ):
+        """Build it; the arguments are described in the class docstring."""
         self.arena = load_arena(arena)
         self.params = params if params is not None else KheperaParams()
         if num_agents < 1 or num_envs < 1 or max_steps < 1:
@@ -423,6 +424,7 @@ class KheperaEnv(base.EnvBase):
         return response(hits - rays.t_rim[None], self.params).mean(-1)  # [Q, 8]
 
     def __repr__(self) -> str:
+        """A short description."""
         return (
             f"KheperaEnv(arena={self.arena.name!r}, A={self.num_agents}, E={self.num_envs}, max_steps={self.max_steps})"
         )

@@ -145,6 +145,7 @@ class ArenaGeometry:
     """Preprocessed static geometry of one arena for one parameter set (see the module docstring)."""
 
     def __init__(self, arena: Arena, params: KheperaParams):
+        """Build it; the arguments are described in the class docstring."""
         self.arena = arena
         self.params = params
         self.rays: SensorRays = sensor_rays(params)
@@ -337,10 +338,11 @@ class ArenaGeometry:
         return out.transpose(1, 2, 0)  # [Q, K, J]
 
     def _first_hits(self, pose: np.ndarray) -> np.ndarray:
-        """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length). Candidate
-        primitives are moved into each pose's body frame (per triple), where a sensor's rays share one origin:
-        the origin terms are per triple [T], only the direction terms per ray [J, T]. The range check is done
-        once after the min-reduction. Arrays are laid out [J, T] so numpy's loops run over the long axis.
+        """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length).
+
+        Candidate primitives are moved into each pose's body frame (per triple), where a sensor's rays share one origin:
+        the origin terms are per triple [T], only the direction terms per ray [J, T]. The range check is done once after
+        the min-reduction. Arrays are laid out [J, T] so numpy's loops run over the long axis.
         """
         q = pose.shape[0]
         kk, jj = self.rays.t_rim.shape
@@ -488,8 +490,10 @@ class ArenaGeometry:
     def sample_free_poses(
         self, u: np.ndarray, margin: float, region: tuple[float, float, float, float]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Poses from uniforms ``u`` [M, C, 3] in ``region`` (xmin, ymin, xmax, ymax): the first of each row's
-        C candidates with clearance >= ``margin``. Returns poses [M, 3] and found [M] bool."""
+        """Poses from uniforms ``u`` [M, C, 3] in ``region`` (xmin, ymin, xmax, ymax).
+
+        The first of each row's C candidates with clearance >= ``margin``. Returns poses [M, 3] and found [M] bool.
+        """
         r = self.params.body_radius
         x0, y0, x1, y1 = region
         x0, y0 = max(x0, r), max(y0, r)

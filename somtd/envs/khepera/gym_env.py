@@ -103,6 +103,7 @@ class KheperaGymEnv(gym.Env):
         max_steps: int = 50,
         render_mode: str | None = None,
     ):
+        """Build it; the arguments are described in the class docstring."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             modes = self.metadata["render_modes"]
             raise ValueError(f"render_mode must be one of {modes}, got {render_mode!r}")
@@ -116,6 +117,7 @@ class KheperaGymEnv(gym.Env):
         self._last_pose = np.zeros(3)  # [3]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset; see the class docstring."""
         super().reset(seed=seed)
         if seed is not None or self._state is None:
             s = seed if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
@@ -127,6 +129,7 @@ class KheperaGymEnv(gym.Env):
         return obs[0, 0].numpy(), {"pose": self._last_pose.copy()}
 
     def step(self, action):
+        """Step; see the class docstring."""
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         res = self.env.step(self._state, torch.tensor([[int(action)]], dtype=torch.int64))
@@ -142,6 +145,7 @@ class KheperaGymEnv(gym.Env):
         )
 
     def render(self):
+        """Render; see the class docstring."""
         if self.render_mode != "rgb_array":
             return None
         return render_world(self.env, self._last_pose)
@@ -161,6 +165,7 @@ class KheperaVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **kwargs: Any,
     ):
+        """Build it; the arguments are described in the class docstring."""
         if kwargs:
             raise TypeError(f"unexpected arguments {sorted(kwargs)}")
         self.num_envs = num_envs
@@ -175,6 +180,7 @@ class KheperaVectorEnv(VectorEnv):
         self._state: KheperaState | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset; see the class docstring."""
         if seed is not None:
             self._np_random_seed = seed
             self.env.seeds = torch.tensor([seed], dtype=torch.int64)  # [1]
@@ -182,6 +188,7 @@ class KheperaVectorEnv(VectorEnv):
         return obs[0].numpy(), {}
 
     def step(self, actions):
+        """Step; see the class docstring."""
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         act = torch.as_tensor(np.asarray(actions), dtype=torch.int64).reshape(1, self.num_envs)  # [1, N]
@@ -201,6 +208,7 @@ class KheperaVectorEnv(VectorEnv):
         )
 
     def render(self):
+        """Render; see the class docstring."""
         if self.render_mode != "rgb_array" or self._state is None:
             return None
         return render_world(self.env, self._state.pose[0, 0].numpy())

@@ -84,6 +84,7 @@ class KheperaParams:
     """Heading bins of the per-sensor culling tables."""
 
     def __post_init__(self) -> None:
+        """Validate the parameters (``ValueError`` naming the field)."""
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
@@ -135,8 +136,10 @@ class KheperaParams:
 
     @property
     def ray_inset(self) -> float:
-        """The inset actually used: ``sensor_inset``, but at least the worst overlap (substep travel + slop)
-        + 0.5 mm."""
+        """The inset actually used.
+
+        ``sensor_inset``, but at least the worst overlap (substep travel + slop) + 0.5 mm.
+        """
         v, _ = self.action_twist()  # [K]
         worst = float(np.abs(v).max()) * self.step_duration / self.physics_substeps + self.collision_slop
         return max(self.sensor_inset, worst + 0.0005)

@@ -127,6 +127,7 @@ class PhysicsWorlds:
     """
 
     def __init__(self, arena: Arena, params: KheperaParams, num_agents: int, num_envs: int):
+        """Build it; the arguments are described in the class docstring."""
         self.arena, self.params = arena, params
         self.num_agents, self.num_envs = num_agents, num_envs
         cols = max(1, math.ceil(math.sqrt(num_envs)))
@@ -217,8 +218,7 @@ class PhysicsWorlds:
     def step(
         self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Advance every world one env step from ``pose`` [A, E, 3] (local coordinates) under ``actions``
-        [A, E].
+        """Advance every world one env step from ``pose`` [A, E, 3] (local) under ``actions`` [A, E].
 
         ``active`` [A, E] bool selects the worlds simulated by pymunk (default all); the others move by the
         exact kinematics. A simulated robot whose result agrees with the kinematics to ``SNAP`` (it touched
