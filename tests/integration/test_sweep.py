@@ -13,20 +13,14 @@ import pytest
 import torch
 import yaml
 
+from somtd.cli.sweep import main
 from somtd.config import config_from_dict, load_config
 from somtd.population import build_population
-from somtd.sweep import (
-    OBJECTIVES,
-    SweepError,
-    expand_grid,
-    group_members,
-    main,
-    make_members,
-    parse_grid,
-    parse_search,
-    run_members,
-)
-from somtd.train import greedy_rollout, initial_loop_state, summarise, train_steps
+from somtd.run.loop import initial_loop_state, train_steps
+from somtd.run.metrics import summarise
+from somtd.run.rollout import greedy_rollout
+from somtd.sweep.members import OBJECTIVES, group_members, make_members, run_members
+from somtd.sweep.space import SweepError, expand_grid, parse_grid, parse_search
 
 TINY = {
     "seed": 3,
@@ -233,7 +227,7 @@ def test_outputs_table_best_yaml_and_tensorboard_hparams(base_yaml: Path, tmp_pa
     assert cfg.agents == 2 and cfg.seed == 3
     assert cfg.online.eta2 == [0.1, 0.9][int(best_trial)]
     # runnable with somtd-train
-    from somtd.cli import main as train_main
+    from somtd.cli.train import main as train_main
 
     argv = ["--config", str(d / "best.yaml"), "--logdir", str(tmp_path), "--run-name", "b", "--quiet"]
     assert train_main(argv) == 0
@@ -328,7 +322,7 @@ def test_ctrl_c_writes_what_finished_and_exits_130(base_yaml: Path, tmp_path: Pa
 
 
 def test_null_objective_scores_worst_not_missing():
-    from somtd.sweep import score
+    from somtd.sweep.members import score
 
     cfg = make_members([{}], TINY, seeds=1)[0].cfg
     eps, length, ret = OBJECTIVES["episodes_to_optimal"], OBJECTIVES["greedy_length"], OBJECTIVES["return_last10"]
@@ -347,8 +341,9 @@ def test_null_objective_scores_worst_not_missing():
 def test_repo_sweep_config_and_its_documented_command(tmp_path: Path):
     import shlex
 
+    from somtd.cli.sweep import build_parser, sweep_options
     from somtd.config import load_config as load
-    from somtd.sweep import _plan, build_parser
+    from somtd.sweep.driver import make_plan
 
     repo = Path(__file__).resolve().parents[2]
     path = repo / "configs/sweep_gridworld.yaml"
@@ -356,9 +351,7 @@ def test_repo_sweep_config_and_its_documented_command(tmp_path: Path):
     (line,) = [ln for ln in path.read_text().splitlines() if ln.startswith("#   somtd-sweep ")]
     argv = shlex.split(line[len("#   somtd-sweep ") :])
     argv[argv.index("--config") + 1] = str(path)
-    args = build_parser().parse_args(argv)
-    args.argv = argv
-    plan = _plan(args)
+    plan = make_plan(sweep_options(build_parser().parse_args(argv), argv))
     assert plan.seeds == 10 and plan.objective.name == "episodes_to_optimal"
     members = make_members(expand_grid(plan.grid), plan.base, plan.seeds)
     assert len(members) == 160

@@ -19,7 +19,7 @@ import yaml
 
 optuna = pytest.importorskip("optuna", reason="somtd[sweep] extra (optuna) not installed")
 
-from somtd.sweep import main  # noqa: E402
+from somtd.cli.sweep import main  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = {
@@ -122,7 +122,7 @@ def test_journal_resume_interrupt_and_total_trials(base_yaml: Path, tmp_path: Pa
 
 
 def test_safe_url_masks_passwords():
-    from somtd.sweep import safe_url
+    from somtd.sweep.study import safe_url
 
     assert safe_url("postgresql://u:secret@db.example:5432/x") == "postgresql://u:***@db.example:5432/x"
     assert safe_url("postgresql://u@h/x") == "postgresql://u@h/x"
@@ -130,7 +130,7 @@ def test_safe_url_masks_passwords():
 
 
 def _worker(base_yaml: Path, logdir: Path, name: str, storage: str, trials: int, env=None) -> Any:
-    code = "import sys; from somtd.sweep import main; sys.exit(main(sys.argv[1:]))"
+    code = "import sys; from somtd.cli.sweep import main; sys.exit(main(sys.argv[1:]))"
     argv = ["--config", str(base_yaml), *SEARCH[:4], "--trials", str(trials), "--batch", "2", "--quiet"]
     argv += ["--storage", storage, "--study", "shared", "--logdir", str(logdir), "--run-name", name]
     cmd = [sys.executable, "-c", code, *argv]
