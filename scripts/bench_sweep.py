@@ -1,6 +1,6 @@
 """Benchmark of somtd-sweep: a 64-member gridworld sweep as one population vs the same members one by one.
 
-Both sides run the same code (``somtd.sweep.run_members``): the batched side gets all members at once (one
+Both sides run the same code (``somtd.sweep.members.run_members``): the batched side gets all members at once (one
 population, since only per-agent keys are swept), the sequential side one member at a time, same process.
 The episodes of every member are checked to be identical on both sides. Then the Optuna overhead per trial:
 ``ask`` + ``tell`` with TPE, in memory and on a journal file, raw and through the sweep's ``ask_batch`` (which
@@ -26,7 +26,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from somtd.sweep import OBJECTIVES, SearchDim, ask_batch, make_members, run_members  # noqa: E402
+from somtd.sweep.members import OBJECTIVES, make_members, run_members  # noqa: E402
+from somtd.sweep.space import SearchDim  # noqa: E402
+from somtd.sweep.study import ask_batch, distribution  # noqa: E402
 
 BASE = {
     "seed": 0,
@@ -72,7 +74,7 @@ def bench_population(args: argparse.Namespace) -> None:
 
 def _tell_loop(study, dims, trials: int, via_sweep: bool) -> float:
     rnd = random.Random(0)
-    dists = {d.key: d.distribution() for d in dims}
+    dists = {d.key: distribution(d) for d in dims}
     t = time.perf_counter()
     for _ in range(trials):
         if via_sweep:
