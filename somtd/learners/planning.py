@@ -72,22 +72,10 @@ class PlanningTD0(TD0Model):
         if greedy:
             return super().act(env, state, obs, step, greedy=True)
         pred = env.model(state)
-        q, valid = self._score(pred.next_obs, pred.reward, pred.terminated, pred.valid)  # [A, E, K], [A, E, K]
+        q, valid = self.score(pred.next_obs, pred.reward, pred.terminated), pred.valid  # [A, E, K], [A, E, K]
         self._pending = (pred.next_obs, pred.reward, pred.terminated, pred.valid)
         self._step = step
         return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
-
-    def _score(
-        self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor, valid: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """R + gamma * V(next) [A, M, K] of look-aheads next_obs [A, M, K, D]; the mask passes through."""
-        a, m, k, d = next_obs.shape  # A, M, K, D
-        v_next = self.value.value(next_obs.reshape(a, m * k, d)).view(a, m, k)  # [A, M, K]
-        v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)  # [A, M, K]
-        q = self.gamma.view(-1, 1, 1) * v_next  # [A, M, K]
-        if self.model_reward:
-            q = q + reward  # [A, M, K]
-        return q, valid
 
     def _remember(self, obs: torch.Tensor) -> None:
         """Write this step's E look-aheads at obs [A, E, D] into the ring buffer."""
@@ -136,7 +124,7 @@ class PlanningTD0(TD0Model):
             rew = torch.gather(buf["reward"], 1, ix3)  # [A, M, K]
             term = torch.gather(buf["terminated"], 1, ix3)  # [A, M, K]
             valid = torch.gather(buf["valid"], 1, ix3)  # [A, M, K]
-            q, _ = self._score(nxt, rew, term, valid)  # [A, M, K]
+            q = self.score(nxt, rew, term)  # [A, M, K]
             q = torch.where(valid, q, torch.full_like(q, -torch.inf))  # [A, M, K]
             y = q.amax(dim=-1)  # [A, M]
             ok = mask & valid.any(dim=-1)  # [A, M]

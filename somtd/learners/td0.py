@@ -73,16 +73,22 @@ class TD0Model(LearnerBase):
         self.model_reward = model_reward
         self.bootstrap_truncated = bootstrap_truncated
 
-    def lookahead(self, env: EnvBase, state: Any) -> tuple[torch.Tensor, torch.Tensor]:
-        """Scores r(s, a) + gamma * V(f(s, a)) [A, E, K] and the valid mask [A, E, K]."""
-        pred = env.model(state)
-        a, e, k, d = pred.next_obs.shape  # A, E, K, D
-        v_next = self.value.value(pred.next_obs.reshape(a, e * k, d)).view(a, e, k)  # [A, E, K]
-        v_next = torch.where(pred.terminated, torch.zeros_like(v_next), v_next)  # [A, E, K]
-        q = self.gamma.view(-1, 1, 1) * v_next  # [A, E, K]
+    def score(self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """The one look-ahead scorer: r + gamma * V(next) [A, M, K] of predicted successors ``next_obs``
+        [A, M, K, D] with rewards and terminal flags [A, M, K] (V = 0 at terminal successors; r only with
+        ``model_reward``). The training act, planning backups and ``somtd.load``'s ``q`` all score here."""
+        a, m, k, d = next_obs.shape  # A, M, K, D
+        v_next = self.value.value(next_obs.reshape(a, m * k, d)).view(a, m, k)  # [A, M, K]
+        v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)  # [A, M, K]
+        q = self.gamma.view(-1, 1, 1) * v_next  # [A, M, K]
         if self.model_reward:
-            q = q + pred.reward  # [A, E, K]
-        return q, pred.valid
+            q = q + reward  # [A, M, K]
+        return q
+
+    def lookahead(self, env: EnvBase, state: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        """Scores r(s, a) + gamma * V(f(s, a)) [A, E, K] of the env's model and the valid mask [A, E, K]."""
+        pred = env.model(state)
+        return self.score(pred.next_obs, pred.reward, pred.terminated), pred.valid  # [A, E, K], [A, E, K]
 
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         """Epsilon-greedy actions [A, E] over the model's look-ahead scores."""

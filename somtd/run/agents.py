@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from somtd.config import Config, ConfigError, apply_override, config_from_dict, config_to_dict, read_yaml
+from somtd.learners.td0 import TD0Model
 from somtd.population import Population, build_population, solo_configs
 from somtd.run.rundir import CheckpointError, read_checkpoint
 
@@ -174,14 +175,23 @@ class TrainedAgent:
         reward: Any = 0.0,
         terminated: Any = False,
     ) -> np.ndarray:
-        """Look-ahead scores r + gamma * V(next) [K] of K predicted successors (V = 0 at terminal ones)."""
-        nxt = _as_tensor(next_obs, self._agents.device)  # [K, D]
-        v = self._values(nxt).cpu().numpy().astype(np.float64)  # [K]
-        term = np.broadcast_to(np.asarray(terminated, dtype=bool), v.shape)  # [K]
-        q = self.gamma * np.where(term, 0.0, v)  # [K]
-        if self._agents.config.agent.model_reward:
-            q = q + np.broadcast_to(np.asarray(reward, dtype=np.float64), v.shape)  # [K]
-        return q
+        """Look-ahead scores r + gamma * V(next) [K] of K predicted successors (V = 0 at terminal ones), from
+        the learner's own scorer (``TD0Model.score``, what training acted on)."""
+        a = self._agents
+        learner = a.pop.learner
+        if not isinstance(learner, TD0Model):
+            raise ValueError(f"q() scores model look-aheads; this run's learner is {a.config.agent.learner}")
+        nxt = _as_tensor(next_obs, a.device)  # [K, D]
+        k, d = nxt.shape  # K, D
+        rew = _as_tensor(np.broadcast_to(np.asarray(reward, dtype=np.float32), (k,)).copy(), a.device)  # [K]
+        term = torch.as_tensor(np.broadcast_to(np.asarray(terminated, dtype=bool), (k,)).copy(), device=a.device)
+        with torch.no_grad():
+            q = learner.score(
+                nxt.view(1, 1, k, d).expand(a.num_agents, 1, k, d).contiguous(),  # [A, 1, K, D]
+                rew.view(1, 1, k).expand(a.num_agents, 1, k),  # [A, 1, K]
+                term.view(1, 1, k).expand(a.num_agents, 1, k),  # [A, 1, K]
+            )  # [A, 1, K]
+        return q[self.index, 0].cpu().numpy().astype(np.float64)  # [K]
 
     def act(
         self,
