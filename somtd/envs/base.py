@@ -118,6 +118,10 @@ class EnvBase(abc.ABC):
     """S, the discrete states of a look-up table (with ``state_index``); None when the env has none."""
     shortest_path_length: int | None = None
     """Moves of an optimal episode where known (summary.json reports ``episodes_to_optimal``), else None."""
+    action_names: tuple[str, ...] = ()
+    """Names of the K actions by index (exports and tables show them); empty when unnamed."""
+    obs_meaning: str | None = None
+    """What the D observation features are, in words (``somtd-export`` writes it)."""
     device: torch.device = torch.device("cpu")
     """Where the env's tensors live."""
 
@@ -260,6 +264,8 @@ class _EnvAdapter(EnvBase):
         self._capabilities = frozenset(caps)
         self.num_states = getattr(env, "num_states", None)
         self.shortest_path_length = getattr(env, "shortest_path_length", None)
+        self.action_names = tuple(getattr(env, "action_names", ()))
+        self.obs_meaning = getattr(env, "obs_meaning", None)
         self.device = torch.device(getattr(env, "device", "cpu"))
 
     def __getattr__(self, name: str) -> Any:

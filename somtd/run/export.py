@@ -34,20 +34,9 @@ from typing import Any
 import numpy as np
 
 import somtd
-from somtd.run.agents import LoadedRun, RunLoadError, load_population
+from somtd.run.agents import LoadedRun, load_population
 
 EXPORT_FORMAT = 1
-
-OBS_MEANING = {
-    "gridworld": "(row / (H - 1), col / (W - 1)) of the agent's cell, H x W the map size; rows grow downward",
-    "khepera": "8 IR proximity readings / 1023 (1 = contact, 0 = nothing within ~5 cm): sensor 0 left side, "
-    "1 left 45 deg, 2 front left, 3 front right, 4 right 45 deg, 5 right side, 6 back right, 7 back left",
-}
-ACTION_NAMES = {
-    "gridworld": ("up", "right", "down", "left"),
-    "khepera": ("turn left", "turn right", "forward"),
-}
-
 
 class ExportError(Exception):
     """Bad input to somtd-export: one line, exit 2."""
@@ -64,10 +53,8 @@ def policy_arrays(loaded: LoadedRun, agent: int = 0) -> dict[str, Any]:
         raise ExportError(f"--agent {agent}: the run has agents 0..{pop.num_agents - 1}")
     name = cfg.env.name
     where = {"gridworld": f" map {cfg.env.map}", "khepera": f" arena {cfg.env.arena}"}.get(name, "")
-    meaning = OBS_MEANING.get(name) or (
-        getattr(pop.env, "obs_meaning", None) or f"the {pop.env.obs_dim} observation features of {name}"
-    )
-    actions = ACTION_NAMES.get(name) or tuple(getattr(pop.env, "action_names", ()))
+    meaning = pop.env.obs_meaning or f"the {pop.env.obs_dim} observation features of {name}"
+    actions = tuple(pop.env.action_names)
     return {
         "w": value.w[agent].detach().cpu().numpy().astype(np.float32),  # [N, D]
         "v": value.v[agent].detach().cpu().numpy().astype(np.float32),  # [N]

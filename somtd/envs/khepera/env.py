@@ -75,6 +75,11 @@ class KheperaEnv(base.EnvBase):
     """Batched Khepera env, an ``somtd.envs.base.EnvBase`` (see the module docstring)."""
 
     kind = "khepera"
+    action_names = ("turn left", "turn right", "forward")
+    obs_meaning = (
+        "8 IR proximity readings / 1023 (1 = contact, 0 = nothing within ~5 cm): sensor 0 left side, "
+        "1 left 45 deg, 2 front left, 3 front right, 4 right 45 deg, 5 right side, 6 back right, 7 back left"
+    )
     num_actions = NUM_ACTIONS
     obs_dim = NUM_SENSORS
     num_states = 2**NUM_SENSORS
