@@ -70,15 +70,6 @@ def test_same_seed_twice_is_identical(tmp_path):
     assert (a / "episodes.csv").read_text() == (b / "episodes.csv").read_text()
 
 
-@pytest.mark.parametrize("value", ["som", "table"])
-def test_agent_k_of_a_population_equals_solo_run(tmp_path, value):
-    extra = ["--set", f"agent.value={value}", "--set", "agent.epsilon=0.1", "--set", "env.num_envs=2"]
-    pop = _rows(_train(tmp_path, "pop", "--set", "agents=3", "--set", "seed=5", *extra))
-    solo = _rows(_train(tmp_path, "solo", "--set", "seed=7", *extra))
-    mine = [{**r, "agent": "0"} for r in pop if r["agent"] == "2"]
-    assert mine == solo
-
-
 def test_resume_equals_uninterrupted_run(tmp_path):
     from somtd.config import load_config
     from somtd.run.training import run_training

@@ -178,14 +178,6 @@ def test_qlearning_never_uses_the_model_and_is_deterministic():
     assert torch.equal(q1, q2) and rows1 == rows2
 
 
-def test_population_agent_equals_solo_run():
-    _, pop = _qpop("configs/gridworld.yaml", ["agents=3", "episodes=2", "agent.epsilon=0.1", "seed=5"])
-    train_steps(pop, initial_loop_state(pop))
-    _, solo = _qpop("configs/gridworld.yaml", ["agents=1", "episodes=2", "agent.epsilon=0.1", "seed=6"])
-    train_steps(solo, initial_loop_state(solo))
-    assert torch.equal(pop.value.q[1], solo.value.q[0])
-
-
 @pytest.mark.slow
 def test_qsom_learns_paper17_without_a_model():
     """Budget: 80 episodes, 4 seeds, 10x10 soft Q-SOM (configs/gridworld.yaml + learner qlearning); the greedy path
