@@ -17,20 +17,26 @@ from __future__ import annotations
 
 import csv
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
+import yaml
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from somtd import viz
 
-METRICS = {"return": "return", "collisions": "collisions", "length": "length"}
+METRICS = {"return": "return", "collisions": "collisions", "length": "length", "distance": "distance"}
+"""``--metric`` name -> ``episodes.csv`` column."""
 YLABELS = {
     "return": "Reward per episode",
     "collisions": "Collisions per episode",
     "length": "Steps per episode",
+    "distance": "Distance driven per episode (m)",
 }
+COUNT_METRICS = ("collisions", "length")
+"""Metrics that count things: their y axis gets integer ticks."""
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
 
 
@@ -84,8 +90,6 @@ def smooth(curves: np.ndarray, window: int) -> np.ndarray:
 
 def aggregate(curves: np.ndarray, band: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Mean [T] over agents and the band (lower [T], upper [T]) or None."""
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN episodes (agents with shorter runs)
         mean = np.nanmean(curves, axis=0)  # [T]
@@ -94,6 +98,17 @@ def aggregate(curves: np.ndarray, band: str) -> tuple[np.ndarray, np.ndarray | N
         if band == "iqr":
             return mean, np.nanpercentile(curves, 25, axis=0), np.nanpercentile(curves, 75, axis=0)
         return mean, np.nanmin(curves, axis=0), np.nanmax(curves, axis=0)
+
+
+def env_name(run_dir: Path) -> str | None:
+    """``env.name`` of a run (from its ``config.yaml``); None when it cannot be read."""
+    try:
+        data = yaml.safe_load((run_dir / "config.yaml").read_text())
+    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return None
+    env = data.get("env") if isinstance(data, dict) else None
+    name = env.get("name", "gridworld") if isinstance(env, dict) else None
+    return str(name) if name is not None else None
 
 
 def _optimum(run_dir: Path) -> float | None:
@@ -122,6 +137,12 @@ def plot_runs(
         raise PlotError(f"--smooth: must be >= 1, got {smooth_window}")
     if band not in ("iqr", "minmax", "none"):
         raise PlotError(f"--band: expected iqr, minmax or none, got {band!r}")
+    envs = {n for n in (env_name(Path(r)) for r in run_dirs) if n is not None}
+    if len(envs) > 1:
+        raise PlotError(
+            f"the runs are of different envs ({', '.join(sorted(envs))}): their curves do not compare; "
+            "plot each env's runs separately"
+        )
     fig = viz.new_figure(6.0, 3.6, dpi=dpi)
     ax = fig.add_subplot(1, 1, 1)
     optima = set()
@@ -152,6 +173,8 @@ def plot_runs(
     ax.grid(True, color="#dddddd", lw=0.6)
     ax.set_xlim(left=1)
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    if metric in COUNT_METRICS:
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     spread = {"iqr": "IQR over agents", "minmax": "min-max over agents", "none": ""}[band]
     ax.set_title(title or (f"{metric} per episode" + (f", band: {spread}" if spread else "")), fontsize=9)
     ax.legend(fontsize=8, frameon=False)

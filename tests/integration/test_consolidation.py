@@ -5,9 +5,10 @@ from __future__ import annotations
 import torch
 
 from somtd.config import load_config
+from somtd.learners.consolidation import ConsolidationLearner
 from somtd.population import build_population, solo_configs
 from somtd.run.loop import initial_loop_state, train_steps
-from somtd.values.consolidation import ConsolidatingValue, ConsolidationLearner
+from somtd.values.consolidation import ConsolidatingValue
 
 
 def _trained(readout: str, buffer: int = 32, threshold: float = 0.3, episodes: int = 8):

@@ -124,3 +124,19 @@ def test_errors_exit_2(runs: list[Path], tmp_path: Path, capsys) -> None:
     (empty / "episodes.csv").write_text("agent,env,episode,return,length,collisions,distance\n")
     assert main([str(empty), "--out", out]) == 2
     assert "no episodes" in _error(capsys)
+
+
+def test_distance_metric_and_integer_ticks_on_counts(runs: list[Path], tmp_path: Path) -> None:
+    assert main([str(runs[0]), "--metric", "distance", "--out", str(tmp_path / "d.png")]) == 0
+    fig = plot_runs([runs[0], runs[1]], metric="length")
+    ticks = fig.axes[0].get_yticks()
+    assert np.all(ticks == np.round(ticks)), ticks  # steps are counts: no 17.5 tick
+    assert "Distance" in plot_runs([runs[0]], metric="distance").axes[0].get_ylabel()
+
+
+def test_runs_of_different_envs_are_refused(runs: list[Path], tmp_path: Path, capsys) -> None:
+    (runs[0] / "config.yaml").write_text("env:\n  name: gridworld\n")
+    (runs[1] / "config.yaml").write_text("env:\n  name: khepera\n")
+    assert main([str(runs[0]), str(runs[1]), "--out", str(tmp_path / "x.png")]) == 2
+    line = _error(capsys)
+    assert "gridworld" in line and "khepera" in line
