@@ -4,6 +4,9 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 CONFIG ?= configs/gridworld.yaml
 TORCH_VERSION ?= 2.13.0
+# Optional: the CPU wheel index, for machines whose pip reaches the public index (there plain torch==X may
+# pull a CUDA build of several GB): make install TORCH_INDEX=https://download.pytorch.org/whl/cpu
+TORCH_INDEX ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help install test test-fast lint train sweep tensorboard bench bench-quick reproduce clean
@@ -11,11 +14,12 @@ TORCH_VERSION ?= 2.13.0
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-12s %s\n", $$1, $$2}'
 
-install: ## create .venv, install torch (CPU build, pinned) first, then somtd with dev extras
+install: ## create .venv, install torch (pinned; TORCH_INDEX=<url> for a CPU wheel index) first, then somtd
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q torch==$(TORCH_VERSION)
+	$(BIN)/pip install -q torch==$(TORCH_VERSION) $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/pip install -q -e '.[dev,sweep]'
+	@$(BIN)/python -c "import torch; print('make install: torch', torch.__version__, '(CUDA ' + torch.version.cuda + ' build)' if torch.version.cuda else '(CPU build)')"
 
 test: ## the whole test suite, slow learning tests included (what CI runs)
 	$(BIN)/pytest

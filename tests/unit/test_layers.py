@@ -135,3 +135,9 @@ def test_the_checker_catches_an_upward_import(tmp_path: Path) -> None:
         "def f():\n    from somtd.sweep import driver\n"
     )
     assert [t for _, t in _somtd_imports(bad)] == ["run", "cli", "sweep"]
+
+
+def test_package_is_typed() -> None:
+    """PEP 561: ``py.typed`` ships, so type checkers read somtd's annotations."""
+    assert (PKG / "py.typed").is_file()
+    assert '"py.typed"' in (PKG.parent / "pyproject.toml").read_text()
