@@ -30,12 +30,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PatchCollection, PolyCollection
-from matplotlib.colors import Normalize
+from matplotlib.colors import Normalize, to_rgb
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Polygon, Rectangle
+from PIL import Image
+
+from somtd.envs.khepera import robot
+from somtd.envs.khepera.params import KheperaParams
 
 DPI = 80
 """Default resolution: the images stay a few hundred pixels wide (PNGs well under 100 KB)."""
@@ -44,8 +49,7 @@ VALUE_CMAP = "viridis"
 WALL_COLOUR = "#202020"
 PATH_COLOUR = "#ff3b30"
 
-# the Khepera sensor layout comes from somtd/envs/khepera/robot.py (see _sensor_layout)
-_BODY_RADIUS = 0.0275  # KheperaParams().body_radius: Khepera I is 55 mm across
+_BODY_RADIUS = KheperaParams().body_radius  # Khepera I is 55 mm across
 
 
 # -- image plumbing ----------------------------------------------------------------------------------------
@@ -77,8 +81,6 @@ def save_png(image: np.ndarray | Figure, path: str | Path, max_bytes: int | None
 
 def png_bytes(image: np.ndarray, max_bytes: int | None = None) -> bytes:
     """The PNG encoding of an HWC uint8 image (palette-quantised if the RGB one exceeds ``max_bytes``)."""
-    from PIL import Image
-
     img = Image.fromarray(np.asarray(image).astype(np.uint8))
     buf = io.BytesIO()
     img.save(buf, format="PNG", optimize=True)
@@ -92,8 +94,6 @@ def png_bytes(image: np.ndarray, max_bytes: int | None = None) -> bytes:
 
 def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 10.0) -> Path:
     """Write HWC uint8 frames as a looping GIF (PIL)."""
-    from PIL import Image
-
     if not frames:
         raise ValueError("no frames to write")
     path = Path(path)
@@ -126,8 +126,6 @@ def _draw_walls(ax: Any, walls: np.ndarray, colour: str = WALL_COLOUR) -> None:
 
 
 def _hex_rgb(colour: str) -> tuple[float, float, float]:
-    from matplotlib.colors import to_rgb
-
     return to_rgb(colour)
 
 
@@ -300,8 +298,6 @@ def gridworld_path_frames(
 ) -> list[np.ndarray]:
     """Animation frames [H', W', 3] uint8 of an agent walking ``path`` [L, 2] (row, col) over the value
     heatmap: cheap numpy raster (one ``cell_px`` square per cell), one frame per position."""
-    from matplotlib import colormaps
-
     walls = np.asarray(walls, dtype=bool)  # [H, W]
     vals = np.array(_numpy(values), dtype=np.float64)  # [H, W]
     finite = vals[~walls & np.isfinite(vals)]
@@ -398,8 +394,6 @@ def khepera_trajectory_image(
 
 def _sensor_layout() -> tuple[np.ndarray, np.ndarray, float]:
     """Sensor positions [8, 2] (forward, left; metres), directions [8] (radians) and body radius, from the env."""
-    from somtd.envs.khepera import robot
-
     pos = np.asarray(robot.SENSOR_POSITIONS_WEBOTS, dtype=np.float64)  # [8, 2]
     ang = np.radians(np.asarray(robot.SENSOR_DIRECTIONS_DEG, dtype=np.float64))  # [8]
     return pos, ang, _BODY_RADIUS
@@ -455,10 +449,11 @@ def khepera_prototypes_figure(
     idx = np.arange(n)
     centres = np.stack((idx % cols, -(idx // cols)), axis=-1).astype(np.float64)  # [N, 2]
     radius, wedge = 0.17, 0.33  # body radius and full wedge length, in map-cell units
-    if cell_inches is None:
-        cell_inches = min(0.5, 6.0 / max(rows, cols))
-    fig = new_figure(cols * cell_inches + 1.0, rows * cell_inches + (0.5 if title else 0.2), dpi=dpi)
-    ax = fig.add_axes((0.02, 0.02, 1 - 0.9 / (cols * cell_inches + 1.0) - 0.02, 0.92 if title else 0.96))
+    if cell_inches is None:  # at least 0.3 in (24 px at 80 dpi) per neuron, so a 30x30 map stays readable
+        cell_inches = min(0.5, max(0.3, 6.0 / max(rows, cols)))
+    width = cols * cell_inches + 1.5  # inches: the map, then the colourbar with its ticks and label
+    fig = new_figure(width, rows * cell_inches + (0.5 if title else 0.2), dpi=dpi)
+    ax = fig.add_axes((0.02, 0.02, 1 - 1.4 / width - 0.02, 0.92 if title else 0.96))
     lo, hi = float(v.min()), float(v.max())
     norm = Normalize(vmin=lo, vmax=hi if hi > lo else lo + 1e-6)
     bodies = PatchCollection(
@@ -489,12 +484,12 @@ def khepera_prototypes_figure(
     ax.set_ylim(-(rows - 1) - 0.6, 0.6)
     ax.set_aspect("equal")
     ax.axis("off")
-    cax = fig.add_axes((1 - 0.75 / (cols * cell_inches + 1.0), 0.15, 0.2 / (cols * cell_inches + 1.0), 0.7))
+    cax = fig.add_axes((1 - 1.2 / width, 0.15, 0.2 / width, 0.7))
     cb = fig.colorbar(bodies, cax=cax)
-    cb.set_label("neuron value v", fontsize=7)
-    cb.ax.tick_params(labelsize=6)
+    cb.set_label("neuron value v", fontsize=10)
+    cb.ax.tick_params(labelsize=9)
     if title:
-        fig.suptitle(title, fontsize=9)
+        fig.suptitle(title, fontsize=11)
     return fig
 
 
@@ -570,7 +565,7 @@ def khepera_images(
             title,
         )
     if poses is not None:
-        radius = getattr(getattr(env, "params", None), "body_radius", _BODY_RADIUS)
+        radius = env.params.body_radius
         out["trajectory"] = khepera_trajectory_image(env.arena, poses, collisions, radius, title)
     return out
 

@@ -183,3 +183,10 @@ def test_images_go_into_tensorboard(tmp_path: Path, paper17: GridWorld) -> None:
     with SummaryWriter(str(tmp_path)) as w:
         w.add_image("value", img, 0, dataformats="HWC")
     assert any(p.name.startswith("events.out.tfevents") for p in tmp_path.iterdir())
+
+
+def test_30x30_prototype_picture_is_readable_at_default_size():
+    """Issue 12: the paper's 30x30 map got 16 px per neuron; now at least 24, with room for the colourbar label."""
+    rng = np.random.default_rng(0)
+    img = viz.khepera_prototypes_image(rng.random((900, 8)), -rng.random(900), 30, 30, "agent 0")
+    assert img.shape[0] >= 24 * 30 and img.shape[1] >= 24 * 30 + 80
