@@ -5,7 +5,7 @@ Each method runs its 20 seeds as one batched population (agents: 20) through the
 
 - ``gridworld.png``: return per episode, median line and IQR band per method (somtd-plot's figure);
 - ``gridworld_winner.png``: the same with the paper's winner readout;
-- ``gridworld.md``: episodes to the optimal return (median, IQR, how many seeds got there), greedy path
+- ``gridworld_table.md`` (and ``gridworld_raw.json``, the raw figures): episodes to the optimal return (median, IQR, how many seeds got there), greedy path
   lengths, a Mann-Whitney U p-value between each SOM and the table, and the memory of each value function.
 
 Usage: python scripts/reproduce_gridworld.py [--seeds 20] [--episodes 100] [--out docs/results] [--runs DIR]

@@ -4,10 +4,11 @@ Each method runs its seeds as one batched population (``agents``) through the sa
 ``somtd-train``. Writes into ``docs/results/``:
 
 - ``khepera.png``: collisions per episode, mean and IQR band per method (like figure 6);
-- ``khepera_distance.png``: metres driven per episode (the paper's reward has no term for moving);
+- ``khepera_variants.png``: collisions per episode of the SOM variants (model reward, forward reward);
 - ``khepera_prototypes.png``: the trained 30x30 map of seed 0, each prototype drawn as a small robot with its
   8 sensor activations, coloured by its learned value (like figure 5);
-- ``khepera.md``: collisions over the first and last 10 episodes, distance, wall time, Mann-Whitney U tests.
+- ``khepera_table.md`` (and ``khepera_raw.json``, the raw figures): collisions over the first and last 10
+  episodes, distance, wall time, Mann-Whitney U tests. (``khepera.md`` is the written discussion around it.)
 
 Usage: python scripts/reproduce_khepera.py [--seeds 20] [--episodes 100] [--out docs/results] [--runs DIR]
 """
