@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
+import traceback
 from collections.abc import Callable
+from pathlib import Path
 
 
 class UsageError(Exception):
@@ -39,10 +43,109 @@ def add_run_flags(p: argparse.ArgumentParser, what: str, default_name: str) -> N
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: 1 on CPU)")
 
 
-def one_line_errors(prog: str, body: Callable[[], int], expected: tuple[type[BaseException], ...]) -> int:
-    """Run a command's ``body``; an ``expected`` error becomes one line ``<prog>: error: ...`` and exit 2."""
+def anticipated_errors() -> tuple[type[BaseException], ...]:
+    """Every error class a command reports as one line and exit 2: bad input, files, the OS, memory.
+
+    The package's own one-line errors (config, map, arena, env protocol, checkpoint, run directory, run
+    loading), and the OS-level ones a bad path or file gives (``OSError``: a ``--logdir`` that is a file or
+    read-only, a name too long; ``UnicodeDecodeError``: a binary or latin-1 config; ``OverflowError``;
+    ``MemoryError``).
+    """
+    from somtd.config import ConfigError
+    from somtd.envs.base import EnvProtocolError
+    from somtd.envs.gridworld import MapError
+    from somtd.run.agents import RunLoadError
+    from somtd.run.rundir import CheckpointError, RunDirError
+
+    classes: list[type[BaseException]] = [
+        UsageError,
+        ConfigError,
+        MapError,
+        EnvProtocolError,
+        CheckpointError,
+        RunDirError,
+        RunLoadError,
+        OSError,
+        UnicodeError,
+        OverflowError,
+        MemoryError,
+    ]
+    try:
+        from somtd.envs.khepera.arena import ArenaError
+
+        classes.append(ArenaError)
+    except ImportError:  # pragma: no cover - pymunk missing
+        pass
+    import somtd.config as config_module
+
+    for name in ("MemoryEstimateError", "ValidationError"):  # the config engineer's classes, where they exist
+        cls = getattr(config_module, name, None)
+        if isinstance(cls, type) and issubclass(cls, BaseException):
+            classes.append(cls)
+    return tuple(classes)
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` as one line (OS errors: the reason and the path)."""
+    if isinstance(exc, UnicodeDecodeError):
+        return f"a file is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); expected YAML"
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f": {exc.filename}" if exc.filename else ""
+        return f"{exc.strerror}{where}"
+    if isinstance(exc, MemoryError):
+        return f"out of memory{': ' + str(exc) if str(exc) else ''} (use a smaller config)"
+    text = str(exc).strip()
+    first = text.splitlines()[0] if text else exc.__class__.__name__
+    return first if isinstance(exc, ValueError | UsageError) else f"{exc.__class__.__name__}: {first}"
+
+
+def write_traceback(where: Path | None) -> Path:
+    """Write the current exception's full traceback to ``<where>/error.log`` (``where`` an existing run
+    directory), else to a fresh file in the system temp directory; returns the file."""
+    text = traceback.format_exc()
+    if where is not None and Path(where).is_dir():
+        path = Path(where) / "error.log"
+        try:
+            path.write_text(text)
+            return path
+        except OSError:
+            pass
+    fd, name = tempfile.mkstemp(prefix="somtd-error-", suffix=".log")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    return Path(name)
+
+
+def error_boundary(
+    prog: str,
+    body: Callable[[], int],
+    expected: tuple[type[BaseException], ...] = (),
+    where: Callable[[], Path | None] | None = None,
+) -> int:
+    """Run a command's ``body`` inside the one error boundary of every somtd command.
+
+    - an ``expected`` or anticipated error (``anticipated_errors``): one line ``<prog>: error: ...``, exit 2;
+    - Ctrl-C (``KeyboardInterrupt``) anywhere: one line, exit 130;
+    - ``--help`` and argparse exits: their own status;
+    - anything else: one line naming the exception and the file holding its full traceback
+      (``<run dir>/error.log``, the run dir from ``where()``, or the system temp directory), exit 1.
+    """
     try:
         return body()
-    except expected as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except (*expected, *anticipated_errors()) as exc:
+        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        path = write_traceback(where() if where is not None else None)
+        print(f"{prog}: error: unexpected {one_line(exc)} (full traceback in {path})", file=sys.stderr)
+        return 1
+
+
+def one_line_errors(prog: str, body: Callable[[], int], expected: tuple[type[BaseException], ...]) -> int:
+    """``error_boundary`` under its former name (``expected`` adds a command's own error classes)."""
+    return error_boundary(prog, body, expected)

@@ -1,6 +1,6 @@
 """``somtd-eval``: the greedy policy of a trained run on fresh seeds (``somtd.run.evaluate``).
 
-    somtd-eval RUN_DIR [--episodes N] [--render png|gif|mp4|none] [--out PATH] [--set K=V ...] [--seed S]
+somtd-eval RUN_DIR [--episodes N] [--render png|gif|mp4|none] [--out PATH] [--set K=V ...] [--seed S]
 """
 
 from __future__ import annotations
@@ -37,6 +37,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"env seed of agent 0 (agent k: S + k; default the run's seed + {EVAL_SEED_OFFSET})",
     )
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    p.add_argument(
+        "--allow-import",
+        action="store_true",
+        help="load a run whose env is module:Class (imports that module: only for run directories you trust)",
+    )
     return p
 
 
@@ -47,7 +52,16 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         if args.device == "cuda" and not torch.cuda.is_available():
             raise EvalError("--device cuda: CUDA is not available on this machine")
-        result = evaluate(args.run_dir, args.episodes, args.overrides, args.seed, args.render, args.out, args.device)
+        result = evaluate(
+            args.run_dir,
+            args.episodes,
+            args.overrides,
+            args.seed,
+            args.render,
+            args.out,
+            args.device,
+            allow_import=args.allow_import,
+        )
         cfg = result.run.config
         where = cfg.env.map if cfg.env.name == "gridworld" else cfg.env.arena if cfg.env.name == "khepera" else ""
         print(f"{result.run.run_dir}: greedy policy on {cfg.env.name} {where}".rstrip())

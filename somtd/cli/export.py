@@ -20,6 +20,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--out", required=True, help="the .npz file to write")
     p.add_argument("--agent", type=int, default=0, help="which agent of the run (default 0)")
+    p.add_argument(
+        "--allow-import",
+        action="store_true",
+        help="load a run whose env is module:Class (imports that module: only for run directories you trust)",
+    )
     return p
 
 
@@ -28,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         args = build_parser().parse_args(argv)
-        path = export(args.run_dir, args.out, args.agent)
+        path = export(args.run_dir, args.out, args.agent, allow_import=args.allow_import)
         print(f"wrote {path}")
         return 0
 

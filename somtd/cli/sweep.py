@@ -19,7 +19,7 @@ from somtd.run.interrupt import Interrupt
 from somtd.sweep.driver import SweepOptions, make_plan, run_sweep
 from somtd.sweep.members import OBJECTIVES
 from somtd.sweep.space import SweepError
-from somtd.sweep.study import require_optuna
+from somtd.sweep.study import DEFAULT_HEARTBEAT, require_optuna
 
 INTERRUPTED = "somtd-sweep: interrupted; finishing the current step ..."
 """Printed at the first Ctrl-C."""
@@ -58,6 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--storage", default=None, help="Optuna storage: sqlite:///F, postgresql://..., journal:PATH")
     p.add_argument("--study", default=None, help="Optuna study name (default: <config stem>_sweep)")
     p.add_argument("--sampler-seed", type=int, default=None, help="seed of Optuna's TPE sampler")
+    p.add_argument(
+        "--heartbeat",
+        type=int,
+        default=DEFAULT_HEARTBEAT,
+        metavar="SECONDS",
+        help=f"--search: seconds between trial heartbeats (default {DEFAULT_HEARTBEAT}); a trial whose worker "
+        "stopped beating for twice that is failed and asked again",
+    )
     add_run_flags(p, "sweep", "config stem + _sweep_ + timestamp")
     p.add_argument("--quiet", action="store_true", help="no progress bars or final table")
     return p
@@ -82,12 +90,15 @@ def sweep_options(args: argparse.Namespace, argv: list[str]) -> SweepOptions:
         device=args.device,
         threads=args.threads,
         quiet=args.quiet,
+        heartbeat=args.heartbeat,
         argv=list(argv),
     )
 
 
 def _main(argv: list[str], inject: Any) -> int:
     args = build_parser().parse_args(argv)
+    if args.heartbeat < 1:
+        raise SweepError(f"--heartbeat: must be >= 1 second, got {args.heartbeat}")
     if args.device == "cuda" and not torch.cuda.is_available():
         raise SweepError("--device cuda: CUDA is not available on this machine")
     if args.search:

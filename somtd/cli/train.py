@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
 
 import torch
 
-from somtd.cli.args import OneLineParser, UsageError, add_run_flags
+from somtd.cli.args import OneLineParser, UsageError, add_run_flags, error_boundary
 from somtd.config import (
     Config,
-    ConfigError,
     builtin_configs,
     config_from_dict,
     describe_config,
@@ -21,7 +21,7 @@ from somtd.config import (
     read_yaml,
 )
 from somtd.population import build_population, solo_configs
-from somtd.run.rundir import CheckpointError
+from somtd.run.rundir import RunLock
 from somtd.run.training import run_training
 
 
@@ -50,8 +50,6 @@ def _resolve(args: argparse.Namespace) -> tuple[Config, Path, bool]:
         run_dir = Path(args.resume)
         if not (run_dir / "config.yaml").is_file():
             raise CliError(f"--resume {run_dir}: no config.yaml there (not a run directory)")
-        if not (run_dir / "checkpoint.pt").is_file():
-            raise CliError(f"--resume {run_dir}: no checkpoint.pt to resume from")
         if args.config or args.overrides:
             raise CliError("--resume takes the run's own config.yaml; do not pass --config or --set")
         data = read_yaml(run_dir / "config.yaml")
@@ -84,10 +82,12 @@ def _print_table(summary: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of somtd-train: 0 done, 2 bad input (one line on stderr), 130 interrupted."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
+    """Entry point of somtd-train: 0 done, 2 bad input (one line on stderr), 130 interrupted, 1 a bug (one line
+    and the path of the traceback)."""
+    where: list[Path | None] = [None]
+
+    def body() -> int:
+        args = build_parser().parse_args(argv)
         if args.threads is not None and args.threads < 1:
             raise CliError(f"--threads: must be >= 1, got {args.threads}")
         if args.device == "cuda" and not torch.cuda.is_available():
@@ -104,26 +104,37 @@ def main(argv: list[str] | None = None) -> int:
         cfg, run_dir, resume = _resolve(args)
         threads = args.threads or (1 if args.device == "cpu" else torch.get_num_threads())
         torch.set_num_threads(threads)
-        pop = build_population(solo_configs(cfg), device=args.device)
-        result = run_training(
-            cfg,
-            run_dir,
-            device=args.device,
-            threads=threads,
-            resume=resume,
-            progress=not args.quiet,
-            pop=pop,
-        )
-    except (CliError, ConfigError, CheckpointError) as exc:
-        print(f"somtd-train: error: {exc}", file=sys.stderr)
-        return 2
-    if result.interrupted:
-        print(f"somtd-train: interrupted; resume with: somtd-train --resume {run_dir}", file=sys.stderr)
-        return 130
-    if not args.quiet:
-        _print_table(result.summary)
-        print(f"run directory: {run_dir}")
-    return 0
+        # claim (new run: mkdir, the atomic claim of the name) or lock (resume) before the pre-classification
+        lock = RunLock.acquire(run_dir) if resume else RunLock.claim(run_dir)
+        where[0] = run_dir
+        try:
+            try:
+                pop = build_population(solo_configs(cfg), device=args.device)
+            except BaseException:
+                if not resume:  # nothing trained: leave nothing behind
+                    shutil.rmtree(run_dir, ignore_errors=True)
+                raise
+            result = run_training(
+                cfg,
+                run_dir,
+                device=args.device,
+                threads=threads,
+                resume=resume,
+                progress=not args.quiet,
+                pop=pop,
+                lock=lock,
+            )
+        finally:
+            lock.release()
+        if result.interrupted:
+            print(f"somtd-train: interrupted; resume with: somtd-train --resume {run_dir}", file=sys.stderr)
+            return 130
+        if not args.quiet:
+            _print_table(result.summary)
+            print(f"run directory: {run_dir}")
+        return 0
+
+    return error_boundary("somtd-train", body, (CliError,), lambda: where[0])
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -53,8 +53,27 @@ class RunLoadError(ValueError):
     """A run directory that cannot be loaded; the message is one line naming the file and the problem."""
 
 
-def read_run_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> tuple[Config, Config]:
-    """(trained config, config with ``overrides`` applied) of a run; structural overrides are refused."""
+def check_import(run_dir: Path, data: Any, allow_import: bool) -> None:
+    """Refuse a run whose ``env.name`` is ``module:Class`` (loading it would import that module) unless
+    ``allow_import``: a downloaded run directory must not run code.
+
+    Raises:
+        RunLoadError: one line naming the module.
+    """
+    env = data.get("env") if isinstance(data, dict) else None
+    name = env.get("name") if isinstance(env, dict) else None
+    if isinstance(name, str) and ":" in name and not allow_import:
+        raise RunLoadError(
+            f"{run_dir}: its config names the env {name!r}; loading it would import and run the module "
+            f"{name.split(':', 1)[0]!r}: pass --allow-import (somtd.load(..., allow_import=True)) if you trust it"
+        )
+
+
+def read_run_config(
+    run_dir: str | Path, overrides: list[str] | tuple[str, ...] = (), allow_import: bool = False
+) -> tuple[Config, Config]:
+    """(trained config, config with ``overrides`` applied) of a run; structural overrides are refused, and so
+    is a ``module:Class`` env unless ``allow_import`` (``check_import``)."""
     run_dir = Path(run_dir)
     path = run_dir / "config.yaml"
     if not run_dir.is_dir():
@@ -63,6 +82,7 @@ def read_run_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] 
         raise RunLoadError(f"{run_dir}: no config.yaml (not a run directory)")
     try:
         data = read_yaml(path)
+        check_import(run_dir, data, allow_import)
         trained = config_from_dict(data)
         for assignment in overrides:
             key = assignment.split("=", 1)[0].strip()
@@ -104,11 +124,16 @@ def load_population(
     seed: int | None = None,
     num_envs: int = 1,
     device: str | torch.device = "cpu",
+    allow_import: bool = False,
 ) -> LoadedRun:
     """Rebuild a run's population (``num_envs`` envs per agent, env seeds ``seed + k`` if given, else the
     run's) and restore its value function from ``checkpoint.pt``. The phase-1 pre-classification is skipped:
-    the checkpoint holds the trained prototypes."""
-    trained, cfg = read_run_config(run_dir, overrides)
+    the checkpoint holds the trained prototypes. A ``module:Class`` env needs ``allow_import``.
+
+    Works while a run still trains there: the checkpoint is replaced by an atomic rename, so it is read whole,
+    and nothing is written into the run directory.
+    """
+    trained, cfg = read_run_config(run_dir, overrides, allow_import)
     payload = read_run_checkpoint(run_dir, trained)
     build = dataclasses.replace(
         cfg,
@@ -283,14 +308,16 @@ def load(
     run_dir: str | Path,
     overrides: list[str] | tuple[str, ...] = (),
     device: str | torch.device = "cpu",
+    allow_import: bool = False,
 ) -> TrainedAgents:
     """Load the trained agents of ``run_dir`` (``overrides``: ``key=value`` strings as for ``--set``, e.g.
     ``["env.map=open17"]`` to act on another map). Raises ``RunLoadError`` with a one-line message."""
-    return TrainedAgents(load_population(run_dir, overrides, num_envs=1, device=device))
+    return TrainedAgents(load_population(run_dir, overrides, num_envs=1, device=device, allow_import=allow_import))
 
 
 __all__ = [
     "STRUCTURAL_KEYS",
+    "check_import",
     "LoadedRun",
     "RunLoadError",
     "TrainedAgent",

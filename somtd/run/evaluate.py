@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-
 from somtd import viz
 from somtd.run.agents import LoadedRun, load_population, read_run_config
 from somtd.run.rollout import EpisodeRecord, greedy_episodes
+from somtd.run.rundir import lock_holder
 
 EVAL_SEED_OFFSET = 1_000_000
 """Default evaluation seed = the run's seed + this (fresh env randomness, far from any training seed)."""
@@ -123,7 +123,7 @@ def khepera_frames(env: Any, rec: EpisodeRecord, agent: int) -> list[np.ndarray]
     except ImportError:
         render_world = None
     poses = np.asarray(rec.poses, dtype=np.float64)  # [T+1, 3]
-    radius = getattr(getattr(env, "params", None), "body_radius", 0.0275)
+    radius = env.params.body_radius
     frames = []
     for t in range(len(poses)):
         if render_world is not None:
@@ -186,7 +186,7 @@ def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out
                     written.append(paths[k])
         return written
     if env.kind == "khepera":
-        radius = getattr(env.params, "body_radius", 0.0275)
+        radius = env.params.body_radius
         for k, recs in enumerate(records):
             rec = recs[0]
             if kind == "png":
@@ -204,6 +204,22 @@ def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out
     raise EvalError(f"--render: no renderer for env {type(env).__name__} (use --render none)")
 
 
+def refuse_locked_output(run_dir: Path, out: Path) -> None:
+    """Raise ``EvalError`` when ``out`` lies in ``run_dir`` while a run holds that directory's lock."""
+    holder = lock_holder(run_dir)
+    if holder is None:
+        return
+    try:
+        inside = out.resolve().is_relative_to(run_dir.resolve())
+    except OSError:
+        inside = True
+    if inside:
+        raise EvalError(
+            f"{run_dir} is in use by a training run (pid {holder or 'unknown'}): nothing is written into it; "
+            "pass --out PATH outside the run directory"
+        )
+
+
 def evaluate(
     run_dir: str | Path,
     episodes: int = 1,
@@ -212,15 +228,24 @@ def evaluate(
     render_kind: str | None = None,
     out: str | Path | None = None,
     device: str = "cpu",
+    allow_import: bool = False,
 ) -> EvalResult:
-    """Python entry of somtd-eval; raises ``RunLoadError`` / ``EvalError`` with one-line messages."""
+    """Python entry of somtd-eval; raises ``RunLoadError`` / ``EvalError`` with one-line messages.
+
+    While a run trains in ``run_dir`` (its lock is held) the greedy evaluation reads its latest checkpoint, but
+    nothing is written there: an output inside the run directory (the default ``eval.<ext>``) is refused.
+    """
     if episodes < 1:
         raise EvalError(f"--episodes: must be >= 1, got {episodes}")
-    trained, _ = read_run_config(run_dir, overrides)
+    trained, _ = read_run_config(run_dir, overrides, allow_import)
+    if render_kind and render_kind != "none":
+        refuse_locked_output(Path(run_dir), Path(out) if out else Path(run_dir) / f"eval.{render_kind}")
     eval_seed = trained.seed + EVAL_SEED_OFFSET if seed is None else seed
     if eval_seed < 0:
         raise EvalError(f"--seed: must be >= 0, got {eval_seed}")
-    loaded = load_population(run_dir, overrides, seed=eval_seed, num_envs=episodes, device=device)
+    loaded = load_population(
+        run_dir, overrides, seed=eval_seed, num_envs=episodes, device=device, allow_import=allow_import
+    )
     if loaded.pop.value is None:
         raise EvalError(f"{run_dir}: the run used the random policy; there is no learned value function")
     records = greedy_episodes(loaded.pop.learner, loaded.pop.env, loaded.pop.seeds).records()

@@ -35,8 +35,10 @@ import numpy as np
 
 import somtd
 from somtd.run.agents import LoadedRun, load_population
+from somtd.run.rundir import lock_holder
 
 EXPORT_FORMAT = 1
+
 
 class ExportError(Exception):
     """Bad input to somtd-export: one line, exit 2."""
@@ -73,12 +75,22 @@ def policy_arrays(loaded: LoadedRun, agent: int = 0) -> dict[str, Any]:
     }
 
 
-def export(run_dir: str | Path, out: str | Path, agent: int = 0) -> Path:
-    """Write agent ``agent`` of ``run_dir`` to ``out`` (.npz); returns the path."""
+def export(run_dir: str | Path, out: str | Path, agent: int = 0, allow_import: bool = False) -> Path:
+    """Write agent ``agent`` of ``run_dir`` to ``out`` (.npz); returns the path.
+
+    A ``module:Class`` env needs ``allow_import``; while a run trains in ``run_dir``, ``out`` must lie outside it.
+    """
     out = Path(out)
     if out.suffix != ".npz":
         raise ExportError(f"--out {out}: expected a .npz file")
-    loaded = load_population(run_dir)
+    if out.is_dir():
+        raise ExportError(f"--out {out}: is a directory; expected a .npz file")
+    holder = lock_holder(Path(run_dir))
+    if holder is not None and out.resolve().is_relative_to(Path(run_dir).resolve()):
+        raise ExportError(
+            f"{run_dir} is in use by a training run (pid {holder or 'unknown'}): pass --out outside the run directory"
+        )
+    loaded = load_population(run_dir, allow_import=allow_import)
     arrays = policy_arrays(loaded, agent)
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(out, **arrays)

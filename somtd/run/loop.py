@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 import torch
 
 from somtd.population import Population
+from somtd.run.faults import fault_point
 
 EPISODE_COLUMNS = ("agent", "env", "episode", "return", "length", "collisions", "distance")
 """The columns of ``episodes.csv`` (one row per finished episode)."""
@@ -66,6 +67,19 @@ class LoopState:
     """Seconds of training before this process (resume)."""
     failed: torch.Tensor | None = None  # [A] bool
     """Agents whose values became NaN/inf: masked out of learning from then on."""
+    action_log: list[torch.Tensor] | None = None  # chunks [S_i, A, E] int8
+    """Every action taken since the env's reset (None: not recorded). Envs whose simulator keeps state that
+    ``get_state`` cannot capture (Khepera's pymunk warm starts) are resumed by replaying it."""
+
+    def actions(self) -> torch.Tensor | None:
+        """The action log as one tensor [S, A, E] int8 (chunks merged in place), or None if not recorded."""
+        if self.action_log is None:
+            return None
+        if len(self.action_log) != 1:
+            a, e = self.obs.shape[0], self.obs.shape[1]  # A, E
+            empty = torch.zeros(0, a, e, dtype=torch.int8)  # [0, A, E]
+            self.action_log = [torch.cat([empty, *self.action_log])]  # [S, A, E]
+        return self.action_log[0]
 
 
 def initial_loop_state(pop: Population) -> LoopState:
@@ -91,13 +105,15 @@ def train_steps(
     ls: LoopState,
     on_episodes: Callable[[list[EpisodeRow]], None] | None = None,
     should_stop: Callable[[LoopState], bool] | None = None,
+    on_step_end: Callable[[LoopState], None] | None = None,
 ) -> LoopState:
     """Run the online phase until every agent has completed its episode budget (or ``should_stop``).
 
     Each step: act (model look-ahead, epsilon-greedy), step all envs, TD(0) update for agents still training,
     bookkeeping of finished episodes. Agents that reached their budget are masked out of learning; their envs
     keep stepping so the batch keeps its shape. ``on_episodes`` sees the rows of each step that finished
-    episodes; ``should_stop`` is asked before every step.
+    episodes; ``should_stop`` is asked before every step; ``on_step_end`` sees the state at the end of every
+    step, after the env state and observations moved on: one consistent instant (a checkpoint is taken there).
     """
     env, learner = pop.env, pop.learner
     if ls.failed is None:
@@ -109,6 +125,8 @@ def train_steps(
             break
         active = (ls.episodes_done < budget).to(ls.obs.device)  # [A]
         actions = learner.act(env, ls.env_state, ls.obs, ls.step)  # [A, E]
+        if ls.action_log is not None:
+            ls.action_log.append(actions.to(device="cpu", dtype=torch.int8)[None])  # [1, A, E]
         res = env.step(ls.env_state, actions)
         td = learner.learn(ls.obs, res, active)  # [A, E]
         bad = nonfinite_agents(pop.value, td).cpu()  # [A]
@@ -129,6 +147,9 @@ def train_steps(
             if new_rows and on_episodes is not None:
                 on_episodes(new_rows)
         ls.env_state, ls.obs = res.state, res.obs
+        fault_point("step")
+        if on_step_end is not None:
+            on_step_end(ls)
     return ls
 
 

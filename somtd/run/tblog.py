@@ -39,6 +39,7 @@ class AgentBoard:
 
     def __init__(self, run_dir: Path, names: list[str], purge_steps: list[int] | None = None) -> None:
         """Open one writer per name; ``purge_steps`` [A] episodes already done (resume)."""
+        self.run_dir, self.names = Path(run_dir), list(names)
         self.writers = [
             SummaryWriter(
                 str(run_dir / name),
@@ -98,6 +99,13 @@ class AgentBoard:
         for m, v in metrics.items():
             w.add_scalar(m, v, 0)
 
+    def flush(self) -> dict[str, dict[str, int]]:
+        """Flush every writer to disk; returns writer name -> {event file name: size in bytes} (what a
+        checkpoint records, so a resume can cut off what was logged after it: ``truncate_events``)."""
+        for w in self.writers:
+            w.flush()
+        return event_sizes(self.run_dir, self.names)
+
     def close(self) -> None:
         """Flush and close every writer."""
         for w in self.writers:
@@ -105,4 +113,33 @@ class AgentBoard:
             w.close()
 
 
-__all__ = ["AgentBoard", "pictures"]
+def event_sizes(run_dir: Path, names: list[str]) -> dict[str, dict[str, int]]:
+    """Writer name -> {event file name: size in bytes} of the event files under ``run_dir/<name>``."""
+    out: dict[str, dict[str, int]] = {}
+    for name in names:
+        d = Path(run_dir) / name
+        out[name] = {f.name: f.stat().st_size for f in sorted(d.glob("events.out.tfevents.*"))} if d.is_dir() else {}
+    return out
+
+
+def truncate_events(run_dir: Path, sizes: dict[str, dict[str, int]]) -> None:
+    """Cut the event files of a resumed run back to ``sizes`` (from the checkpoint; ``AgentBoard.flush``).
+
+    TFRecord files are append-only, so a file cut at a flushed size holds exactly the events logged up to the
+    checkpoint; files created after it are removed. The resumed run then repeats no (tag, step) in the raw
+    event files. Writers the checkpoint does not name are left alone.
+    """
+    for name, files in sizes.items():
+        d = Path(run_dir) / name
+        if not d.is_dir():
+            continue
+        for f in d.glob("events.out.tfevents.*"):
+            keep = files.get(f.name)
+            if keep is None:
+                f.unlink()
+            elif f.stat().st_size > keep:
+                with open(f, "r+b") as fh:
+                    fh.truncate(keep)
+
+
+__all__ = ["AgentBoard", "event_sizes", "pictures", "truncate_events"]

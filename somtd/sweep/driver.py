@@ -26,12 +26,16 @@ from somtd.sweep.members import OBJECTIVES, MemberResult, Objective, group_membe
 from somtd.sweep.report import config_stats, format_table, rank, write_best, write_outputs
 from somtd.sweep.space import SearchDim, SweepError, expand_grid, member_config, parse_grid, parse_search, section_space
 from somtd.sweep.study import (
+    DEFAULT_HEARTBEAT,
+    Beater,
+    Leases,
     ask_batch,
     check_fingerprint,
     complete_trials,
     fail_stale_trials,
     heartbeat,
     open_study,
+    running_trials,
     safe_url,
     study_fingerprint,
     tell_batch,
@@ -84,6 +88,8 @@ class SweepOptions:
     """Torch CPU threads."""
     quiet: bool = False
     """No progress bars or final table."""
+    heartbeat: int = DEFAULT_HEARTBEAT
+    """Seconds between trial heartbeats (search); a trial whose worker missed two is failed and asked again."""
     argv: list[str] = field(default_factory=list)
     """The command line, for ``meta.json`` and ``best.yaml``."""
 
@@ -219,7 +225,12 @@ def _can_resume_dir(plan: SweepPlan) -> bool:
         return False
     try:
         meta = json.loads((plan.sweep_dir / "meta.json").read_text())
+    except (OSError, ValueError):
+        return False
+    try:
         head = (plan.sweep_dir / "sweep.csv").read_text().splitlines()[0].split(",")
+    except FileNotFoundError:  # killed before its first batch was told: nothing of it to keep
+        return meta.get("mode") == "search" and meta.get("study") == plan.study_name
     except (OSError, ValueError, IndexError):
         return False
     return meta.get("mode") == "search" and meta.get("study") == plan.study_name and head[3:-7] == plan.keys
@@ -323,22 +334,27 @@ def run_search(plan: SweepPlan, should_stop: Callable[[], bool], inject: Any = N
     """
     opts = plan.opts
     study_name = plan.study_name
-    study, storage = open_study(opts.storage, study_name, opts.sampler_seed, plan.objective.direction)
+    hb = opts.heartbeat
+    study, storage = open_study(opts.storage, study_name, opts.sampler_seed, plan.objective.direction, hb)
     check_fingerprint(study, study_fingerprint(plan.base, plan.dims, plan.objective, plan.seeds), study_name)
     meta = {"mode": "search", "study": study_name, "storage": safe_url(opts.storage), "trials": opts.trials}
     lock = _start_dir(plan, meta)  # noqa: F841 - the directory lock is held until this function returns
     batch = opts.batch or 8
     results: list[MemberResult] = []
-    beat = heartbeat(storage)
+    journal = opts.storage[len("journal:") :] if opts.storage and opts.storage.startswith("journal:") else None
+    leases = Leases(journal, hb) if journal else None  # journals have no Optuna heartbeat: lease files instead
+    beat = heartbeat(study, leases)
     while not should_stop():
-        if beat is not None:
-            fail_stale_trials(study)  # RUNNING trials of a worker that died
-        trials = ask_batch(study, plan.dims, batch, opts.trials)
+        fail_stale_trials(study, leases)  # RUNNING trials of a worker that died: failed, so they are asked again
+        trials = ask_batch(study, plan.dims, batch, opts.trials, leases.worker if leases else None)
         if not trials:
+            if complete_trials(study) < opts.trials and running_trials(study):
+                # trials of other workers still run (or died less than a grace period ago): wait for them
+                time.sleep(min(5.0, hb / 2))
+                continue
             break
-        if beat is not None:
-            beat(trials)
-        with told_or_failed(study, trials) as told:  # an error mid-batch must not leave trials RUNNING
+        # beats every heartbeat interval from a thread, through the pre-classification and training alike
+        with Beater(beat, trials, hb / 2), told_or_failed(study, trials) as told:
             configs = [dict(t.params) for t in trials]
             start = len(plan.prior.get("sweep.csv", [])) + len(results)
             members = make_members(configs, plan.base, plan.seeds, [t.number for t in trials], start=start)
@@ -357,12 +373,13 @@ def run_search(plan: SweepPlan, should_stop: Callable[[], bool], inject: Any = N
                 should_stop=should_stop,
                 progress=not opts.quiet,
                 inject=inject,
-                heartbeat=(lambda ts=trials: beat(ts)) if beat is not None else None,
             )
             results.extend(batch_results)
             tell_batch(study, trials, batch_results, told)
         _write_outputs(plan, results)
     _write_outputs(plan, results)
+    if leases is not None:
+        leases.release()
     ranked = rank(trial_stats(study), plan.objective)
     if ranked and ranked[0].mean is not None:
         write_best(plan.sweep_dir, plan.base, ranked[0], plan.seeds, plan.objective, _command(plan))

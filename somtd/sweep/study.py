@@ -13,7 +13,10 @@ import dataclasses
 import importlib.util
 import json
 import os
+import socket
+import threading
 import time
+import uuid
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -62,8 +65,15 @@ def _importable(name: str) -> bool:
     return importlib.util.find_spec(name) is not None
 
 
-def open_storage(url: str | None) -> Any:
+DEFAULT_HEARTBEAT = 60
+"""Seconds between a worker's trial heartbeats (``--heartbeat``); a trial is stale after twice that."""
+
+
+def open_storage(url: str | None, heartbeat_s: int = DEFAULT_HEARTBEAT) -> Any:
     """None: in memory; ``journal:PATH``: a journal file (several processes, one machine); else an RDB URL.
+
+    RDB storages get Optuna's heartbeat (``heartbeat_s``, grace period twice that); journals have none and get
+    ``Leases`` instead (``heartbeat``).
 
     Raises:
         SweepError: a journal without a path, or a URL without a scheme.
@@ -88,11 +98,20 @@ def open_storage(url: str | None) -> Any:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         return optuna.storages.RDBStorage(
-            url, heartbeat_interval=60, grace_period=300, engine_kwargs={"pool_pre_ping": True}
+            url,
+            heartbeat_interval=int(heartbeat_s),
+            grace_period=2 * int(heartbeat_s),
+            engine_kwargs={"pool_pre_ping": True},
         )
 
 
-def open_study(url: str | None, study_name: str, sampler_seed: int | None, direction: str) -> tuple[Any, Any]:
+def open_study(
+    url: str | None,
+    study_name: str,
+    sampler_seed: int | None,
+    direction: str,
+    heartbeat_s: int = DEFAULT_HEARTBEAT,
+) -> tuple[Any, Any]:
     """Create or load the study ``study_name`` in storage ``url`` (TPE sampler with a constant liar).
 
     Workers started together on a fresh database race to create Optuna's tables: a failure is retried three
@@ -110,7 +129,7 @@ def open_study(url: str | None, study_name: str, sampler_seed: int | None, direc
     sampler = optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True)
     for attempt in range(4):
         try:
-            storage = open_storage(url)
+            storage = open_storage(url, heartbeat_s)
             study = optuna.create_study(
                 study_name=study_name,
                 storage=storage,
@@ -163,27 +182,128 @@ def check_fingerprint(study: Any, fp: dict, study_name: str) -> None:
         )
 
 
-def heartbeat(storage: Any) -> Callable[[list[Any]], None] | None:
-    """A function recording a heartbeat for each of a list of trials, or None where the storage has none."""
-    enabled = getattr(storage, "is_heartbeat_enabled", None)
-    if enabled is None or not enabled():
+WORKER_ATTR = "somtd_worker"
+"""Trial user attribute naming the worker (its lease) that runs it (journal storages)."""
+
+
+class Leases:
+    """Liveness for storages without Optuna heartbeats (``journal:PATH``): one lease file per worker.
+
+    ``<journal>.leases/<worker>`` is rewritten at every beat; a RUNNING trial whose worker's lease is older
+    than the grace period (or missing, and the trial older than it) belongs to a dead worker and is failed.
+    """
+
+    def __init__(self, journal: str, heartbeat_s: int) -> None:
+        """Leases beside the journal file ``journal``; beats every ``heartbeat_s`` seconds, grace twice that."""
+        self.dir = Path(journal).expanduser().with_name(Path(journal).name + ".leases")
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.worker = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        self.grace = 2 * heartbeat_s
+
+    def beat(self, trials: list[Any]) -> None:
+        """Renew this worker's lease (naming its trials)."""
+        (self.dir / self.worker).write_text(" ".join(str(t.number) for t in trials))
+
+    def release(self) -> None:
+        """Drop this worker's lease (its trials were told)."""
+        (self.dir / self.worker).unlink(missing_ok=True)
+
+    def stale(self, trial: Any, now: float) -> bool:
+        """Whether RUNNING ``trial``'s worker is dead (its lease expired)."""
+        worker = trial.user_attrs.get(WORKER_ATTR)
+        lease = self.dir / worker if isinstance(worker, str) and "/" not in worker else None
+        if lease is not None and lease.is_file():
+            return now - lease.stat().st_mtime > self.grace
+        start = trial.datetime_start.timestamp() if trial.datetime_start is not None else 0.0
+        return now - start > self.grace
+
+
+def _storage_of(study: Any) -> Any:
+    return getattr(study, "_storage", None)
+
+
+def optuna_heartbeat_enabled(study: Any) -> bool:
+    """Whether the study's storage records Optuna heartbeats (RDB with ``heartbeat_interval``), asked of the
+    installed Optuna (``optuna.storages._heartbeat.is_heartbeat_enabled`` in Optuna 3 to 5)."""
+    from optuna.storages._heartbeat import BaseHeartbeat, is_heartbeat_enabled
+
+    storage = _storage_of(study)
+    return isinstance(storage, BaseHeartbeat) and bool(is_heartbeat_enabled(storage))
+
+
+def heartbeat(study: Any, leases: Leases | None = None) -> Callable[[list[Any]], None] | None:
+    """A function recording a heartbeat for each of a list of trials, or None where the storage has none.
+
+    Optuna's own heartbeat for RDB storages; the worker's lease for journals (``leases``); None in memory.
+    """
+    if leases is not None:
+        return leases.beat
+    if not optuna_heartbeat_enabled(study):
         return None
-    beat = storage.record_heartbeat
+    storage = _storage_of(study)
 
     def beat_all(trials: list[Any]) -> None:
         for t in trials:
-            beat(t._trial_id)
+            storage.record_heartbeat(t._trial_id)
 
     return beat_all
 
 
-def fail_stale_trials(study: Any) -> None:
-    """Fail the RUNNING trials of a worker that died (its heartbeat stopped)."""
-    import optuna
+class Beater:
+    """A daemon thread that beats ``beat(trials)`` every ``interval`` seconds while a batch trains, so the
+    beats go on through the pre-classification too (a context manager; the first beat is sent on entry)."""
 
+    def __init__(self, beat: Callable[[list[Any]], None] | None, trials: list[Any], interval: float) -> None:
+        """Beat ``trials`` with ``beat`` (None: do nothing) every ``interval`` seconds."""
+        self.beat, self.trials, self.interval = beat, trials, max(0.2, float(interval))
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            try:
+                self.beat(self.trials)  # type: ignore[misc]
+            except Exception:  # a missed beat is retried; the grace period covers one or two
+                pass
+
+    def __enter__(self) -> Beater:
+        """Send the first beat and start the thread."""
+        if self.beat is not None:
+            self.beat(self.trials)
+            self._thread = threading.Thread(target=self._run, name="somtd-heartbeat", daemon=True)
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Stop the thread."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+
+def fail_stale_trials(study: Any, leases: Leases | None = None) -> int:
+    """Fail the RUNNING trials of a worker that died (its heartbeat or lease stopped); returns how many."""
+    import optuna
+    from optuna.trial import TrialState
+
+    if leases is not None:
+        now = time.time()
+        n = 0
+        for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            if leases.stale(t, now):
+                try:
+                    study.tell(t.number, state=TrialState.FAIL)
+                    n += 1
+                except Exception:  # another worker failed it first
+                    pass
+        return n
+    if not optuna_heartbeat_enabled(study):
+        return 0
+    before = len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,)))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         optuna.storages.fail_stale_trials(study)
+    return len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,))) - before
 
 
 def live_trials(study: Any) -> list[Any]:
@@ -193,6 +313,13 @@ def live_trials(study: Any) -> list[Any]:
     return study.get_trials(deepcopy=False, states=tuple(TrialState[s] for s in LIVE_STATES))
 
 
+def running_trials(study: Any) -> int:
+    """How many trials of the study are RUNNING (over all workers)."""
+    from optuna.trial import TrialState
+
+    return len(study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)))
+
+
 def complete_trials(study: Any) -> int:
     """How many trials of the study are complete (over all workers)."""
     from optuna.trial import TrialState
@@ -200,10 +327,13 @@ def complete_trials(study: Any) -> int:
     return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
 
 
-def ask_batch(study: Any, dims: list[SearchDim], batch: int, total: int) -> list[Any]:
+def ask_batch(
+    study: Any, dims: list[SearchDim], batch: int, total: int, worker: str | None = None
+) -> list[Any]:
     """Ask up to ``batch`` trials without taking the study past ``total`` live trials.
 
-    The count is checked before asking; a trial that another worker's concurrent ask pushed past the total
+    ``worker`` (journal leases) is stored on each trial. The count is checked before asking; a trial that
+    another worker's concurrent ask pushed past the total
     (trial numbers are assigned atomically, so the first ``total`` live numbers win) is told FAIL, never run.
     """
     from optuna.trial import TrialState
@@ -220,6 +350,8 @@ def ask_batch(study: Any, dims: list[SearchDim], batch: int, total: int) -> list
             t.set_user_attr("surplus", True)
             study.tell(t, state=TrialState.FAIL)
             break
+        if worker is not None:
+            t.set_user_attr(WORKER_ATTR, worker)
         asked.append(t)
     return asked
 
@@ -276,7 +408,11 @@ def trial_stats(study: Any) -> list[ConfigStats]:
 
 
 __all__ = [
+    "DEFAULT_HEARTBEAT",
     "LIVE_STATES",
+    "WORKER_ATTR",
+    "Beater",
+    "Leases",
     "ask_batch",
     "check_fingerprint",
     "complete_trials",
@@ -285,8 +421,10 @@ __all__ = [
     "heartbeat",
     "live_trials",
     "open_storage",
+    "optuna_heartbeat_enabled",
     "open_study",
     "require_optuna",
+    "running_trials",
     "safe_url",
     "study_fingerprint",
     "tell_batch",

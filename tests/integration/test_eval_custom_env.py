@@ -35,9 +35,11 @@ def test_corridor_learns_the_optimal_path(value: str, tmp_path: Path, monkeypatc
     assert summary["shortest_path"] == 6  # from cell 3 to cell 9
     assert agent["greedy_length"] == 6 and agent["greedy_return"] == -6.0
     # the learned values order the cells: closer to the goal is better
-    from somtd.run.agents import load
+    from somtd.run.agents import RunLoadError, load
 
-    a = load(run)[0]
+    with pytest.raises(RunLoadError, match="allow-import"):
+        load(run)  # a run directory naming module:Class does not import it unasked
+    a = load(run, allow_import=True)[0]
     cells = [[c / 9] for c in range(3, 9)]
     vals = a.value(cells)
     assert all(vals[i] < vals[i + 1] for i in range(len(vals) - 1)), vals
@@ -45,5 +47,7 @@ def test_corridor_learns_the_optimal_path(value: str, tmp_path: Path, monkeypatc
     with pytest.raises(ValueError, match="next_obs"):
         a.act([3 / 9])  # the corridor env has no state_from_obs
     # somtd-eval works for it too (no renderer for a custom env: --render none)
-    assert eval_main([str(run), "--render", "none"]) == 0
+    assert eval_main([str(run), "--render", "none"]) == 2
+    assert "--allow-import" in capsys.readouterr().err
+    assert eval_main([str(run), "--render", "none", "--allow-import"]) == 0
     assert "-6.00" in capsys.readouterr().out
