@@ -6,19 +6,20 @@ agents: 1              # A: independent learners batched together; agent k uses 
 
 env:
   name: gridworld
-  map: paper17         # 17x17, start top-left, goal bottom-right, shortest path 52 moves (53 cells)
   num_envs: 1          # E: parallel envs per agent
-  max_steps: 1000
+  max_steps: 1000      # the gridworld's own cap
+  gridworld:
+    map: paper17       # 17x17, start top-left, goal bottom-right, shortest path 52 moves (53 cells)
 
 agent:
   learner: td0_model   # TD(0) value iteration with a one-step model look-ahead
   value: som
-  readout: soft        # 'winner' is the paper's readout; see docs/results/gridworld.md
-  soft_width: 0.6        # soft readout width in prototype spacings (tuned: docs/results/gridworld.md)
   gamma: 1.0
   epsilon: 0.0         # optimistic init (0 with costs of -1) explores systematically
   value_init: 0.0
   som:
+    readout: soft      # 'winner' is the paper's readout; see docs/results/gridworld.md
+    soft_width: 0.6    # soft readout width in prototype spacings (tuned: docs/results/gridworld.md)
     rows: 10
     cols: 10
     neighbourhood: gaussian

@@ -6,17 +6,19 @@ agents: 1
 
 env:
   name: gridworld
-  map: paper17
   num_envs: 1
   max_steps: 1000
+  gridworld:
+    map: paper17
 
 agent:
   learner: td0_model
   value: table
-  table_alpha: 1.0
   gamma: 1.0
   epsilon: 0.0
   value_init: 0.0
+  table:
+    alpha: 1.0         # 1 is the paper's eq. 5
 
 logging:
   checkpoint_every: 50

@@ -7,22 +7,23 @@ agents: 1
 
 env:
   name: khepera
-  arena: office          # built-in arena (empty, office, cluttered) or a path to an arena YAML file
   num_envs: 1
   max_steps: 50          # the paper's episode length
-  forward_reward: 0.0    # the paper's reward: -1 per step ending in contact, nothing for moving
-  collision_ends_episode: false
+  khepera:
+    arena: office        # built-in arena (empty, office, cluttered) or a path to an arena YAML file
+    forward_reward: 0.0  # the paper's reward: -1 per step ending in contact, nothing for moving
+    collision_ends_episode: false
 
 agent:
   learner: td0_model
   value: som
-  readout: winner        # the paper's readout
   gamma: 1.0
   epsilon: 0.01
   value_init: 0.0
   model_reward: false    # the look-ahead sees only V(predicted next sensors): collisions are learned through V
   bootstrap_truncated: false   # with gamma = 1 the 50-step limit is the end of the return
   som:
+    readout: winner      # the paper's readout
     rows: 30
     cols: 30
     neighbourhood: gaussian

@@ -7,25 +7,26 @@
 # The readout is the paper's winner readout: there online.sigma is the width of the eq. 7 neighbourhood and
 # matters (a 3-seed trial: sigma 0.25-0.5 reached the optimum on most seeds, 1-2 on none). With the soft
 # readout and refine off, online.sigma is unused (the soft kernel replaces the neighbourhood): sweep
-# agent.soft_width there instead.
+# agent.som.soft_width there instead.
 seed: 0
 episodes: 100
 agents: 10             # seeds; somtd-sweep's --seeds defaults to this
 
 env:
   name: gridworld
-  map: paper17         # 17x17, start top-left, goal bottom-right, shortest path 52 moves (53 cells)
   num_envs: 1
   max_steps: 1000
+  gridworld:
+    map: paper17       # 17x17, start top-left, goal bottom-right, shortest path 52 moves (53 cells)
 
 agent:
   learner: td0_model   # TD(0) value iteration with a one-step model look-ahead
   value: som
-  readout: winner      # the paper's readout (eq. 1)
   gamma: 1.0
   epsilon: 0.0         # optimistic init (0 with costs of -1) explores systematically
   value_init: 0.0
   som:
+    readout: winner    # the paper's readout (eq. 1)
     rows: 10
     cols: 10
     neighbourhood: gaussian

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,8 +30,8 @@ PER_AGENT_KEYS = (
     "agent.gamma",
     "agent.epsilon",
     "agent.value_init",
-    "agent.soft_width",
-    "agent.table_alpha",
+    "agent.som.soft_width",
+    "agent.table.alpha",
     "pretrain.sigma_start",
     "pretrain.sigma_end",
     "pretrain.eta_start",
@@ -43,6 +44,11 @@ PER_AGENT_KEYS = (
     "logging.eval_every",
     "logging.tensorboard",
 )
+
+
+USER_ENV_MAX_STEPS = 1000
+"""``env.max_steps`` of a ``module:Class`` env when neither the config nor the class's ``max_steps`` default
+sets it."""
 
 
 def group_key(cfg: Config) -> tuple[tuple[str, Any], ...]:
@@ -63,6 +69,16 @@ def _per_agent(cfgs: list[Config], path: str, device: torch.device) -> torch.Ten
     return torch.tensor(vals, dtype=torch.float32, device=device)  # [A]
 
 
+def _own_max_steps(cls: Any) -> int:
+    """A user env class's own default of its ``max_steps`` argument, else ``USER_ENV_MAX_STEPS``."""
+    try:
+        default = inspect.signature(cls).parameters["max_steps"].default
+    except (KeyError, TypeError, ValueError):
+        return USER_ENV_MAX_STEPS
+    ok = isinstance(default, int) and not isinstance(default, bool) and default >= 1
+    return default if ok else USER_ENV_MAX_STEPS
+
+
 def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.device) -> EnvBase:
     """Construct and check (``check_env``) the batched env named by ``env.name``.
 
@@ -74,31 +90,31 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
         from somtd.envs.gridworld import GridWorld, MapError, load_map
 
         try:
-            grid_map = load_map(e.map)
+            grid_map = load_map(e.gridworld.map)
         except MapError as exc:
-            raise ConfigError(f"env.map: {exc}") from None
+            raise ConfigError(f"env.gridworld.map: {exc}") from None
         return check_env(GridWorld(grid_map, num_agents, e.num_envs, e.max_steps, seeds, device=device), e.name)
     if e.name == "khepera":
         from somtd.envs.khepera.arena import ArenaError, load_arena
         from somtd.envs.khepera.env import KheperaEnv
 
         try:
-            arena = load_arena(e.arena)
+            arena = load_arena(e.khepera.arena)
         except ArenaError as exc:
-            raise ConfigError(f"env.arena: {exc}") from None
-        params = dataclasses.replace(
-            e.khepera, forward_reward=e.forward_reward, collision_ends_episode=e.collision_ends_episode
-        )
-        env = KheperaEnv(arena, params, num_agents, e.num_envs, e.max_steps, seeds, device=device)
+            raise ConfigError(f"env.khepera.arena: {exc}") from None
+        env = KheperaEnv(arena, e.khepera.params(), num_agents, e.num_envs, e.max_steps, seeds, device=device)
         return check_env(env, e.name)
+    if e.name.startswith("gym:"):
+        raise ConfigError(f"env.name: {e.name}: Gymnasium envs are not supported yet (env.gym is reserved)")
     if ":" in e.name:
         mod_name, _, cls_name = e.name.partition(":")
         try:
             cls = getattr(importlib.import_module(mod_name), cls_name)
         except (ImportError, AttributeError) as exc:
             raise ConfigError(f"env.name: cannot load {e.name!r}: {exc}") from None
+        max_steps = e.max_steps if e.max_steps is not None else _own_max_steps(cls)
         try:
-            env = cls(num_agents=num_agents, num_envs=e.num_envs, max_steps=e.max_steps, seeds=seeds, device=device)
+            env = cls(num_agents=num_agents, num_envs=e.num_envs, max_steps=max_steps, seeds=seeds, device=device)
         except Exception as exc:  # a user's constructor: any failure is a bad env.name, reported in one line
             msg = " ".join(str(exc).split()) or type(exc).__name__
             raise ConfigError(f"env.name: {e.name} failed to construct: {type(exc).__name__}: {msg}") from None

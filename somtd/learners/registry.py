@@ -2,7 +2,7 @@
 
 Each entry builds the learner of a population from a ``LearnerContext`` and declares what it needs: a value
 function at all (``random`` does not), action values (``qlearning``: the value registry then builds a Q-SOM)
-and the env's model (``td0_model``). Planning is an option of ``td0_model`` (``agent.planning_steps > 0``
+and the env's model (``td0_model``). Planning is an option of ``td0_model`` (``agent.planning.steps > 0``
 builds a ``PlanningTD0``).
 """
 
@@ -52,7 +52,7 @@ class LearnerEntry:
 
 
 def build_td0(ctx: LearnerContext) -> TD0Model:
-    """TD(0) with the model's look-ahead; with ``agent.planning_steps > 0`` plus Dyna planning."""
+    """TD(0) with the model's look-ahead; with ``agent.planning.steps > 0`` plus Dyna planning."""
     a = ctx.agent
     common: dict[str, Any] = {
         "gamma": ctx.per_agent("agent.gamma"),
@@ -61,13 +61,13 @@ def build_td0(ctx: LearnerContext) -> TD0Model:
         "model_reward": a.model_reward,
         "bootstrap_truncated": a.bootstrap_truncated,
     }
-    if a.planning_steps > 0:
+    if a.planning.steps > 0:
         return PlanningTD0(
             ctx.value,
-            planning_steps=a.planning_steps,
-            planning_batch=a.planning_batch,
-            planning_buffer=a.planning_buffer,
-            lower_only=a.planning_lower_only,
+            planning_steps=a.planning.steps,
+            planning_batch=a.planning.batch,
+            planning_buffer=a.planning.buffer,
+            lower_only=a.planning.lower_only,
             **common,
         )
     return TD0Model(ctx.value, **common)

@@ -73,8 +73,8 @@ def build_som(ctx: ValueContext) -> SomValueMap | QSomMap:
         eta=ctx.per_agent("online.eta"),
         eta2=ctx.per_agent("online.eta2"),
         refine=o.refine,
-        readout=a.readout,
-        soft_width=ctx.per_agent("agent.soft_width"),
+        readout=a.som.readout,
+        soft_width=ctx.per_agent("agent.som.soft_width"),
         neighbourhood_name=a.som.neighbourhood,
         **extra,
     )
@@ -88,7 +88,7 @@ def build_table(ctx: ValueContext) -> TableValue:
         ctx.num_states,
         ctx.state_index,
         value_init=ctx.per_agent("agent.value_init"),
-        alpha=ctx.per_agent("agent.table_alpha"),
+        alpha=ctx.per_agent("agent.table.alpha"),
     )
 
 

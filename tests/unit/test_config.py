@@ -48,9 +48,9 @@ def test_bad_config_names_the_key(data, needle):
 def test_set_overrides_parse_yaml_scalars_and_reject_unknown_keys(tmp_path):
     p = tmp_path / "c.yaml"
     p.write_text("agent:\n  epsilon: 0.1\n")
-    cfg = load_config(p, ["agent.epsilon=0.25", "agent.som.rows=4", "online.refine=false", "env.map=tiny5"])
+    cfg = load_config(p, ["agent.epsilon=0.25", "agent.som.rows=4", "online.refine=false", "env.gridworld.map=tiny5"])
     assert cfg.agent.epsilon == 0.25 and cfg.agent.som.rows == 4 and cfg.online.refine is False
-    assert cfg.env.map == "tiny5"
+    assert cfg.env.gridworld.map == "tiny5"
     with pytest.raises(ConfigError, match="agent.sommm: unknown key"):
         load_config(p, ["agent.sommm.rows=3"])
     with pytest.raises(ConfigError, match="expected KEY=VALUE"):
@@ -72,6 +72,6 @@ def test_warnings_for_settings_that_do_nothing():
     from somtd.config import config_warnings
 
     assert any("online.sigma has no effect" in w for w in config_warnings(load_config("gridworld.yaml")))
-    assert config_warnings(load_config("gridworld.yaml", ["agent.readout=winner"])) == []
+    assert config_warnings(load_config("gridworld.yaml", ["agent.som.readout=winner"])) == []
     assert config_warnings(load_config("khepera.yaml")) == []  # winner readout with refinement
     assert config_warnings(load_config("khepera.yaml", ["agent.learner=random"])) == []
