@@ -225,7 +225,7 @@ def _config(kind: str, a: int, e: int, pretrain_epochs: int | None) -> Any:
     ov = [f"agents={a}", f"env.num_envs={e}", "episodes=1000000000"]
     if kind == "table":
         return load_config(ROOT / "configs" / "gridworld_table.yaml", ov)
-    ov.append(f"agent.readout={kind}")
+    ov.append(f"agent.som.readout={kind}")
     if pretrain_epochs is not None:
         ov.append(f"pretrain.epochs={pretrain_epochs}")
     return load_config(ROOT / "configs" / "gridworld.yaml", ov)

@@ -23,7 +23,7 @@ SEEDS, EPISODES, LAST = 10, 60, 10
 
 
 def measure(arena: str, consolidation: bool) -> str:
-    overrides = [f"agents={SEEDS}", f"episodes={EPISODES}", f"env.arena={arena}"]
+    overrides = [f"agents={SEEDS}", f"episodes={EPISODES}", f"env.khepera.arena={arena}"]
     cfg = load_config("khepera.yaml", [*overrides, f"consolidation.enabled={str(consolidation).lower()}"])
     pop = build_population(solo_configs(cfg))
     ls = initial_loop_state(pop)

@@ -36,8 +36,8 @@ GRID_METHODS = {
     "table": ("configs/gridworld_table.yaml", []),
     "som": ("configs/gridworld.yaml", []),
     "qsom": ("configs/gridworld.yaml", ["agent.learner=qlearning"]),
-    "som_plan": ("configs/gridworld.yaml", ["agent.planning_steps=4", "agent.planning_batch=16"]),
-    "table_plan": ("configs/gridworld_table.yaml", ["agent.planning_steps=4", "agent.planning_batch=16"]),
+    "som_plan": ("configs/gridworld.yaml", ["agent.planning.steps=4", "agent.planning.batch=16"]),
+    "table_plan": ("configs/gridworld_table.yaml", ["agent.planning.steps=4", "agent.planning.batch=16"]),
     "som_consol": ("configs/gridworld.yaml", ["consolidation.enabled=true"]),
 }
 KHEPERA_METHODS = {
@@ -46,7 +46,7 @@ KHEPERA_METHODS = {
     "som": [],
     "qsom": ["agent.learner=qlearning"],
     "som_consol": ["consolidation.enabled=true"],
-    "som_plan": ["agent.planning_steps=4", "agent.planning_batch=16"],
+    "som_plan": ["agent.planning.steps=4", "agent.planning.batch=16"],
 }
 LABELS = {
     "table": "table TD(0) (model)",
@@ -87,7 +87,7 @@ def grid_part(seeds: int, episodes: int, methods: list[str], maps: list[str]) ->
     for m in maps:
         for name in methods:
             path, extra = GRID_METHODS[name]
-            pop, rows, secs = _run(path, [*extra, f"env.map={m}", f"agents={seeds}", f"episodes={episodes}"])
+            pop, rows, secs = _run(path, [*extra, f"env.gridworld.map={m}", f"agents={seeds}", f"episodes={episodes}"])
             sp = pop.env.shortest_path_length
             greedy = greedy_rollout(pop).greedy_lengths()
             eto = []
@@ -115,7 +115,7 @@ def khepera_part(seeds: int, episodes: int, methods: list[str]) -> dict:
         for name in methods:
             pop, rows, secs = _run(
                 "configs/khepera.yaml",
-                [*KHEPERA_METHODS[name], f"env.arena={arena}", f"agents={seeds}", f"episodes={episodes}"],
+                [*KHEPERA_METHODS[name], f"env.khepera.arena={arena}", f"agents={seeds}", f"episodes={episodes}"],
             )
             col, dist, col_first = [], [], []
             for k in range(pop.num_agents):

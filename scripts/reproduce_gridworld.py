@@ -36,8 +36,8 @@ METHODS = {
     "table": ("configs/gridworld_table.yaml", []),
     "som8": ("configs/gridworld_som8.yaml", []),
     "som10": ("configs/gridworld.yaml", []),
-    "som8_winner": ("configs/gridworld_som8.yaml", ["agent.readout=winner", "online.sigma=0.1"]),
-    "som10_winner": ("configs/gridworld.yaml", ["agent.readout=winner", "online.sigma=0.1"]),
+    "som8_winner": ("configs/gridworld_som8.yaml", ["agent.som.readout=winner", "online.sigma=0.1"]),
+    "som10_winner": ("configs/gridworld.yaml", ["agent.som.readout=winner", "online.sigma=0.1"]),
 }
 LABELS = {
     "table": "look-up table (289)",

@@ -39,7 +39,7 @@ METHODS = {
     "table": ["agent.value=table", "agent.model_reward=false"],
     "random": ["agent.learner=random"],
     "som_model_reward": ["agent.model_reward=true"],
-    "som_forward": ["agent.model_reward=false", "env.forward_reward=5.0"],
+    "som_forward": ["agent.model_reward=false", "env.khepera.forward_reward=5.0"],
 }
 LABELS = {
     "som": "SOM 30x30, V only (figure 6 setting)",
