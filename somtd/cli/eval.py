@@ -63,7 +63,9 @@ def main(argv: list[str] | None = None) -> int:
             allow_import=args.allow_import,
         )
         cfg = result.run.config
-        where = cfg.env.map if cfg.env.name == "gridworld" else cfg.env.arena if cfg.env.name == "khepera" else ""
+        sub = getattr(cfg.env, cfg.env.name, None)  # the env's own section (env.gridworld / env.khepera)
+        key = "map" if cfg.env.name == "gridworld" else "arena"
+        where = getattr(sub, key, getattr(cfg.env, key, "")) if cfg.env.name in ("gridworld", "khepera") else ""
         print(f"{result.run.run_dir}: greedy policy on {cfg.env.name} {where}".rstrip())
         print(format_table(result.table()))
         for p in result.outputs:
