@@ -100,8 +100,11 @@ def one_line(exc: BaseException) -> str:
 
 
 def write_traceback(where: Path | None) -> Path:
-    """Write the current exception's full traceback to ``<where>/error.log`` (``where`` an existing run
-    directory), else to a fresh file in the system temp directory; returns the file."""
+    """Write the current exception's full traceback to a file and return its path.
+
+    ``<where>/error.log`` when ``where`` is an existing run directory, else a fresh file in the system temp
+    directory.
+    """
     text = traceback.format_exc()
     if where is not None and Path(where).is_dir():
         path = Path(where) / "error.log"

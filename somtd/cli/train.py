@@ -82,8 +82,10 @@ def _print_table(summary: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of somtd-train: 0 done, 2 bad input (one line on stderr), 130 interrupted, 1 a bug (one line
-    and the path of the traceback)."""
+    """Entry point of somtd-train: 0 done, 2 bad input, 130 interrupted, 1 a bug.
+
+    Every failure is one line on stderr (a bug's names the file holding its traceback).
+    """
     where: list[Path | None] = [None]
 
     def body() -> int:

@@ -1,5 +1,6 @@
-"""Fault injection for the reliability tests: ``SOMTD_FAULT=NAME[@N]`` SIGKILLs the process at the N-th time
-(default 1st) the code passes the named point.
+"""Fault injection for the reliability tests: ``SOMTD_FAULT=NAME[@N]`` SIGKILLs at a named point.
+
+The process is killed the N-th time (default 1st) the code passes the named point.
 
 Points: ``step`` (the end of a training step, after the state update; N = the step number), and for every
 atomic write of a run file ``FILE:opened`` (temp file created, nothing written), ``FILE:written`` (data written,
@@ -43,9 +44,11 @@ def write_points(filename: str) -> list[str]:
 
 
 def serve() -> None:
-    """A fork server for fault tests: reads JSON lines ``{"argv": [...], "fault": "NAME@N" | null}`` on stdin,
-    runs ``somtd-train`` with them in a forked child (torch imported once) and prints each child's exit status
-    (negative: killed by that signal) on stdout."""
+    """A fork server for fault tests (torch is imported once, children are forked).
+
+    Reads JSON lines ``{"argv": [...], "fault": "NAME@N" | null}`` on stdin, runs ``somtd-train`` with them in
+    a forked child and prints each child's exit status (negative: killed by that signal) on stdout.
+    """
     import json
     import sys
 

@@ -106,9 +106,11 @@ def replay_env(env: Any, start: Any, actions: torch.Tensor) -> Any:
 
 
 def restore(path: Path, pop: Population, template: LoopState) -> LoopState:
-    """Restore value function, learner and loop state from checkpoint ``path``; ``CheckpointError`` (one
-    line) when it cannot. Envs in ``REPLAY_KINDS`` replay the checkpoint's action log from ``template``'s
-    fresh reset (exact), checked against the checkpointed env state."""
+    """Restore value function, learner and loop state from checkpoint ``path``.
+
+    Envs in ``REPLAY_KINDS`` replay the checkpoint's action log from ``template``'s fresh reset (exact),
+    checked against the checkpointed env state. Raises ``CheckpointError`` (one line) when it cannot.
+    """
     payload = read_checkpoint(path, config_to_dict(pop.cfgs[0]), map_location=pop.seeds.device)
     if not torch.equal(payload["seeds"].cpu(), pop.seeds.cpu()):
         raise CheckpointError(f"{path}: checkpoint seeds do not match the config")

@@ -223,8 +223,10 @@ def _storage_of(study: Any) -> Any:
 
 
 def optuna_heartbeat_enabled(study: Any) -> bool:
-    """Whether the study's storage records Optuna heartbeats (RDB with ``heartbeat_interval``), asked of the
-    installed Optuna (``optuna.storages._heartbeat.is_heartbeat_enabled`` in Optuna 3 to 5)."""
+    """Whether the study's storage records Optuna heartbeats (RDB with ``heartbeat_interval``).
+
+    Asked of the installed Optuna (``optuna.storages._heartbeat.is_heartbeat_enabled``, Optuna 3 to 5).
+    """
     from optuna.storages._heartbeat import BaseHeartbeat, is_heartbeat_enabled
 
     storage = _storage_of(study)
@@ -250,8 +252,10 @@ def heartbeat(study: Any, leases: Leases | None = None) -> Callable[[list[Any]],
 
 
 class Beater:
-    """A daemon thread that beats ``beat(trials)`` every ``interval`` seconds while a batch trains, so the
-    beats go on through the pre-classification too (a context manager; the first beat is sent on entry)."""
+    """A daemon thread that beats ``beat(trials)`` every ``interval`` seconds while a batch trains.
+
+    The beats go on through the pre-classification too (a context manager; the first beat is sent on entry).
+    """
 
     def __init__(self, beat: Callable[[list[Any]], None] | None, trials: list[Any], interval: float) -> None:
         """Beat ``trials`` with ``beat`` (None: do nothing) every ``interval`` seconds."""
@@ -327,9 +331,7 @@ def complete_trials(study: Any) -> int:
     return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
 
 
-def ask_batch(
-    study: Any, dims: list[SearchDim], batch: int, total: int, worker: str | None = None
-) -> list[Any]:
+def ask_batch(study: Any, dims: list[SearchDim], batch: int, total: int, worker: str | None = None) -> list[Any]:
     """Ask up to ``batch`` trials without taking the study past ``total`` live trials.
 
     ``worker`` (journal leases) is stored on each trial. The count is checked before asking; a trial that
