@@ -23,7 +23,7 @@ sys.path.insert(0, str(REPO / "tests" / "integration"))
 
 from test_faults_kill import GRID, KHEPERA, argv, faults  # noqa: E402
 
-from somtd.run.faults import ForkServer  # noqa: E402
+from somtd.cli.faultserver import ForkServer  # noqa: E402
 
 
 def kills(

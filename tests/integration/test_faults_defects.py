@@ -120,7 +120,7 @@ def test_two_new_runs_one_name(tmp_path: Path) -> None:
 def test_tensorboard_repeats_no_step_after_resume(tmp_path: Path) -> None:
     from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
 
-    from somtd.run.faults import ForkServer
+    from somtd.cli.faultserver import ForkServer
 
     s = ForkServer()
     try:

@@ -1,7 +1,7 @@
 """Kill injection (issue 11): somtd-train SIGKILLed at random steps and at every stage of a checkpoint write,
 resumed each time, ends with the episodes.csv and summary.json of an uninterrupted run (gridworld and Khepera).
 
-Children are forked from one server process (``somtd.run.faults.ForkServer``: torch imported once), so a kill
+Children are forked from one server process (``somtd.cli.faultserver.ForkServer``: torch imported once), so a kill
 and its resume cost the run's own time, not an interpreter start.
 """
 
@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from somtd.run.faults import ForkServer, write_points
+from somtd.cli.faultserver import ForkServer
+from somtd.run.faults import write_points
 
 REPO = Path(__file__).resolve().parents[2]
 sys_path = str(REPO / "tests")
