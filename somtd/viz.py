@@ -70,8 +70,10 @@ def figure_to_array(fig: Figure) -> np.ndarray:
 
 
 def save_png(image: np.ndarray | Figure, path: str | Path, max_bytes: int | None = 100_000) -> Path:
-    """Write an HWC uint8 image (or a figure) as an optimised PNG; returns the path. An RGB encoding larger
-    than ``max_bytes`` is written as a 256-colour palette PNG instead (None: never)."""
+    """Write an HWC uint8 image (or a figure) as an optimised PNG; returns the path.
+
+    An RGB encoding larger than ``max_bytes`` is written as a 256-colour palette PNG instead (None: never).
+    """
     arr = figure_to_array(image) if isinstance(image, Figure) else np.asarray(image)  # [H, W, 3]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -175,8 +177,11 @@ def gridworld_value_figure(
     title: str | None = None,
     dpi: int = DPI,
 ) -> Figure:
-    """Heatmap of ``values`` [H, W] (NaN or walls hidden) with walls ``walls`` [H, W] bool, the path
-    ``path`` [L, 2] in (row, col) cell units drawn on top, start square and goal star."""
+    """Heatmap of ``values`` [H, W] (NaN or walls hidden) with walls, path, start and goal.
+
+    The walls are ``walls`` [H, W] bool; the path ``path`` [L, 2] in (row, col) cell units is drawn on top,
+    with a start square and a goal star.
+    """
     walls = np.asarray(walls, dtype=bool)  # [H, W]
     vals = np.array(_numpy(values), dtype=np.float64)  # [H, W]
     if vals.shape != walls.shape:
@@ -223,8 +228,10 @@ def gridworld_value_image(
 
 
 def topology_segments(points: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """Line segments [L, 2, P] between 4-neighbour neurons of a rows x cols map (neuron n at row n // cols,
-    column n % cols), for points [N, P]; L = rows * (cols - 1) + (rows - 1) * cols."""
+    """Line segments [L, 2, P] between 4-neighbour neurons of a rows x cols map, for points [N, P].
+
+    Neuron n is at row n // cols, column n % cols; L = rows * (cols - 1) + (rows - 1) * cols.
+    """
     p = np.asarray(points, dtype=np.float64).reshape(rows, cols, -1)  # [R, C, P]
     horiz = np.stack((p[:, :-1], p[:, 1:]), axis=2).reshape(-1, 2, p.shape[-1])  # [R*(C-1), 2, P]
     vert = np.stack((p[:-1], p[1:]), axis=2).reshape(-1, 2, p.shape[-1])  # [(R-1)*C, 2, P]
@@ -243,10 +250,12 @@ def gridworld_neurons_figure(
     title: str | None = None,
     dpi: int = DPI,
 ) -> Figure:
-    """The map in grid space: ``prototypes`` [N, 2] in observation space (scaled to cells with the walls'
-    shape), 4-neighbour links between them, over the walls; neurons coloured by ``neuron_values`` [N] if
-    given.
-    ``path`` [L, 2] (row, col) is drawn faintly underneath."""
+    """The map in grid space: prototypes and their 4-neighbour links over the walls.
+
+    ``prototypes`` [N, 2] are in observation space (scaled to cells with the walls' shape), with 4-neighbour
+    links between them, drawn over the walls; neurons are coloured by ``neuron_values`` [N] if given.
+    ``path`` [L, 2] (row, col) is drawn faintly underneath.
+    """
     walls = np.asarray(walls, dtype=bool)  # [H, W]
     h, w = walls.shape
     rc = obs_to_cells(prototypes, h, w).reshape(-1, 2)  # [N, 2]
@@ -296,8 +305,10 @@ def gridworld_neurons_image(
 def gridworld_path_frames(
     walls: np.ndarray, values: np.ndarray, path: np.ndarray, cell_px: int = 12
 ) -> list[np.ndarray]:
-    """Animation frames [H', W', 3] uint8 of an agent walking ``path`` [L, 2] (row, col) over the value
-    heatmap: cheap numpy raster (one ``cell_px`` square per cell), one frame per position."""
+    """Animation frames [H', W', 3] uint8 of an agent walking ``path`` [L, 2] (row, col) over the value heatmap.
+
+    A cheap numpy raster (one ``cell_px`` square per cell), one frame per position.
+    """
     walls = np.asarray(walls, dtype=bool)  # [H, W]
     vals = np.array(_numpy(values), dtype=np.float64)  # [H, W]
     finite = vals[~walls & np.isfinite(vals)]
@@ -323,8 +334,10 @@ def gridworld_path_frames(
 
 
 def _draw_arena(ax: Any, arena: Any) -> None:
-    """Desk outline, boxes and circles of a ``somtd.envs.khepera.Arena`` (duck-typed: ``size``, ``boxes``
-    with ``corners()``, ``circles`` with ``center`` and ``radius``)."""
+    """Desk outline, boxes and circles of a ``somtd.envs.khepera.Arena``.
+
+    Duck-typed: ``size``, ``boxes`` with ``corners()``, ``circles`` with ``center`` and ``radius``.
+    """
     w, h = arena.size
     ax.add_patch(Rectangle((0, 0), w, h, fill=True, fc="#fbf7ee", ec="#303030", lw=2.0, zorder=0))
     polys = [Polygon(np.asarray(b.corners()), closed=True) for b in getattr(arena, "boxes", ())]
@@ -349,9 +362,12 @@ def khepera_trajectory_figure(
     title: str | None = None,
     dpi: int = DPI,
 ) -> Figure:
-    """Top-down view of one episode: ``poses`` [T, 3] (x, y, heading; metres, radians, the arena's local
-    frame) as a path, the robot drawn at start (hollow) and end (filled, with a heading tick), and the steps
-    in ``collisions`` [T] bool marked with red crosses."""
+    """Top-down view of one episode: the path, the robot at start and end, and collisions.
+
+    ``poses`` [T, 3] (x, y, heading; metres, radians, the arena's local frame) are drawn as a path, the robot
+    at start (hollow) and end (filled, with a heading tick), and the steps in ``collisions`` [T] bool are
+    marked with red crosses.
+    """
     p = np.asarray(_numpy(poses), dtype=np.float64).reshape(-1, 3)  # [T, 3]
     w, h = arena.size
     fig = new_figure(5.0, 5.0 * h / w + 0.5, dpi=dpi)
@@ -408,9 +424,11 @@ def robot_glyph_polygons(
     sensor_positions: np.ndarray | None = None,
     sensor_angles: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Sensor wedges [N, S, 3, 2] (triangles) for N robots at ``centres`` [N, 2] facing up (+y): wedge s
-    starts at the sensor's position on the body and points along its direction, with length
-    ``wedge_length * activation`` (``activations`` [N, S] in [0, 1])."""
+    """Sensor wedges [N, S, 3, 2] (triangles) for N robots at ``centres`` [N, 2] facing up (+y).
+
+    Wedge s starts at the sensor's position on the body and points along its direction, with length
+    ``wedge_length * activation`` (``activations`` [N, S] in [0, 1]).
+    """
     if sensor_positions is None or sensor_angles is None:
         sensor_positions, sensor_angles, body = _sensor_layout()
     else:
@@ -437,10 +455,12 @@ def khepera_prototypes_figure(
     dpi: int = DPI,
     cell_inches: float | None = None,
 ) -> Figure:
-    """The paper's figure 5: neuron n of the rows x cols map (row n // cols, column n % cols, row 0 on top)
-    drawn as a Khepera seen from above, facing up; the 8 sensor activations of its prototype
+    """The paper's figure 5: each neuron of the rows x cols map drawn as a Khepera seen from above, facing up.
+
+    Neuron n is at row n // cols, column n % cols, row 0 on top. The 8 sensor activations of its prototype
     ``prototypes`` [N, 8] (readings / 1023, in [0, 1]) are wedges at the sensor positions and angles (long =
-    obstacle close), the body is coloured by the neuron's learned value ``neuron_values`` [N]."""
+    obstacle close); the body is coloured by the neuron's learned value ``neuron_values`` [N].
+    """
     w = np.asarray(_numpy(prototypes), dtype=np.float64).reshape(rows * cols, -1)  # [N, 8]
     v = np.asarray(_numpy(neuron_values), dtype=np.float64).reshape(-1)  # [N]
     if v.shape[0] != rows * cols:
@@ -529,8 +549,9 @@ def cell_values(env: Any, value: Any) -> np.ndarray:
 def gridworld_images(
     env: Any, value: Any, agent: int = 0, path_obs: Any = None, title: str | None = None
 ) -> dict[str, np.ndarray]:
-    """TensorBoard-ready pictures of agent ``agent``: ``{"value": heatmap + path, "neurons": map in grid
-    space}`` (``neurons`` only for a SOM value map, i.e. when ``value`` has prototypes ``w``).
+    """TensorBoard-ready pictures of agent ``agent``: ``{"value": heatmap + path, "neurons": map in grid space}``.
+
+    ``neurons`` is only there for a SOM value map, i.e. when ``value`` has prototypes ``w``.
 
     ``path_obs`` is the greedy path as observations [L, 2] (``train.greedy_rollout(pop)["path"][agent]``).
     """
@@ -553,8 +574,11 @@ def khepera_images(
     collisions: Any = None,
     title: str | None = None,
 ) -> dict[str, np.ndarray]:
-    """TensorBoard-ready pictures of agent ``agent`` on a ``KheperaEnv``: ``{"prototypes": figure 5}`` (SOM
-    value maps) and, with ``poses`` [T, 3] (and ``collisions`` [T]) of an episode, ``{"trajectory": ...}``."""
+    """TensorBoard-ready pictures of agent ``agent`` on a ``KheperaEnv``.
+
+    ``{"prototypes": figure 5}`` (SOM value maps) and, with ``poses`` [T, 3] (and ``collisions`` [T]) of an
+    episode, ``{"trajectory": ...}``.
+    """
     out: dict[str, np.ndarray] = {}
     if hasattr(value, "w"):
         out["prototypes"] = khepera_prototypes_image(

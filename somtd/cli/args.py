@@ -16,8 +16,10 @@ class UsageError(Exception):
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """argparse whose own errors raise ``error_class`` instead of printing usage and exiting, so every bad
-    input (flag, config, file) reaches the same one-line handler."""
+    """argparse whose own errors raise ``error_class`` instead of printing usage and exiting.
+
+    That way every bad input (flag, config, file) reaches the same one-line handler.
+    """
 
     def __init__(self, *args, error_class: type[Exception] = UsageError, **kwargs) -> None:
         """An ``ArgumentParser`` whose errors raise ``error_class``."""

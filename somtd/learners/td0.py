@@ -74,9 +74,12 @@ class TD0Model(LearnerBase):
         self.bootstrap_truncated = bootstrap_truncated
 
     def score(self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
-        """The one look-ahead scorer: r + gamma * V(next) [A, M, K] of predicted successors ``next_obs``
-        [A, M, K, D] with rewards and terminal flags [A, M, K] (V = 0 at terminal successors; r only with
-        ``model_reward``). The training act, planning backups and ``somtd.load``'s ``q`` all score here."""
+        """The one look-ahead scorer: r + gamma * V(next) [A, M, K] of predicted successors ``next_obs``.
+
+        ``next_obs`` is [A, M, K, D], with rewards and terminal flags [A, M, K] (V = 0 at terminal successors;
+        r only with ``model_reward``). The training act, planning backups and ``somtd.load``'s ``q`` all score
+        here.
+        """
         a, m, k, d = next_obs.shape  # A, M, K, D
         v_next = self.value.value(next_obs.reshape(a, m * k, d)).view(a, m, k)  # [A, M, K]
         v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)  # [A, M, K]

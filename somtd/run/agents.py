@@ -54,8 +54,9 @@ class RunLoadError(ValueError):
 
 
 def check_import(run_dir: Path, data: Any, allow_import: bool) -> None:
-    """Refuse a run whose ``env.name`` is ``module:Class`` (loading it would import that module) unless
-    ``allow_import``: a downloaded run directory must not run code.
+    """Refuse a run whose ``env.name`` is ``module:Class`` unless ``allow_import``.
+
+    Loading such a run would import that module, and a downloaded run directory must not run code.
 
     Raises:
         RunLoadError: one line naming the module.
@@ -72,8 +73,11 @@ def check_import(run_dir: Path, data: Any, allow_import: bool) -> None:
 def read_run_config(
     run_dir: str | Path, overrides: list[str] | tuple[str, ...] = (), allow_import: bool = False
 ) -> tuple[Config, Config]:
-    """(trained config, config with ``overrides`` applied) of a run; structural overrides are refused, and so
-    is a ``module:Class`` env unless ``allow_import`` (``check_import``)."""
+    """(trained config, config with ``overrides`` applied) of a run.
+
+    Structural overrides are refused, and so is a ``module:Class`` env unless ``allow_import``
+    (``check_import``).
+    """
     run_dir = Path(run_dir)
     path = run_dir / "config.yaml"
     if not run_dir.is_dir():
@@ -126,9 +130,11 @@ def load_population(
     device: str | torch.device = "cpu",
     allow_import: bool = False,
 ) -> LoadedRun:
-    """Rebuild a run's population (``num_envs`` envs per agent, env seeds ``seed + k`` if given, else the
-    run's) and restore its value function from ``checkpoint.pt``. The phase-1 pre-classification is skipped:
-    the checkpoint holds the trained prototypes. A ``module:Class`` env needs ``allow_import``.
+    """Rebuild a run's population and restore its value function from ``checkpoint.pt``.
+
+    The population has ``num_envs`` envs per agent, with env seeds ``seed + k`` if given, else the run's. The
+    phase-1 pre-classification is skipped: the checkpoint holds the trained prototypes. A ``module:Class`` env
+    needs ``allow_import``.
 
     Works while a run still trains there: the checkpoint is replaced by an atomic rename, so it is read whole,
     and nothing is written into the run directory.
@@ -172,10 +178,12 @@ class TrainedAgent:
 
     @property
     def gamma(self) -> float:
+        """This agent's discount factor gamma."""
         return float(self._agents.pop.learner.gamma[self.index])
 
     @property
     def seed(self) -> int:
+        """This agent's seed (its entry in the population's seeds)."""
         return int(self._agents.pop.seeds[self.index])
 
     def _values(self, obs: torch.Tensor) -> torch.Tensor:
@@ -200,8 +208,10 @@ class TrainedAgent:
         reward: Any = 0.0,
         terminated: Any = False,
     ) -> np.ndarray:
-        """Look-ahead scores r + gamma * V(next) [K] of K predicted successors (V = 0 at terminal ones), from
-        the learner's own scorer (``TD0Model.score``, what training acted on)."""
+        """Look-ahead scores r + gamma * V(next) [K] of K predicted successors (V = 0 at terminal ones).
+
+        They come from the learner's own scorer (``TD0Model.score``, what training acted on).
+        """
         a = self._agents
         learner = a.pop.learner
         if not isinstance(learner, TD0Model):
@@ -226,8 +236,9 @@ class TrainedAgent:
         terminated: Any = None,
         valid: Any = None,
     ) -> int:
-        """Greedy action: argmax over valid actions of r + gamma * V(next), ties to the lowest index (the
-        training loop's greedy choice).
+        """Greedy action: argmax over valid actions of r + gamma * V(next), ties to the lowest index.
+
+        This is the training loop's greedy choice.
 
         With ``next_obs`` [K, D] given, it scores those predicted successors (``reward`` [K] default 0,
         ``terminated`` [K] default False, ``valid`` [K] default all). Without it, the env must be able to
@@ -310,8 +321,13 @@ def load(
     device: str | torch.device = "cpu",
     allow_import: bool = False,
 ) -> TrainedAgents:
-    """Load the trained agents of ``run_dir`` (``overrides``: ``key=value`` strings as for ``--set``, e.g.
-    ``["env.map=open17"]`` to act on another map). Raises ``RunLoadError`` with a one-line message."""
+    """Load the trained agents of ``run_dir``.
+
+    ``overrides`` are ``key=value`` strings as for ``--set``, e.g. ``["env.map=open17"]`` to act on another map.
+
+    Raises:
+        RunLoadError: with a one-line message.
+    """
     return TrainedAgents(load_population(run_dir, overrides, num_envs=1, device=device, allow_import=allow_import))
 
 

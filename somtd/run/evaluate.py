@@ -47,6 +47,8 @@ class EvalError(Exception):
 
 @dataclass
 class EvalResult:
+    """What ``evaluate`` returns: the loaded run, its greedy episode records [A][E] and the rendered files."""
+
     run: LoadedRun
     records: list[list[EpisodeRecord]]  # [A][E]
     outputs: list[Path]
@@ -73,6 +75,10 @@ class EvalResult:
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
+    """The rows of ``EvalResult.table`` as a text table: a header line, then one line per agent.
+
+    Every column is 11 characters wide, right-aligned; floats are shown with two decimals.
+    """
     cols = (
         "agent",
         "seed",
@@ -115,9 +121,12 @@ def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
 
 
 def khepera_frames(env: Any, rec: EpisodeRecord, agent: int) -> list[np.ndarray]:
-    """Frames [H, W, 3] uint8 of a Khepera episode, one per pose: the env's own top-down rgb_array renderer
-    (``somtd.envs.khepera.gym_env.render_world``, robot with its sensor rays) with the path so far drawn in,
-    or, without it, ``viz.khepera_trajectory_image`` of the path so far."""
+    """Frames [H, W, 3] uint8 of a Khepera episode, one per pose.
+
+    Each frame is the env's own top-down rgb_array renderer (``somtd.envs.khepera.gym_env.render_world``, robot
+    with its sensor rays) with the path so far drawn in, or, without it, ``viz.khepera_trajectory_image`` of the
+    path so far.
+    """
     try:
         from somtd.envs.khepera.gym_env import render_world
     except ImportError:
@@ -146,8 +155,10 @@ def khepera_frames(env: Any, rec: EpisodeRecord, agent: int) -> list[np.ndarray]
 
 
 def _draw_trail(img: np.ndarray, xy: np.ndarray, collided: np.ndarray, px_per_m: float, height_m: float) -> None:
-    """Mark the path so far (blue dots, red where a step ended in contact) into ``img`` in place, in
-    ``render_world``'s pixel frame (10 px padding, y up)."""
+    """Mark the path so far into ``img`` in place: blue dots, red where a step ended in contact.
+
+    Positions are in ``render_world``'s pixel frame (10 px padding, y up).
+    """
     pad = 10
     h_px = int(round(height_m * px_per_m)) + 2 * pad
     cols = np.rint(pad + xy[:, 0] * px_per_m).astype(int)  # [T]

@@ -1,5 +1,8 @@
-"""The one Ctrl-C handler: SIGINT raises a flag that loops poll at step boundaries, so whatever they write
-afterwards (a checkpoint) is consistent."""
+"""The one Ctrl-C handler: SIGINT raises a flag that loops poll at step boundaries.
+
+Because the flag is only polled at step boundaries, whatever the loops write afterwards (a checkpoint) is
+consistent.
+"""
 
 from __future__ import annotations
 

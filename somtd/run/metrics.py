@@ -34,9 +34,12 @@ def summarise(
     greedy: GreedyEpisodes | None,
     failed: torch.Tensor | None = None,
 ) -> dict[str, Any]:
-    """``summary.json``: per agent ``episodes_to_optimal``, greedy length/return/collisions (env 0 of
-    ``greedy``), returns and collisions of the first and last 10 episodes, and ``failed`` (its values became
-    NaN/inf: it stopped learning there)."""
+    """The contents of ``summary.json``: per-agent results and the shortest path.
+
+    Per agent: ``episodes_to_optimal``, greedy length/return/collisions (env 0 of ``greedy``), returns and
+    collisions of the first and last 10 episodes, and ``failed`` (its values became NaN/inf: it stopped learning
+    there).
+    """
     shortest = pop.env.shortest_path_length
     agents = []
     for k in range(pop.num_agents):
@@ -65,8 +68,10 @@ def summarise(
 
 
 def map_quality(pop: Population) -> dict[str, list[float]]:
-    """Quantization and topographic error [A] of each agent's SOM on its pre-classification sample ({} when
-    the population has no SOM)."""
+    """Quantization and topographic error [A] of each agent's SOM on its pre-classification sample.
+
+    Returns {} when the population has no SOM.
+    """
     value = pop.value
     if pop.samples is None or value is None or getattr(value, "w", None) is None:
         return {}

@@ -1,5 +1,7 @@
-"""The one greedy rollout: every env of a population runs one greedy episode with the learned values, no
-learning. Used by the end-of-training summary, the ``eval/*`` TensorBoard curves, the pictures and somtd-eval.
+"""The one greedy rollout: every env of a population runs one greedy episode with the learned values.
+
+There is no learning. Used by the end-of-training summary, the ``eval/*`` TensorBoard curves, the pictures and
+somtd-eval.
 
 Greedy means epsilon 0 and ties broken by the lowest action index (``learner.act(..., greedy=True)``), so a
 rollout draws no random numbers and never disturbs a training run's random streams.
@@ -112,8 +114,11 @@ class GreedyEpisodes:
 
 
 def fresh_env(pop: Population, num_envs: int = 1, seed: int | None = None) -> BatchedEnv:
-    """A new env like ``pop``'s (same config) with ``num_envs`` envs per agent and env seeds ``seed + k``
-    (default: the population's seeds), so an evaluation never touches the training env."""
+    """A new env like ``pop``'s (same config) with ``num_envs`` envs per agent.
+
+    Agent ``k``'s env seeds are ``seed + k`` (default: the population's seeds), so an evaluation never touches
+    the training env.
+    """
     c0 = pop.cfgs[0]
     cfg = dataclasses.replace(c0, env=dataclasses.replace(c0.env, num_envs=num_envs))
     seeds = pop.seeds if seed is None else seed + torch.arange(pop.num_agents, device=pop.seeds.device)  # [A]

@@ -1,5 +1,6 @@
-"""The run directory on disk: atomic writes, ``meta.json``, ``episodes.csv`` and the one checkpoint
-writer/reader.
+"""The run directory on disk: atomic writes, ``meta.json``, ``episodes.csv`` and the checkpoint writer/reader.
+
+There is exactly one checkpoint writer/reader, and it lives here.
 
 Run directory ``<logdir>/<run-name>/``: ``config.yaml`` (resolved config), ``meta.json`` (versions, threads,
 device, times), ``agent_XXX/`` TensorBoard runs, ``episodes.csv``, ``summary.json``, ``checkpoint.pt``.

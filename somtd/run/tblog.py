@@ -1,5 +1,8 @@
-"""The one TensorBoard board: one run per agent (``agent_XXX/``, or ``member_XXXX/`` in a sweep), tags
-grouped CleanRL-style (``charts/``, ``losses/``, ``eval/``, ``som/``, ``images/``, ``summary/``)."""
+"""The one TensorBoard board: one run per agent, tags grouped CleanRL-style.
+
+Each agent gets its own run (``agent_XXX/``, or ``member_XXXX/`` in a sweep); tags are grouped under
+``charts/``, ``losses/``, ``eval/``, ``som/``, ``images/`` and ``summary/``.
+"""
 
 from __future__ import annotations
 
@@ -67,8 +70,11 @@ class AgentBoard:
             w.add_scalar("losses/td_error", td_error, ep)
 
     def evaluation(self, pop: Population, steps: list[int], images: bool) -> None:
-        """Greedy evaluation (``eval/greedy_return``, ``eval/collisions``), map quality (``som/...``) and, with
-        ``images``, pictures of what was learned, for every agent at its current episode count."""
+        """Log greedy evaluation, map quality and (optionally) pictures for every agent.
+
+        Greedy evaluation goes to ``eval/greedy_return`` and ``eval/collisions``, map quality to ``som/...`` and,
+        with ``images``, pictures of what was learned; each agent is logged at its current episode count.
+        """
         if pop.value is None:
             return
         greedy = greedy_rollout(pop)
@@ -87,8 +93,11 @@ class AgentBoard:
                     w.add_image(f"images/{tag}", img, steps[k], dataformats="HWC")
 
     def hparams(self, k: int, hp: dict[str, Any], metrics: dict[str, float], text: bool = True) -> None:
-        """The HPARAMS entry of writer ``k`` (``hp`` name -> scalar, ``metrics`` tag -> value), the metrics as
-        scalars at step 0, and (``text``) a TEXT table ``hyperparameters``."""
+        """Write the HPARAMS entry of writer ``k``, its metrics as scalars and optionally a hyperparameter table.
+
+        The HPARAMS entry maps ``hp`` name -> scalar and ``metrics`` tag -> value; the metrics are also written as
+        scalars at step 0, and (``text``) a TEXT table ``hyperparameters`` is added.
+        """
         w = self.writers[k]
         hp = {key: (v if isinstance(v, int | float | str | bool) else str(v)) for key, v in hp.items()}
         if text:
@@ -100,8 +109,11 @@ class AgentBoard:
             w.add_scalar(m, v, 0)
 
     def flush(self) -> dict[str, dict[str, int]]:
-        """Flush every writer to disk; returns writer name -> {event file name: size in bytes} (what a
-        checkpoint records, so a resume can cut off what was logged after it: ``truncate_events``)."""
+        """Flush every writer to disk; returns writer name -> {event file name: size in bytes}.
+
+        That is what a checkpoint records, so a resume can cut off what was logged after it
+        (``truncate_events``).
+        """
         for w in self.writers:
             w.flush()
         return event_sizes(self.run_dir, self.names)
