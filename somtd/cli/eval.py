@@ -12,7 +12,7 @@ import torch
 
 from somtd.cli.args import OneLineParser, add_set_flag, one_line_errors
 from somtd.run.agents import RunLoadError
-from somtd.run.evaluate import EVAL_SEED_OFFSET, EvalError, evaluate, format_table
+from somtd.run.evaluate import EVAL_SEED_OFFSET, EvalError, evaluate, format_table, setting
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,14 +21,23 @@ def build_parser() -> argparse.ArgumentParser:
         error_class=EvalError, prog="somtd-eval", description="Evaluate the greedy policy of a trained somtd run."
     )
     p.add_argument("run_dir", metavar="RUN_DIR", help="run directory (config.yaml + checkpoint.pt)")
-    p.add_argument("--episodes", type=int, default=1, help="greedy episodes per agent (default 1)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=1,
+        help="greedy episodes per agent, one per env (default 1); on a deterministic env (the gridworld: fixed start, "
+        "greedy ties to the lowest action) they are all the same episode",
+    )
     p.add_argument(
         "--render",
         choices=("png", "gif", "mp4", "none"),
         default="png",
         help="what to write of each agent's first episode (default png)",
     )
-    p.add_argument("--out", help="output file (default RUN_DIR/eval.<ext>; one per agent with several agents)")
+    p.add_argument(
+        "--out",
+        help="output file (default RUN_DIR/eval/<overrides>_seed<S>/eval.<ext>; one per agent with several agents)",
+    )
     add_set_flag(p, "evaluate on another setting, e.g. --set env.map=open17 (repeatable)")
     p.add_argument(
         "--seed",
@@ -63,11 +72,14 @@ def main(argv: list[str] | None = None) -> int:
             allow_import=args.allow_import,
         )
         cfg = result.run.config
-        sub = getattr(cfg.env, cfg.env.name, None)  # the env's own section (env.gridworld / env.khepera)
-        key = "map" if cfg.env.name == "gridworld" else "arena"
-        where = getattr(sub, key, getattr(cfg.env, key, "")) if cfg.env.name in ("gridworld", "khepera") else ""
+        where = setting(cfg).partition(" ")[2]  # "paper17", "office", "" (the map or arena name)
         print(f"{result.run.run_dir}: greedy policy on {cfg.env.name} {where}".rstrip())
         print(format_table(result.table()))
+        if args.episodes > 1 and result.run.pop.env.deterministic:
+            n = args.episodes
+            print(f"note: {cfg.env.name} is deterministic: the {n} greedy episodes of an agent are identical")
+        if all(not r.terminated for recs in result.records for r in recs) and cfg.env.name == "khepera":
+            print("note: khepera episodes end by truncation at env.max_steps (no terminal state): truncated is normal")
         for p in result.outputs:
             print(f"wrote {p}")
         return 0

@@ -122,6 +122,8 @@ class EnvBase(abc.ABC):
     """Names of the K actions by index (exports and tables show them); empty when unnamed."""
     obs_meaning: str | None = None
     """What the D observation features are, in words (``somtd-export`` writes it)."""
+    deterministic: bool = False
+    """Resets and steps draw no randomness (every greedy episode from the start is the same one)."""
     device: torch.device = torch.device("cpu")
     """Where the env's tensors live."""
 
@@ -266,6 +268,7 @@ class _EnvAdapter(EnvBase):
         self.shortest_path_length = getattr(env, "shortest_path_length", None)
         self.action_names = tuple(getattr(env, "action_names", ()))
         self.obs_meaning = getattr(env, "obs_meaning", None)
+        self.deterministic = bool(getattr(env, "deterministic", False))
         self.device = torch.device(getattr(env, "device", "cpu"))
 
     def __getattr__(self, name: str) -> Any:

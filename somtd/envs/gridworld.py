@@ -297,6 +297,7 @@ class GridWorld(EnvBase):
 
     kind = "gridworld"
     action_names = ACTIONS
+    deterministic = True
     obs_meaning = "(row / (H - 1), col / (W - 1)) of the agent's cell, H x W the map size; rows grow downward"
     num_actions = 4
     obs_dim = 2

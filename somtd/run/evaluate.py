@@ -13,7 +13,8 @@ start poses and sensor noise are not the training ones; the gridworld is determi
 kind, learner, number of agents, env name) are refused.
 
 Rendering (``--render``, default png) of each agent's first episode, to ``--out`` (default
-``RUN_DIR/eval.<ext>``; with several agents, one file per agent: ``eval_agent000.png``, ...):
+``RUN_DIR/eval/<overrides>_seed<S>/eval.<ext>``, so evaluations on other settings never overwrite each other;
+with several agents, one file per agent: ``eval_agent000.png``, ...):
 
 - gridworld ``png``: the value heatmap with the greedy path (``viz.gridworld_value_image``); ``gif`` (or
   ``mp4``): the agent walking the path over the heatmap;
@@ -25,7 +26,9 @@ Every error is one line ``somtd-eval: error: ...`` and exit status 2.
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from somtd import viz
+from somtd.config import Config
 from somtd.run.agents import LoadedRun, load_population, read_run_config
 from somtd.run.rollout import EpisodeRecord, greedy_episodes
 from somtd.run.rundir import lock_holder
@@ -43,6 +47,33 @@ EVAL_SEED_OFFSET = 1_000_000
 
 class EvalError(Exception):
     """Bad input to somtd-eval: one line, exit 2."""
+
+
+def setting(cfg: Config) -> str:
+    """Where a run's env is, in words: ``map paper17`` (gridworld), ``arena office`` (Khepera), else ``""``."""
+    if cfg.env.name == "gridworld":
+        return f"map {cfg.env.gridworld.map}"
+    if cfg.env.name == "khepera":
+        return f"arena {cfg.env.khepera.arena}"
+    return ""
+
+
+def eval_name(overrides: list[str] | tuple[str, ...], seed: int) -> str:
+    """The directory name of one evaluation under ``RUN_DIR/eval/``: its ``--set`` overrides and seed.
+
+    ``["env.gridworld.map=open17"]`` with seed 1000000 -> ``env.gridworld.map-open17_seed1000000``; characters
+    other than letters, digits, ``.``, ``_`` and ``-`` become ``-``; long names are cut and end in a hash.
+    """
+    parts = [re.sub(r"[^A-Za-z0-9._-]+", "-", o.strip()) for o in overrides] + [f"seed{seed}"]
+    name = "_".join(p for p in parts if p)
+    if len(name) > 120:
+        name = name[:100] + "-" + hashlib.sha1(name.encode()).hexdigest()[:12]
+    return name
+
+
+def default_out(run_dir: Path, overrides: list[str] | tuple[str, ...], seed: int, kind: str) -> Path:
+    """Where an evaluation writes by default: ``RUN_DIR/eval/<eval_name>/eval.<kind>`` (one per setting)."""
+    return run_dir / "eval" / eval_name(overrides, seed) / f"eval.{kind}"
 
 
 @dataclass
@@ -69,6 +100,7 @@ class EvalResult:
                     "length": float(np.mean([r.length for r in recs])),
                     "collisions": float(np.mean([r.collisions for r in recs])),
                     "terminated": sum(r.terminated for r in recs),
+                    "truncated": sum(not r.terminated for r in recs),
                 }
             )
         return rows
@@ -89,6 +121,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         "length",
         "collisions",
         "terminated",
+        "truncated",
     )
     lines = ["  ".join(f"{c:>11}" for c in cols)]
     for row in rows:
@@ -249,11 +282,12 @@ def evaluate(
     if episodes < 1:
         raise EvalError(f"--episodes: must be >= 1, got {episodes}")
     trained, _ = read_run_config(run_dir, overrides, allow_import)
-    if render_kind and render_kind != "none":
-        refuse_locked_output(Path(run_dir), Path(out) if out else Path(run_dir) / f"eval.{render_kind}")
     eval_seed = trained.seed + EVAL_SEED_OFFSET if seed is None else seed
     if eval_seed < 0:
         raise EvalError(f"--seed: must be >= 0, got {eval_seed}")
+    out_path = Path(out) if out else default_out(Path(run_dir), overrides, eval_seed, str(render_kind))
+    if render_kind and render_kind != "none":
+        refuse_locked_output(Path(run_dir), out_path)
     loaded = load_population(
         run_dir, overrides, seed=eval_seed, num_envs=episodes, device=device, allow_import=allow_import
     )
@@ -262,6 +296,5 @@ def evaluate(
     records = greedy_episodes(loaded.pop.learner, loaded.pop.env, loaded.pop.seeds).records()
     outputs: list[Path] = []
     if render_kind and render_kind != "none":
-        out_path = Path(out) if out else Path(run_dir) / f"eval.{render_kind}"
         outputs = render(loaded, records, render_kind, out_path)
     return EvalResult(run=loaded, records=records, outputs=outputs)

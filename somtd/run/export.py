@@ -35,6 +35,7 @@ import numpy as np
 
 import somtd
 from somtd.run.agents import LoadedRun, load_population
+from somtd.run.evaluate import setting
 from somtd.run.rundir import lock_holder
 
 EXPORT_FORMAT = 1
@@ -54,7 +55,7 @@ def policy_arrays(loaded: LoadedRun, agent: int = 0) -> dict[str, Any]:
     if not 0 <= agent < pop.num_agents:
         raise ExportError(f"--agent {agent}: the run has agents 0..{pop.num_agents - 1}")
     name = cfg.env.name
-    where = {"gridworld": f" map {cfg.env.map}", "khepera": f" arena {cfg.env.arena}"}.get(name, "")
+    where = f" {setting(cfg)}" if setting(cfg) else ""
     meaning = pop.env.obs_meaning or f"the {pop.env.obs_dim} observation features of {name}"
     actions = tuple(pop.env.action_names)
     return {

@@ -50,7 +50,8 @@ def test_eval_reproduces_greedy_length_of_summary(run: Path, tmp_path: Path, cap
         assert int(row[2]) == 3  # episodes
         assert float(row[3]) == -lengths[k]  # return
         assert float(row[6]) == lengths[k]  # length
-        assert int(row[8]) == 3  # all terminated
+        assert int(row[8]) == 3 and int(row[9]) == 0  # all terminated, none truncated
+    assert "deterministic: the 3 greedy episodes of an agent are identical" in text
     # two agents: one picture each, small
     for k in range(2):
         png = tmp_path / f"eval_agent{k:03d}.png"
@@ -204,3 +205,17 @@ def test_mp4_with_ffmpeg(run: Path, tmp_path: Path) -> None:
     frames = imageio_ffmpeg.read_frames(str(tmp_path / "x_agent000.mp4"))
     meta = next(frames)
     assert meta["size"][0] % 2 == 0 and sum(1 for _ in frames) == 15  # start + 14 moves on tiny5
+
+
+def test_evaluations_on_other_settings_do_not_overwrite_each_other(run: Path, tmp_path: Path) -> None:
+    """Issue 12: each evaluation writes under RUN_DIR/eval/<overrides>_seed<S>/ (copied run: the fixture's is shared)."""
+    import shutil
+
+    mine = tmp_path / "run"
+    shutil.copytree(run, mine)
+    assert main([str(mine)]) == 0
+    assert main([str(mine), "--set", "env.max_steps=30"]) == 0
+    assert main([str(mine), "--seed", "7"]) == 0
+    written = sorted(p.relative_to(mine / "eval").parts[0] for p in (mine / "eval").rglob("eval_agent000.png"))
+    assert written == ["env.max_steps-30_seed1000000", "seed1000000", "seed7"]
+    assert not (mine / "eval.png").exists() and not (mine / "eval_agent000.png").exists()
