@@ -208,7 +208,7 @@ def test_mp4_with_ffmpeg(run: Path, tmp_path: Path) -> None:
 
 
 def test_evaluations_on_other_settings_do_not_overwrite_each_other(run: Path, tmp_path: Path) -> None:
-    """Issue 12: each evaluation writes under RUN_DIR/eval/<overrides>_seed<S>/ (copied run: the fixture's is shared)."""
+    """Issue 12: each evaluation writes under RUN_DIR/eval/<overrides>_seed<S>/ (on a copy of the shared run)."""
     import shutil
 
     mine = tmp_path / "run"
