@@ -39,7 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="YAML config file, or the name of a built-in config (see --list-configs)")
     add_run_flags(p, "run", "config stem + timestamp")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or final table")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress or final table (the run directory line stays, on stdout)"
+    )
     p.add_argument("--list-configs", action="store_true", help="list the built-in configs and exit")
     p.add_argument("--print-config", action="store_true", help="print the resolved config (YAML) and exit")
     return p
@@ -133,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             return 130
         if not args.quiet:
             _print_table(result.summary)
-            print(f"run directory: {run_dir}")
+        print(f"run directory: {run_dir}")  # even with --quiet: the one line a script needs
         return 0
 
     return error_boundary("somtd-train", body, (CliError,), lambda: where[0])

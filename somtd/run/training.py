@@ -11,13 +11,13 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tqdm import tqdm
 
 from somtd.config import Config, config_to_dict, dump_config, flatten
 from somtd.population import Population, build_population, solo_configs
 from somtd.run.interrupt import Interrupt
 from somtd.run.loop import EpisodeRow, LoopState, initial_loop_state, train_steps
 from somtd.run.metrics import SUMMARY_METRICS, summarise
+from somtd.run.progress import Progress
 from somtd.run.rollout import greedy_rollout
 from somtd.run.rundir import (
     CheckpointError,
@@ -265,14 +265,7 @@ def _train(
         board = AgentBoard.for_agents(run_dir, pop.num_agents, ls.episodes_done.tolist())
     bar = None
     if progress:
-        bar = tqdm(
-            total=int(pop.episodes.sum()),
-            initial=len(ls.rows),
-            unit="ep",
-            desc=run_dir.name,
-            file=sys.stderr,
-            dynamic_ncols=True,
-        )
+        bar = Progress(int(pop.episodes.sum()), len(ls.rows), run_dir.name)
     e = pop.env.num_envs
     t0 = time.perf_counter()
     step0 = ls.step
@@ -297,8 +290,9 @@ def _train(
                 board.episode(row.agent, row, sps, td)
             ls.td_abs_sum[row.agent] = 0.0
         if bar is not None:
-            bar.update(len(new_rows))
-            bar.set_postfix(episode=int(ls.episodes_done.min()), ret=f"{new_rows[-1].ret:.1f}", sps=f"{sps:,.0f}")
+            bar.update(
+                len(new_rows), episode=int(ls.episodes_done.min()), ret=f"{new_rows[-1].ret:.1f}", sps=f"{sps:,.0f}"
+            )
         done_min = int(ls.episodes_done.min())
         if every and done_min // every > last_ckpt[0] // every:
             last_ckpt[0] = done_min

@@ -1,6 +1,7 @@
 """somtd-train end to end, in-process: run directory, TensorBoard scalars, determinism, resume, bad input."""
 
 import csv
+import io
 import json
 from pathlib import Path
 
@@ -211,3 +212,22 @@ def test_resume_with_each_option_equals_uninterrupted_run(tmp_path, option):
     run_training(cfg, tmp_path / "part", progress=False, stop_after_episodes=3)
     assert main(["--resume", str(tmp_path / "part"), "--quiet"]) == 0
     assert (tmp_path / "part" / "episodes.csv").read_text() == (tmp_path / "full" / "episodes.csv").read_text()
+
+
+def test_progress_in_a_log_file_is_a_plain_line_every_tenth(tmp_path, capsys):
+    """Issue 12: stderr not a terminal -> one plain line per 10% (not tqdm's two lines per episode)."""
+    from somtd.run.progress import Progress
+
+    log = io.StringIO()
+    p = Progress(100, 0, "run", stream=log)
+    for _ in range(100):
+        p.update(1, ret="-14.0")
+    p.close()
+    lines = log.getvalue().splitlines()
+    assert len(lines) == 10 and lines[-1].startswith("run: 100/100 episodes (100%)"), lines
+
+
+def test_quiet_keeps_the_run_directory_line(tmp_path, capsys):
+    _train(tmp_path, "q")  # TINY has --quiet
+    out = capsys.readouterr().out.splitlines()
+    assert out == [f"run directory: {tmp_path / 'q'}"]
