@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from somtd.som import kernels
+
 # Elements of the [A, chunk, N] score block per chunk: ~1 MiB of float32 keeps it in a CPU core's L2 cache;
 # on GPU larger blocks are faster and memory is the only limit.
 _CPU_BLOCK = 1 << 18
@@ -128,10 +130,31 @@ def winners(
     """Best-matching unit of every input: (index [A, M] long, squared distance [A, M]).
 
     Ties go to the lowest neuron index. ``||x||^2`` is constant along N, so the search ranks
-    ``||w||^2 - 2 x.w`` and adds ``||x||^2`` only to the winning value.
+    ``||w||^2 - 2 x.w`` and adds ``||x||^2`` only to the winning value. On CPU with D <= ``kernels.SMALL_D``
+    (float32/float64) this is the fused kernel ``kernels.winner_search`` (the score matrix is never written;
+    ``chunk`` does not apply); otherwise the blocked matmul search (``argmin_scores``), which CUDA always uses.
     """
-    idx, val = argmin_scores(x_operand(x), w_operand(w, w_sq), chunk)  # [A, M], [A, M]
+    if x.device.type == "cpu" and _kernel_ok(x, w):
+        if w_sq is None:
+            w_sq = sq_norms(w)  # [A, N]
+        wt = w.transpose(1, 2).contiguous()  # [A, D, N]
+        xn = x.to(w.dtype).contiguous()  # [A, M, D]
+        i, v = kernels.winner_search(xn.numpy(), wt.numpy(), w_sq.to(w.dtype).contiguous().numpy())  # [A, M] x2
+        idx, val = torch.from_numpy(i), torch.from_numpy(v)  # [A, M], [A, M]
+    else:
+        idx, val = argmin_scores(x_operand(x), w_operand(w, w_sq), chunk)  # [A, M], [A, M]
     return idx, (val + (x * x).sum(-1)).clamp_(min=0.0)  # [A, M], [A, M]
+
+
+def _kernel_ok(x: torch.Tensor, w: torch.Tensor) -> bool:
+    """Whether the fused CPU winner kernel serves this search (small D, float32/float64, no autograd)."""
+    return (
+        w.device.type == "cpu"
+        and w.dtype in (torch.float32, torch.float64)
+        and 1 <= w.shape[-1] <= kernels.SMALL_D
+        and w.shape[1] >= 1
+        and not (x.requires_grad or w.requires_grad)
+    )
 
 
 def two_winners(

@@ -14,15 +14,18 @@ the epoch functions, [A, M] tensors (one value per sample). ``mask`` marks valid
 changes nothing (masked inputs must still be finite). All functions return new weights and leave their inputs
 untouched.
 
-Implementation notes (speed): the online loop is inherently sequential over samples, so each step is a handful
-of preallocated, in-place torch ops on [A, N] / [A, D, N] buffers (6-7 kernel calls per sample, batched over
-A). The winner uses the direct form sum_k (x_k - w_ik)^2 (eq. 1 exactly) because ``x - w`` is needed for the
-update anyway. When sigma and eta are constant over an epoch and the epoch is long, the per-map rows ``eta *
-h(grid_d2)`` are tabulated once ([A, N, N]) and each step only looks a row up; the result equals the per-step
-computation up to float rounding of h (~1 ulp). The batch map sums inputs per winner (``index_add_``) and then
-smooths those sums with the [N, N] neighbourhood table, O(M D + N^2 D) instead of O(M N D); with per-sample
-sigma it falls back to the direct [A, M, N] weights, in chunks. On CUDA the per-winner sums use a one-hot
-matmul, which is deterministic (``index_add_`` there uses float atomics).
+Implementation notes (speed): the online loop is inherently sequential over samples. On CPU it runs in the fused
+numba kernel ``somtd.som.kernels.online_rule`` (one pass per sample, maps outermost so each codebook stays in
+cache, only the neurons with a nonzero step touched, parallel over maps); it equals the torch loop up to the
+rounding order of the distance sums. The torch loop (``_online_loop_torch``, used on CUDA) makes each step a
+handful of preallocated, in-place torch ops on [A, N] / [A, D, N] buffers (6-7 kernel calls per sample, batched
+over A). Both use the direct form sum_k (x_k - w_ik)^2 (eq. 1 exactly) because ``x - w`` is needed for the
+update anyway. When sigma and eta are constant over an epoch and the epoch is long, the per-map rows
+``eta * h(grid_d2)`` are tabulated once ([A, N, N]) and each step only looks a row up; the result equals the
+per-step computation up to float rounding of h (~1 ulp). The batch map sums inputs per winner (``index_add_``)
+and then smooths those sums with the [N, N] neighbourhood table, O(M D + N^2 D) instead of O(M N D); with
+per-sample sigma it falls back to the direct [A, M, N] weights, in chunks. On CUDA the per-winner sums use a
+one-hot matmul, which is deterministic (``index_add_`` there uses float atomics).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import math
 import torch
 
 from somtd import rng
+from somtd.som import kernels
 from somtd.som.distance import argmin_scores, row_argmin, w_operand, x_operand
 from somtd.som.neighbourhood import get_neighbourhood
 from somtd.som.schedules import decay
@@ -107,7 +111,7 @@ def _rows(v: PerMap, sl: slice) -> PerMap:
     return v[sl] if isinstance(v, torch.Tensor) and v.dim() >= 1 and v.shape[0] > 1 else v
 
 
-def _online_loop(
+def _online_loop_torch(
     w: torch.Tensor,
     x: torch.Tensor,
     grid_d2: torch.Tensor,
@@ -117,12 +121,13 @@ def _online_loop(
     mask: torch.Tensor | None,
     allow_table: bool,
 ) -> torch.Tensor:
-    """The sequential rule over x [A, M, D] starting from w [A, N, D]; returns new weights [A, N, D].
+    """The sequential rule in torch ops (the CUDA path, and the reference the CPU kernel is tested against).
 
-    Works on a transposed copy [A, D, N]: with N innermost, ``x - w`` and the update broadcast along
-    contiguous rows and the squared distance is a tiny matmul (ones [A, 1, D] @ (x - w)^2), ~1-2 us each.
-    The update is ``lerp_`` (reads and writes w once, no x - w buffer), so a step makes 7 passes over
-    [A, D, N] memory, which is what bounds large populations.
+    x [A, M, D], starting from w [A, N, D]; returns new weights [A, N, D]. Works on a transposed copy
+    [A, D, N]: with N innermost, ``x - w`` and the update broadcast along contiguous rows and the squared
+    distance is a tiny matmul (ones [A, 1, D] @ (x - w)^2), ~1-2 us each. The update is ``lerp_`` (reads and
+    writes w once, no x - w buffer), so a step makes 7 passes over [A, D, N] memory, which is what bounds large
+    populations.
     """
     fn = get_neighbourhood(neighbourhood)
     a, m, d = x.shape
@@ -137,7 +142,7 @@ def _online_loop(
         for a0 in range(0, a, group):
             sl = slice(a0, a0 + group)
             parts.append(
-                _online_loop(
+                _online_loop_torch(
                     w[sl],
                     x[sl],
                     grid_d2,
@@ -171,9 +176,7 @@ def _online_loop(
         argmin = row_argmin
 
     # Group sizes keep a * n * n <= _TABLE_MAX_ELEMS whenever one map fits, so this depends on n, m only.
-    use_table = (
-        allow_table and _is_per_map(sigma) and _is_per_map(eta) and m >= _TABLE_MIN_M and n * n <= _TABLE_MAX_ELEMS
-    )
+    use_table = _use_table(sigma, eta, m, n, allow_table)
     if use_table:
         # Row c of map a holds eta_a * h(|n_c - n_i|^2; sigma_a), so a step only looks one row up.
         table = _h_table(neighbourhood, grid_d2, _per_map(sigma, a, w))  # [A, N, N]
@@ -222,6 +225,70 @@ def _online_loop(
         torch.mul(fn(row, sigs[i]), etas[i], out=step2)  # [A, N]  eta * h
         step2.masked_fill_(step2.abs() < _H_TINY, 0.0)  # [A, N]
         wt.lerp_(xs[i], step)  # [A, D, N]  eq. 3: w + eta h (x - w)
+    return wt.transpose(1, 2).contiguous()  # [A, N, D]
+
+
+def _use_table(sigma: PerMap, eta: PerMap, m: int, n: int, allow_table: bool) -> bool:
+    """Whether an epoch tabulates eta * h once (constant sigma and eta, long enough, table small enough)."""
+    return allow_table and _is_per_map(sigma) and _is_per_map(eta) and m >= _TABLE_MIN_M and n * n <= _TABLE_MAX_ELEMS
+
+
+def _online_loop(
+    w: torch.Tensor,
+    x: torch.Tensor,
+    grid_d2: torch.Tensor,
+    sigma: PerMap,
+    eta: PerMap,
+    neighbourhood: str,
+    mask: torch.Tensor | None,
+    allow_table: bool,
+) -> torch.Tensor:
+    """The sequential rule over x [A, M, D] from w [A, N, D]: the fused CPU kernel, else the torch loop.
+
+    CPU (float32/float64): ``kernels.online_rule``, maps outermost, in groups whose [g, N, N] step table stays
+    below _TABLE_MAX_ELEMS. The table (or, per sample, the neighbourhood) is what the torch loop uses, so the
+    two differ only by the order in which the distance sums are rounded. CUDA, other dtypes and neighbourhoods
+    the kernel does not know in the per-sample mode: ``_online_loop_torch``.
+    """
+    a, m, d = x.shape
+    n = w.shape[1]
+    table_mode = _use_table(sigma, eta, m, n, allow_table)
+    if (
+        w.device.type != "cpu"
+        or w.dtype not in (torch.float32, torch.float64)
+        or (not table_mode and neighbourhood not in kernels.NB_CODES)
+    ):
+        return _online_loop_torch(w, x, grid_d2, sigma, eta, neighbourhood, mask, allow_table)
+    get_neighbourhood(neighbourhood)
+    if m == 0:
+        return w.clone()  # [A, N, D]
+    wt = w.transpose(1, 2).contiguous()  # [A, D, N]  working copy, updated in place by the kernel
+    xn = x.to(dtype=w.dtype).contiguous()  # [A, M, D]
+    keep = (
+        torch.ones((a, m), dtype=torch.bool) if mask is None else mask.to(torch.bool).expand(a, m).contiguous()
+    )  # [A, M]
+    gd = grid_d2.to(dtype=w.dtype).contiguous()  # [N, N]
+    if table_mode:
+        group = max(1, _TABLE_MAX_ELEMS // max(1, n * n))
+        for a0 in range(0, a, group):
+            sl = slice(a0, a0 + group)
+            g = wt[sl].shape[0]
+            table = _h_table(neighbourhood, gd, _per_map(_rows(sigma, sl), g, w))  # [g, N, N]
+            table = _flush_tiny(table.mul_(_per_map(_rows(eta, sl), g, w)))  # [g, N, N]
+            kernels.online_rule(wt[sl].numpy(), xn[sl].numpy(), keep[sl].numpy(), gd.numpy(), table=table.numpy())
+        return wt.transpose(1, 2).contiguous()  # [A, N, D]
+    sig = _per_sample(sigma, a, m, w).contiguous()  # [A, M]
+    et = _per_sample(eta, a, m, w).contiguous()  # [A, M]
+    kernels.online_rule(
+        wt.numpy(),
+        xn.numpy(),
+        keep.numpy(),
+        gd.numpy(),
+        sig=sig.numpy(),
+        eta=et.numpy(),
+        code=kernels.NB_CODES[neighbourhood],
+        tiny=_H_TINY,
+    )
     return wt.transpose(1, 2).contiguous()  # [A, N, D]
 
 

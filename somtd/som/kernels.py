@@ -1,0 +1,273 @@
+"""Fused CPU kernels (numba) for the two SOM hot spots: the sequential online rule and small-D winner search.
+
+Why numba: it ships its own LLVM (``pip install numba`` needs no C/C++ compiler on the user's machine, unlike
+``torch.compile``'s CPU backend), compiles once per dtype and caches the machine code on disk (``cache=True``),
+and gives explicit loops: the map-outermost order that keeps one codebook in cache cannot be written as torch
+ops. It is a hard dependency of somtd and these kernels are what every CPU call of ``online_epoch``,
+``online_step`` and ``winners`` runs, so results never depend on what happens to be installed. On CUDA the
+callers keep their torch implementation (the batched ops are what a GPU is good at).
+
+- ``online_rule``: Kohonen's rule (eq. 1-3) one sample after another, maps outermost (each map's [D, N]
+  codebook, 29 KB at 30x30x8, stays in L1/L2 for all its samples), parallel over maps with ``prange``; the
+  update only touches the index range of neurons whose step weight is nonzero (the ``_H_TINY`` cut, so far
+  neurons cost nothing). The update is ``fma(eta h, x - w, w)`` (torch's vectorised ``lerp``), the winner the
+  direct distance sum_k (x_k - w_k)^2 with ties to the lowest index; distances are summed in a different
+  order from torch's ``bmm``, so results equal the torch loop to float rounding (~1e-7 relative per step), not
+  bit for bit.
+- ``winner_search``: best-matching units for D <= ``SMALL_D``: the expanded score ||w||^2 - 2 x.w of one
+  sample against all N prototypes is built in a cache-resident row and reduced at once by a vectorised
+  integer min over packed (score bits, index) keys, so ties go to the lowest index and the [M, N] score
+  matrix is never written. NaN inputs are not supported (finite inputs only: a NaN score never wins).
+
+Thread count: the kernels run on ``torch.get_num_threads()`` threads (capped by numba's pool), so
+``--threads`` governs both; each map is computed by one thread, so results do not depend on the count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import torch
+from numba import njit, prange
+
+# Largest input dimension served by the fused winner search (the RL case); larger D goes to the matmul path.
+SMALL_D = 16
+# Samples scored together per pass over a map's codebook in the winner search (reuses each loaded prototype).
+_ROWS = 4
+
+# Neighbourhood codes understood by the online kernel (others use the torch loop).
+NB_CODES = {"gaussian": 0, "bubble": 1, "mexican_hat": 2}
+# The table mode's code: step rows looked up in a precomputed [A, N, N] table of eta * h.
+TABLE = -1
+
+
+def _threads() -> int:
+    """Threads for a parallel kernel: torch's setting, capped by numba's pool."""
+    return max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _argmin_row(v):
+    """First index of the minimum of v [N] (float32: one vectorised pass over packed keys)."""
+    n = v.shape[0]
+    if v.itemsize == 4:
+        # Keys (orderable bits << 32 | index): their integer min is the minimum with the lowest index, and an
+        # integer min reduction vectorises where a float argmin does not (~8x faster at N = 900).
+        bits = v.view(np.int32)  # [N]
+        best = np.int64(0x7FFFFFFFFFFFFFFF)
+        for j in range(n):
+            b = np.int64(bits[j])
+            b = b ^ ((b >> 31) & 0x7FFFFFFF)  # IEEE order as signed integers (negatives flipped)
+            best = min(best, (b << 32) | j)
+        return best & 0xFFFFFFFF
+    c = 0
+    lowest = v[0]
+    for j in range(1, n):
+        if v[j] < lowest:
+            lowest = v[j]
+            c = j
+    return c
+
+
+def _online_body(wt, x, keep, grid_d2, table, lo, hi, sig, eta, code, tiny, log_tiny, one):  # noqa: PLR0913
+    """Kernel body (compiled twice: serial and ``parallel=True``); see ``online_rule`` for the arguments.
+
+    ``one`` is 1 in wt's dtype, so the float32 arithmetic never promotes to float64.
+    """
+    half = one / (one + one)
+    two = one + one
+    n_maps, d, n = wt.shape
+    m = x.shape[1]
+    for a in prange(n_maps):
+        dist = np.empty(n, dtype=wt.dtype)  # [N]
+        step = np.empty(n, dtype=wt.dtype)  # [N]
+        w = wt[a]  # [D, N]
+        for i in range(m):
+            if not keep[a, i]:
+                continue
+            xi = x[a, i]  # [D]
+            # eq. 1, direct form: sum_k (x_k - w_k)^2 (non-negative, so its bits order like the floats)
+            xk = xi[0]
+            wk = w[0]
+            for j in range(n):
+                t = xk - wk[j]
+                dist[j] = t * t
+            for k in range(1, d):
+                xk = xi[k]
+                wk = w[k]
+                for j in range(n):
+                    t = xk - wk[j]
+                    dist[j] += t * t
+            c = _argmin_row(dist)
+            # eq. 2: the step weights eta * h of this winner, and the index range where they are nonzero
+            if code == TABLE:
+                row = table[a, c]  # [N]
+                j0 = lo[a, c]
+                j1 = hi[a, c]
+            else:
+                s = sig[a, i]
+                e = eta[a, i]
+                g2 = grid_d2[c]  # [N]
+                if code == 0:
+                    # exp(log(eta) + d2 * (-1 / (2 sigma^2))), arguments below log(_H_TINY) give exact zeros
+                    coef = -half / (s * s)
+                    le = math.log(e) if e > 0 else -math.inf
+                    for j in range(n):
+                        z = le + g2[j] * coef
+                        step[j] = math.exp(z) if z > log_tiny else 0.0
+                else:
+                    s2 = s * s
+                    for j in range(n):
+                        if code == 1:
+                            h = one if g2[j] <= s2 else one - one
+                        else:
+                            h = (one - g2[j] / s2) * math.exp(-g2[j] / (two * s2))
+                        v = h * e
+                        step[j] = v if abs(v) >= tiny else 0.0
+                j0 = n
+                j1 = 0
+                for j in range(n):
+                    if step[j] != 0.0:
+                        j0 = min(j0, j)
+                        j1 = j + 1
+                row = step
+            if j1 <= j0:
+                continue
+            # eq. 3: w + eta h (x - w) as torch's vectorised lerp (one fma either way); zero weights are exact
+            rr = row[j0:j1]  # [J]
+            for k in range(d):
+                xk = xi[k]
+                wk = w[k, j0:j1]  # [J]
+                for j in range(j1 - j0):
+                    st = rr[j]
+                    wv = wk[j]
+                    diff = xk - wv
+                    wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
+
+
+_online_serial = njit(cache=True, fastmath={"contract"}, nogil=True)(_online_body)
+_online_parallel = njit(cache=True, fastmath={"contract"}, nogil=True, parallel=True)(_online_body)
+
+
+@njit(cache=True, nogil=True)
+def _ranges(table, lo, hi):
+    """Fill lo/hi [A, N] with the first and one-past-last nonzero index of each row of table [A, N, N]."""
+    n_maps, n, _ = table.shape
+    for a in range(n_maps):
+        for c in range(n):
+            row = table[a, c]  # [N]
+            j0 = 0
+            while j0 < n and row[j0] == 0.0:
+                j0 += 1
+            j1 = n
+            while j1 > j0 and row[j1 - 1] == 0.0:
+                j1 -= 1
+            lo[a, c] = j0
+            hi[a, c] = j1
+
+
+def table_ranges(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and one-past-last index of the nonzero entries of each table row, [A, N, N] -> ([A, N], [A, N]).
+
+    An all-zero row (eta = 0) gets an empty range (lo == hi).
+    """
+    a, n, _ = table.shape
+    lo = np.empty((a, n), dtype=np.int64)  # [A, N]
+    hi = np.empty((a, n), dtype=np.int64)  # [A, N]
+    _ranges(table, lo, hi)
+    return lo, hi
+
+
+def online_rule(
+    wt: np.ndarray,
+    x: np.ndarray,
+    keep: np.ndarray,
+    grid_d2: np.ndarray,
+    *,
+    table: np.ndarray | None = None,
+    sig: np.ndarray | None = None,
+    eta: np.ndarray | None = None,
+    code: int = TABLE,
+    tiny: float = 1e-30,
+) -> None:
+    """The online rule in place on transposed codebooks ``wt`` [A, D, N] (C-contiguous, float32 or float64).
+
+    ``x`` [A, M, D] samples in visiting order, ``keep`` [A, M] bool (False skips a sample), ``grid_d2`` [N, N].
+    Table mode (``code=TABLE``): ``table`` [A, N, N] holds eta * h for every winner row (already cut at
+    ``tiny``). Otherwise ``sig``/``eta`` [A, M] per sample and ``code`` a ``NB_CODES`` value. All arrays share
+    wt's dtype (indices int64).
+    """
+    a, _, n = wt.shape
+    dt = wt.dtype
+    if table is None:
+        table = np.zeros((1, 1, 1), dtype=dt)  # [1, 1, 1] unused
+        lo = hi = np.zeros((1, 1), dtype=np.int64)  # [1, 1] unused
+    else:
+        lo, hi = table_ranges(table)  # [A, N], [A, N]
+    if sig is None or eta is None:
+        sig = eta = np.zeros((1, 1), dtype=dt)  # [1, 1] unused
+    args = (wt, x, keep, grid_d2, table, lo, hi, sig, eta, code, tiny, math.log(tiny), dt.type(1.0))
+    threads = _threads() if a > 1 else 1
+    if threads == 1:
+        _online_serial(*args)
+        return
+    prev = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        _online_parallel(*args)
+    finally:
+        numba.set_num_threads(prev)
+
+
+def _winner_body(x, wt, wsq, idx, val, minus2):
+    """Kernel body (serial and parallel); see ``winner_search``; ``minus2`` is -2 in wt's dtype."""
+    n_maps, m, d = x.shape
+    n = wt.shape[2]
+    per = (m + _ROWS - 1) // _ROWS
+    for job in prange(n_maps * per):
+        a = job // per
+        r0 = (job % per) * _ROWS
+        r1 = min(m, r0 + _ROWS)
+        w = wt[a]  # [D, N]
+        ws = wsq[a]  # [N]
+        buf = np.empty((_ROWS, n), dtype=wt.dtype)  # [R, N]  one cache-resident score row per sample
+        for r in range(r1 - r0):
+            row = buf[r]  # [N]
+            xr = x[a, r0 + r]  # [D]
+            for j in range(n):
+                row[j] = ws[j]
+            for k in range(d):
+                xk = minus2 * xr[k]
+                wk = w[k]  # [N]
+                for j in range(n):
+                    row[j] += xk * wk[j]
+            c = _argmin_row(row)
+            idx[a, r0 + r] = c
+            val[a, r0 + r] = row[c]
+
+
+_winner_serial = njit(cache=True, fastmath={"contract"}, nogil=True)(_winner_body)
+_winner_parallel = njit(cache=True, fastmath={"contract"}, nogil=True, parallel=True)(_winner_body)
+
+
+def winner_search(x: np.ndarray, wt: np.ndarray, wsq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Winners of x [A, M, D] among prototypes given as ``wt`` [A, D, N] and ``wsq`` [A, N] (||w||^2).
+
+    Returns (index [A, M] int64, ||w||^2 - 2 x.w at the winner [A, M]); ties go to the lowest index.
+    """
+    a, m, _ = x.shape
+    idx = np.empty((a, m), dtype=np.int64)  # [A, M]
+    val = np.empty((a, m), dtype=wt.dtype)  # [A, M]
+    threads = _threads() if a * m > 4 * _ROWS else 1
+    if threads == 1:
+        _winner_serial(x, wt, wsq, idx, val, wt.dtype.type(-2.0))
+        return idx, val
+    prev = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        _winner_parallel(x, wt, wsq, idx, val, wt.dtype.type(-2.0))
+    finally:
+        numba.set_num_threads(prev)
+    return idx, val
