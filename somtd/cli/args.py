@@ -10,6 +10,13 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
+from somtd.config import ConfigError, parse_memory_limit
+from somtd.envs.base import EnvProtocolError
+from somtd.envs.gridworld import MapError
+from somtd.envs.khepera.arena import ArenaError
+from somtd.run.agents import RunLoadError
+from somtd.run.rundir import CheckpointError, RunDirError
+
 
 class UsageError(Exception):
     """Bad command-line input: each tool prints it as one ``<prog>: error: ...`` line and exits 2."""
@@ -43,6 +50,22 @@ def add_run_flags(p: argparse.ArgumentParser, what: str, default_name: str) -> N
     p.add_argument("--run-name", help=f"{what} directory name (default: {default_name})")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="torch device (default: cpu)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: 1 on CPU)")
+    p.add_argument(
+        "--max-memory",
+        type=memory_limit,
+        default=None,
+        metavar="SIZE",
+        help="refuse a config whose estimated memory is above SIZE (8G, 512M, 50%%; 0 = no check; "
+        "default: half the machine's memory)",
+    )
+
+
+def memory_limit(text: str) -> int:
+    """``--max-memory`` as bytes (``somtd.config.parse_memory_limit``); a bad size is an argparse error."""
+    try:
+        return parse_memory_limit(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def anticipated_errors() -> tuple[type[BaseException], ...]:
@@ -53,12 +76,6 @@ def anticipated_errors() -> tuple[type[BaseException], ...]:
     read-only, a name too long; ``UnicodeDecodeError``: a binary or latin-1 config; ``OverflowError``;
     ``MemoryError``).
     """
-    from somtd.config import ConfigError
-    from somtd.envs.base import EnvProtocolError
-    from somtd.envs.gridworld import MapError
-    from somtd.run.agents import RunLoadError
-    from somtd.run.rundir import CheckpointError, RunDirError
-
     classes: list[type[BaseException]] = [
         UsageError,
         ConfigError,
@@ -71,19 +88,8 @@ def anticipated_errors() -> tuple[type[BaseException], ...]:
         UnicodeError,
         OverflowError,
         MemoryError,
+        ArenaError,
     ]
-    try:
-        from somtd.envs.khepera.arena import ArenaError
-
-        classes.append(ArenaError)
-    except ImportError:  # pragma: no cover - pymunk missing
-        pass
-    import somtd.config as config_module
-
-    for name in ("MemoryEstimateError", "ValidationError"):  # the config engineer's classes, where they exist
-        cls = getattr(config_module, name, None)
-        if isinstance(cls, type) and issubclass(cls, BaseException):
-            classes.append(cls)
     return tuple(classes)
 
 

@@ -13,15 +13,17 @@ import torch
 from somtd.cli.args import OneLineParser, UsageError, add_run_flags, error_boundary
 from somtd.config import (
     Config,
+    apply_override,
     builtin_configs,
     config_from_dict,
     describe_config,
     dump_config,
     load_config,
+    normalise_config_dict,
     read_yaml,
 )
 from somtd.population import build_population, solo_configs
-from somtd.run.rundir import RunLock
+from somtd.run.rundir import EXTENDABLE_KEYS, RunLock, atomic_write
 from somtd.run.training import run_training
 
 
@@ -38,7 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--config", help="YAML config file, or the name of a built-in config (see --list-configs)")
     add_run_flags(p, "run", "config stem + timestamp")
-    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR from its checkpoint (with --set episodes=N: extend a finished run)",
+    )
     p.add_argument(
         "--quiet", action="store_true", help="no progress or final table (the run directory line stays, on stdout)"
     )
@@ -52,13 +58,25 @@ def _resolve(args: argparse.Namespace) -> tuple[Config, Path, bool]:
         run_dir = Path(args.resume)
         if not (run_dir / "config.yaml").is_file():
             raise CliError(f"--resume {run_dir}: no config.yaml there (not a run directory)")
-        if args.config or args.overrides:
-            raise CliError("--resume takes the run's own config.yaml; do not pass --config or --set")
-        data = read_yaml(run_dir / "config.yaml")
-        return config_from_dict(data), run_dir, True
+        if args.config:
+            raise CliError("--resume takes the run's own config.yaml; do not pass --config")
+        data = normalise_config_dict(read_yaml(run_dir / "config.yaml"))
+        before = config_from_dict(data)
+        for assignment in args.overrides:
+            key = assignment.split("=", 1)[0].strip()
+            if key not in EXTENDABLE_KEYS or not hasattr(before, key):
+                allowed = " or ".join(k for k in EXTENDABLE_KEYS if hasattr(before, k))
+                raise CliError(f"--resume --set {key}: only the budget ({allowed}) may change when resuming")
+            apply_override(data, assignment)
+        cfg = config_from_dict(data)
+        for key in EXTENDABLE_KEYS:
+            old, new = getattr(before, key, None), getattr(cfg, key, None)
+            if old is not None and new is not None and old != 0 and (new < old or new == 0):
+                raise CliError(f"--resume --set {key}={new}: may only raise the budget ({key} was {old})")
+        return cfg, run_dir, True
     if not args.config:
         raise CliError("the following arguments are required: --config (or --resume RUN_DIR)")
-    cfg = load_config(args.config, args.overrides)
+    cfg = load_config(args.config, args.overrides, max_memory=args.max_memory)
     name = args.run_name or f"{Path(str(args.config)).stem}_{time.strftime('%Y%m%d-%H%M%S')}"
     if not name or "/" in name or name in (".", ".."):
         raise CliError(f"--run-name {name!r}: must be a plain directory name")
@@ -103,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.print_config:
             if not args.config:
                 raise CliError("--print-config needs --config")
-            print(dump_config(load_config(args.config, args.overrides)), end="")
+            print(dump_config(load_config(args.config, args.overrides, max_memory=args.max_memory)), end="")
             return 0
         cfg, run_dir, resume = _resolve(args)
         threads = args.threads or (1 if args.device == "cpu" else torch.get_num_threads())
@@ -112,6 +130,8 @@ def main(argv: list[str] | None = None) -> int:
         lock = RunLock.acquire(run_dir) if resume else RunLock.claim(run_dir)
         where[0] = run_dir
         try:
+            if resume and args.overrides:  # an extended budget: the run's config says what it trains to now
+                atomic_write(run_dir / "config.yaml", dump_config(cfg))
             try:
                 pop = build_population(solo_configs(cfg), device=args.device)
             except BaseException:

@@ -31,7 +31,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from somtd.config import Config, ConfigError, apply_override, config_from_dict, config_to_dict, read_yaml
+from somtd.config import (
+    Config,
+    ConfigError,
+    apply_override,
+    config_from_dict,
+    config_to_dict,
+    normalise_config_dict,
+    read_yaml,
+)
 from somtd.learners.td0 import TD0Model
 from somtd.population import Population, build_population, solo_configs
 from somtd.run.rundir import CheckpointError, read_checkpoint
@@ -87,13 +95,14 @@ def read_run_config(
     try:
         data = read_yaml(path)
         check_import(run_dir, data, allow_import)
+        data = normalise_config_dict(data)  # a 0.1 run's config.yaml is in the old layout
         trained = config_from_dict(data)
         for assignment in overrides:
             key = assignment.split("=", 1)[0].strip()
             if key in STRUCTURAL_KEYS or any(key.startswith(k + ".") for k in STRUCTURAL_KEYS):
                 raise RunLoadError(
                     f"--set {key}: cannot change {key} of a trained run (it fixes the checkpoint's tensors); "
-                    f"keys that may change include env.map, env.arena, env.max_steps"
+                    f"keys that may change include env.gridworld.map, env.khepera.arena, env.max_steps"
                 )
             apply_override(data, assignment)
         cfg = config_from_dict(data)

@@ -24,6 +24,7 @@ import gymnasium
 import torch
 
 import somtd
+from somtd.config import ConfigError, normalise_config_dict
 from somtd.run.faults import fault_point
 from somtd.run.loop import EPISODE_COLUMNS, EpisodeRow
 
@@ -204,6 +205,15 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     atomic_write(path, buf.getvalue())
 
 
+EXTENDABLE_KEYS = ("episodes", "steps")
+"""Top-level budget keys that ``--resume RUN --set episodes=N`` may raise: a checkpoint matches a config that
+differs from its own only there."""
+
+
+def _without_budget(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in d.items() if k not in EXTENDABLE_KEYS}
+
+
 def read_checkpoint(path: Path, config: dict[str, Any], map_location: Any = "cpu") -> dict[str, Any]:
     """The payload of checkpoint ``path``, checked against the solo ``config`` dict it must have been written for.
 
@@ -218,7 +228,11 @@ def read_checkpoint(path: Path, config: dict[str, Any], map_location: Any = "cpu
         raise CheckpointError(f"{path}: cannot read checkpoint ({exc.__class__.__name__})") from None
     if not isinstance(payload, dict) or payload.get("version") != CHECKPOINT_VERSION:
         raise CheckpointError(f"{path}: not a somtd checkpoint of version {CHECKPOINT_VERSION}")
-    if payload.get("config") != config:
+    try:  # a 0.1 checkpoint holds its config in the old layout: compare what both configs mean
+        written = normalise_config_dict(payload.get("config") or {})
+    except ConfigError as exc:
+        raise CheckpointError(f"{path}: checkpoint config is not readable ({exc})") from None
+    if _without_budget(written) != _without_budget(normalise_config_dict(config)):
         raise CheckpointError(f"{path}: checkpoint was written for a different config")
     if not isinstance(payload.get("value"), dict):
         raise CheckpointError(f"{path}: checkpoint has no value function")
