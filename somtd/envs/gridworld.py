@@ -415,15 +415,18 @@ class GridWorld(EnvBase):
         return self.cell_obs(state.cell)  # [A, E, D]
 
     def state_from_obs(self, obs: torch.Tensor) -> GridState:
-        """A state [A, 1] (every agent in the same cell) at the cell nearest to observation ``obs`` [D].
+        """A state [A, M] (every agent in the same M cells) at the cells nearest to observations ``obs`` [M, D]
+        (or [D]: M = 1).
 
-        Raises ``ValueError`` when that cell is a wall.
+        Raises ``ValueError`` naming the first observation whose cell is a wall.
         """
-        o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1)  # [D]
-        cell = self.state_index(o.view(1, 1, -1))  # [1, 1]
-        if bool(self.grid_map.walls.reshape(-1)[int(cell)]):
-            raise ValueError(f"observation {o.tolist()} is a wall cell")
-        return self.state_at(cell.expand(self.num_agents, 1).contiguous())  # [A, 1]
+        o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1, self.obs_dim)  # [M, D]
+        cells = self.state_index(o)  # [M]
+        wall = torch.from_numpy(np.array(self.grid_map.walls, dtype=bool).reshape(-1))[cells.cpu()]  # [M] bool
+        if bool(wall.any()):
+            i = int(wall.nonzero()[0, 0])
+            raise ValueError(f"observation {o[i].tolist()} is a wall cell")
+        return self.state_at(cells.view(1, -1).expand(self.num_agents, -1).contiguous())  # [A, M]
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
         """Nearest cell ``row * W + col`` [...] long of observations [..., 2] (clamped into the grid)."""

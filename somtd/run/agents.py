@@ -244,10 +244,11 @@ class TrainedAgent:
         reward: Any = None,
         terminated: Any = None,
         valid: Any = None,
-    ) -> int:
+    ) -> int | np.ndarray:
         """Greedy action: argmax over valid actions of r + gamma * V(next), ties to the lowest index.
 
-        This is the training loop's greedy choice.
+        This is the training loop's greedy choice. One observation ``obs`` [D] gives an int; a batch [M, D]
+        gives actions [M] (numpy).
 
         With ``next_obs`` [K, D] given, it scores those predicted successors (``reward`` [K] default 0,
         ``terminated`` [K] default False, ``valid`` [K] default all). Without it, the env must be able to
@@ -257,8 +258,9 @@ class TrainedAgent:
         if next_obs is None:
             if obs is None:
                 raise ValueError("act needs obs (gridworld) or next_obs [K, D] (any env)")
-            state = self._agents.state_from_obs(obs)
-            return int(self.act_state(state)[0])
+            o = _as_tensor(obs, self._agents.device)  # [D] or [M, D]
+            actions = self.act_state(self._agents.state_from_obs(o))  # [M]
+            return int(actions[0]) if o.dim() == 1 else actions
         q = self.q(next_obs, 0.0 if reward is None else reward, False if terminated is None else terminated)
         ok = np.ones(q.shape, dtype=bool) if valid is None else np.broadcast_to(np.asarray(valid, dtype=bool), q.shape)
         return int(np.argmax(np.where(ok, q, -np.inf)))
@@ -311,10 +313,10 @@ class TrainedAgents:
             return self.value_fn.value(o).cpu().numpy()  # [A, M]
 
     def state_from_obs(self, obs: Any) -> Any:
-        """A batched env state [A, 1] at observation ``obs`` [D] (every agent in the same state)."""
-        o = _as_tensor(obs, self.device).reshape(-1)  # [D]
-        if self.env.supports("state_from_obs"):
-            return self.env.state_from_obs(o)
+        """A batched env state [A, M] at observations ``obs`` [M, D] (or [D]; every agent in the same states)."""
+        o = _as_tensor(obs, self.device).reshape(-1, self.obs_dim)  # [M, D]
+        if self.env.supports("state_from_obs"):  # one observation goes as [D], as envs written for 0.1 expect
+            return self.env.state_from_obs(o[0] if o.shape[0] == 1 else o)
         raise ValueError(
             f"{type(self.env).__name__}: an observation does not determine the state; pass next_obs [K, D] "
             "(the predicted next observation of each action) to act, or use act_state(state)"

@@ -93,7 +93,7 @@ def test_fresh_env_and_act_state(run: Path) -> None:
 
 def test_eval_gif_and_other_map(run: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "walk.gif"
-    assert main([str(run), "--render", "gif", "--out", str(out), "--set", "env.map=open17"]) == 0
+    assert main([str(run), "--render", "gif", "--out", str(out), "--set", "env.gridworld.map=open17"]) == 0
     assert "open17" in capsys.readouterr().out
     from PIL import Image
 
@@ -154,7 +154,7 @@ def test_structural_override_is_refused(run: Path, capsys) -> None:
 
 
 def test_table_on_another_map_is_refused(table_run: Path, capsys) -> None:
-    assert main([str(table_run), "--render", "none", "--set", "env.map=open17"]) == 2
+    assert main([str(table_run), "--render", "none", "--set", "env.gridworld.map=open17"]) == 2
     assert "does not fit" in _one_error_line(capsys)
     assert main([str(table_run), "--render", "none"]) == 0  # but its own map is fine
 
@@ -165,7 +165,7 @@ def test_table_on_another_map_is_refused(table_run: Path, capsys) -> None:
         ["/nonexistent/run"],
         ["{run}", "--episodes", "0"],
         ["{run}", "--set", "env.nosuchkey=1"],
-        ["{run}", "--set", "env.map=nosuchmap"],
+        ["{run}", "--set", "env.gridworld.map=nosuchmap"],
         ["{run}", "--render", "webm"],
     ],
 )
@@ -219,3 +219,15 @@ def test_evaluations_on_other_settings_do_not_overwrite_each_other(run: Path, tm
     written = sorted(p.relative_to(mine / "eval").parts[0] for p in (mine / "eval").rglob("eval_agent000.png"))
     assert written == ["env.max_steps-30_seed1000000", "seed1000000", "seed7"]
     assert not (mine / "eval.png").exists() and not (mine / "eval_agent000.png").exists()
+
+
+def test_act_takes_a_batch_of_observations(run: Path) -> None:
+    """Issue 12: ``act`` takes [M, D] like ``value`` does, and returns actions [M]."""
+    import somtd
+
+    agent = somtd.load(run)[0]
+    cells = np.array([[0.0, 0.0], [0.0, 0.25], [0.5, 0.5], [1.0, 0.75]], dtype=np.float32)  # [M, D] free cells
+    batch = agent.act(cells)
+    assert isinstance(batch, np.ndarray) and batch.shape == (4,)
+    assert batch.tolist() == [agent.act(c) for c in cells]
+    assert agent.value(cells).shape == (4,)
