@@ -415,8 +415,7 @@ class GridWorld(EnvBase):
         return self.cell_obs(state.cell)  # [A, E, D]
 
     def state_from_obs(self, obs: torch.Tensor) -> GridState:
-        """A state [A, M] (every agent in the same M cells) at the cells nearest to observations ``obs`` [M, D]
-        (or [D]: M = 1).
+        """A state [A, M] (every agent in the same M cells) at the cells nearest to ``obs`` [M, D] (or [D]).
 
         Raises ``ValueError`` naming the first observation whose cell is a wall.
         """
