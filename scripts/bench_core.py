@@ -10,11 +10,15 @@ interleaved, repeat by repeat, and ratios are the median of the per-repeat ratio
 machine hits both sides of a ratio alike):
 
 1. ``winners``: best-matching-unit searches/s of ``somtd.som.winners`` for a 30x30 map of 8-D prototypes
-   (N = 900, D = 8, A = 1) at batch M = 4096, against ``torch.cdist(x, w).argmin(-1)``; effective GFLOP/s
-   (the matmul form costs 2 M N D FLOPs) as a fraction of a large sgemm measured in the same run.
+   (N = 900, D = 8, A = 1) at batch M = 4096, against the fair baseline (one ``addmm`` of ||w||^2 - 2 x.w and
+   numpy's argmin on the same scores); extra columns: the addmm alone and the old ``torch.cdist(x, w).argmin``
+   baseline (torch's CPU argmin is 5-30x slower than numpy's). Effective GFLOP/s (the matmul form costs
+   2 M N D FLOPs) as a fraction of a large sgemm measured in the same run.
 2. ``env``: gridworld env-steps/s of the batched torch ``GridWorld`` (A = 1, E = 16384) against
-   ``gymnasium.vector.SyncVectorEnv`` over the plain-Python ``GridWorldEnv`` (1024 envs, so it finishes in
-   seconds); rates are per env-step, so the ratio compares different batch sizes (each at a size it is used
+   ``gymnasium.vector.SyncVectorEnv`` over ``LeanGridEnv`` (the fair baseline: a successor table, no action
+   mask or info dict per step; 1024 envs, so it finishes in seconds), with the old baseline, the
+   plain-Python ``GridWorldEnv`` that builds a mask and an info dict per step, as an extra column; rates are
+   per env-step, so the ratio compares different batch sizes (each at a size it is used
    at). Random *valid* actions are recorded in an untimed pass and replayed (the dynamics are deterministic,
    so the replay visits the same states); ``step+choose`` also draws the valid action inside the loop.
 3. ``train``: SOM-TD agent-steps/s of ``somtd.run.loop.train_steps`` (act + env step + TD(0) update +
@@ -24,7 +28,8 @@ machine hits both sides of a ratio alike):
    load that map through ``value.load_state_dict`` (pre-training does not depend on the readout), so every
    row starts from the same map. One config is profiled (torch.profiler and cProfile, top 5 of each).
 
-Nothing here asserts anything about speed; the targets (>= 2x cdist, >= 50x SyncVectorEnv) are printed.
+Nothing here asserts anything about speed; the targets (>= 2x the fair winner baseline, >= 50x the lean env) are
+printed.
 """
 
 from __future__ import annotations
@@ -92,39 +97,58 @@ QUICK = Sizes(
 
 
 def bench_winners(sz: Sizes) -> dict[str, Any]:
+    """``winners`` against the fair baseline (one addmm of ||w||^2 - 2 x.w, numpy argmin) and, as extra
+    columns, the old ``torch.cdist`` + argmin baseline and the addmm alone (the matmul part of the search)."""
     from somtd.som import winners
 
     n = sz.n_side * sz.n_side
     g = torch.Generator().manual_seed(0)
     x = torch.rand(1, sz.m, sz.d, generator=g)  # [A, M, D]
     w = torch.rand(1, n, sz.d, generator=g)  # [A, N, D]
+    x2, w2 = x[0], w[0]  # [M, D], [N, D]
+    w_sq = (w2 * w2).sum(-1)  # [N]
+    score = torch.empty(sz.m, n)  # [M, N]
 
     def cand() -> torch.Tensor:
         return winners(x, w)[0]  # [A, M]
 
+    def fair() -> np.ndarray:
+        # what a competent user writes: the expanded form as one addmm, numpy's SIMD argmin on the scores
+        torch.addmm(w_sq, x2, w2.T, beta=1.0, alpha=-2.0, out=score)  # [M, N]  ||w||^2 - 2 x.w
+        return np.argmin(score.numpy(), axis=-1)  # [M]
+
+    def matmul() -> torch.Tensor:
+        return torch.addmm(w_sq, x2, w2.T, beta=1.0, alpha=-2.0, out=score)  # [M, N]
+
     def base() -> torch.Tensor:
         return torch.cdist(x, w).argmin(dim=-1)  # [A, M]
 
-    def base_min() -> torch.Tensor:
-        return torch.cdist(x, w).min(dim=-1)[1]  # [A, M]
-
-    agree = float((cand() == base()).float().mean())
+    agree = float((cand()[0].numpy() == fair()).mean())
+    agree_cdist = float((cand() == base()).float().mean())
     # ~20 ms per timing at full size keeps the clock resolution and scheduler ticks out of the figure
     number = max(1, int(0.02 / max(bu.clock(cand, 3), 1e-6)))
-    t = bu.interleaved({"winners": cand, "cdist+argmin": base, "cdist+min": base_min}, sz.warmup, sz.repeats, number)
+    t = bu.interleaved(
+        {"winners": cand, "addmm+np.argmin": fair, "addmm": matmul, "cdist+argmin": base},
+        sz.warmup,
+        sz.repeats,
+        number,
+    )
     gflops_peak = bu.sgemm_gflops(sz.sgemm, sz.warmup, sz.repeats)
     flops = 2.0 * sz.m * n * sz.d
-    tw, tb, tm = bu.median(t["winners"]), bu.median(t["cdist+argmin"]), bu.median(t["cdist+min"])
+    tw, tf, tb = bu.median(t["winners"]), bu.median(t["addmm+np.argmin"]), bu.median(t["cdist+argmin"])
     return {
         "searches_s": sz.m / tw,
+        "fair_s": sz.m / tf,
         "cdist_s": sz.m / tb,
-        "cdist_min_s": sz.m / tm,
-        "ratio": bu.paired_ratio(t["cdist+argmin"], t["winners"]),
-        "ratio_min": bu.paired_ratio(t["cdist+min"], t["winners"]),
+        "ratio": bu.paired_ratio(t["addmm+np.argmin"], t["winners"]),
+        "ratio_cdist": bu.paired_ratio(t["cdist+argmin"], t["winners"]),
+        "ratio_matmul": bu.paired_ratio(t["addmm"], t["winners"]),
         "gflops": flops / tw / 1e9,
         "sgemm": gflops_peak,
         "frac": flops / tw / 1e9 / gflops_peak,
+        "frac_fair": flops / tf / 1e9 / gflops_peak,
         "agree": agree,
+        "agree_cdist": agree_cdist,
         "ms": tw * 1e3,
         "spread": bu.spread(t["winners"]),
         "n": n,
@@ -145,6 +169,61 @@ def _record_valid_actions(env: Any, steps: int, seed: int) -> torch.Tensor:
         acts.append(a)
         state = env.step(state, a).state
     return torch.stack(acts)  # [T, A, E]
+
+
+class LeanGridEnv:
+    """The fair env baseline: the gridworld as a competent user writes it for speed in plain Python.
+
+    Same dynamics as ``GridWorldEnv`` (moves into walls stay put, cost -1, goal terminates, truncation at
+    ``max_steps``), but a precomputed successor table, no action mask or info dict per step, and the observation
+    from a precomputed per-cell table. Under the same ``SyncVectorEnv`` it visits the same cells.
+    """
+
+    def __init__(self, gmap: Any, max_steps: int) -> None:
+        import gymnasium
+
+        h, w = gmap.height, gmap.width
+        walls = gmap.walls.tolist()
+        moves = ((-1, 0), (0, 1), (1, 0), (0, -1))
+
+        def nxt(r: int, c: int, dr: int, dc: int) -> int:
+            rr, cc = r + dr, c + dc
+            free = 0 <= rr < h and 0 <= cc < w and not walls[rr][cc]
+            return rr * w + cc if free else r * w + c
+
+        self._succ = [[nxt(r, c, dr, dc) for dr, dc in moves] for r in range(h) for c in range(w)]
+        rs, cs = max(h - 1, 1), max(w - 1, 1)
+        self._obs = [np.array([r / rs, c / cs], dtype=np.float32) for r in range(h) for c in range(w)]
+        self._start = gmap.start[0] * w + gmap.start[1]
+        self._goal = gmap.goal[0] * w + gmap.goal[1]
+        self._max = max_steps
+        self.observation_space = gymnasium.spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = gymnasium.spaces.Discrete(4)
+        self.metadata: dict[str, Any] = {}
+        self.render_mode = None
+        self.spec = None
+        self.np_random = None
+        self._cell, self._t = self._start, 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Back to the start cell."""
+        self._cell, self._t = self._start, 0
+        return self._obs[self._cell], {}
+
+    def step(self, action: int):
+        """One move through the successor table."""
+        self._cell = self._succ[self._cell][action]
+        self._t += 1
+        term = self._cell == self._goal
+        return self._obs[self._cell], -1.0, term, (not term) and self._t >= self._max, {}
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    @property
+    def unwrapped(self) -> LeanGridEnv:
+        """Itself (gymnasium's wrapper protocol)."""
+        return self
 
 
 def bench_env(sz: Sizes) -> dict[str, Any]:
@@ -177,6 +256,10 @@ def bench_env(sz: Sizes) -> dict[str, Any]:
         [lambda: GridWorldEnv(gmap, max_episode_steps=max_steps) for _ in range(ns)],
         autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP,
     )
+    lean = gymnasium.vector.SyncVectorEnv(
+        [lambda: LeanGridEnv(gmap, max_steps) for _ in range(ns)],
+        autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP,
+    )
     last: dict[str, np.ndarray] = {}
 
     def sync() -> None:
@@ -185,29 +268,43 @@ def bench_env(sz: Sizes) -> dict[str, Any]:
             obs, *_ = venv.step(sync_acts[i])
         last["obs"] = obs
 
-    t = bu.interleaved({"batched": batched, "choose": batched_choose, "sync": sync}, sz.warmup, sz.repeats)
+    def sync_lean() -> None:
+        obs, _ = lean.reset(seed=0)
+        for i in range(sync_steps):
+            obs, *_ = lean.step(sync_acts[i])
+        last["lean"] = obs
+
+    t = bu.interleaved(
+        {"batched": batched, "choose": batched_choose, "lean": sync_lean, "sync": sync}, sz.warmup, sz.repeats
+    )
     # sanity (not speed): the replay drove SyncVectorEnv through the same cells as the batched env
     state, _ = env.reset()
     for i in range(sync_steps):
         state = env.step(state, acts[i]).state
     same = bool(np.allclose(env.cell_obs(state.cell)[0, :ns].numpy(), last["obs"]))
+    same = same and bool(np.allclose(last["lean"], last["obs"]))
     venv.close()
+    lean.close()
     rb = sz.envs * sz.env_steps / bu.median(t["batched"])
     rc = sz.envs * sz.env_steps / bu.median(t["choose"])
     rs = ns * sync_steps / bu.median(t["sync"])
-    # per-repeat paired ratio of per-env-step rates
-    ratios = [
-        (sz.envs * sz.env_steps / b) / (ns * sync_steps / s) for b, s in zip(t["batched"], t["sync"], strict=True)
-    ]
-    ratios_c = [
-        (sz.envs * sz.env_steps / b) / (ns * sync_steps / s) for b, s in zip(t["choose"], t["sync"], strict=True)
-    ]
+    rl = ns * sync_steps / bu.median(t["lean"])
+
+    def paired(cand: str, base: str) -> float:
+        """Median per-repeat ratio of per-env-step rates."""
+        return bu.median(
+            [(sz.envs * sz.env_steps / b) / (ns * sync_steps / s) for b, s in zip(t[cand], t[base], strict=True)]
+        )
+
     return {
         "batched": rb,
         "choose": rc,
         "sync": rs,
-        "ratio": bu.median(ratios),
-        "ratio_choose": bu.median(ratios_c),
+        "lean": rl,
+        "ratio": paired("batched", "lean"),
+        "ratio_choose": paired("choose", "lean"),
+        "ratio_old": paired("batched", "sync"),
+        "ratio_choose_old": paired("choose", "sync"),
         "same": same,
         "spread": bu.spread(t["batched"]),
         "sync_steps": sync_steps,
@@ -393,10 +490,11 @@ def main() -> None:
             print(
                 f"winners  N={w['n']} D={sz.d} M={sz.m}: {bu.fmt_rate(w['searches_s'])} searches/s "
                 f"({w['ms']:.3f} ms/batch, spread {w['spread']:.0%}) | "
-                f"cdist+argmin {bu.fmt_rate(w['cdist_s'])}/s "
-                f"-> {w['ratio']:.2f}x (target >= 2x) | cdist+min {bu.fmt_rate(w['cdist_min_s'])}/s -> "
-                f"{w['ratio_min']:.2f}x | {w['gflops']:.1f} GFLOP/s = {w['frac']:.1%} of sgemm "
-                f"{sz.sgemm}^3 {w['sgemm']:.1f} GFLOP/s | same winners as cdist: {w['agree']:.2%}"
+                f"addmm+np.argmin (fair baseline) {bu.fmt_rate(w['fair_s'])}/s -> {w['ratio']:.2f}x (target >= 2x) | "
+                f"addmm alone {w['ratio_matmul']:.2f}x | old baseline cdist+argmin {bu.fmt_rate(w['cdist_s'])}/s -> "
+                f"{w['ratio_cdist']:.2f}x | {w['gflops']:.1f} GFLOP/s = {w['frac']:.1%} of sgemm "
+                f"{sz.sgemm}^3 {w['sgemm']:.1f} GFLOP/s (target >= 40%; fair baseline {w['frac_fair']:.1%}) | "
+                f"same winners as the fair baseline: {w['agree']:.2%}, as cdist: {w['agree_cdist']:.2%}"
             )
         if "env" in sections:
             v = r["env"] = bench_env(sz)
@@ -404,9 +502,10 @@ def main() -> None:
                 f"env      GridWorld E={sz.envs}: {bu.fmt_rate(v['batched'])} env-steps/s "
                 f"(replayed valid actions, "
                 f"spread {v['spread']:.0%}), {bu.fmt_rate(v['choose'])}/s with the choice in the loop | "
-                f"SyncVectorEnv x GridWorldEnv E={sz.sync_envs}: {bu.fmt_rate(v['sync'])}/s -> "
-                f"{v['ratio']:.0f}x "
-                f"({v['ratio_choose']:.0f}x with choice; target >= 50x; per env-step rates at different E) | "
+                f"SyncVectorEnv x lean env E={sz.sync_envs} (fair baseline): {bu.fmt_rate(v['lean'])}/s -> "
+                f"{v['ratio']:.0f}x ({v['ratio_choose']:.0f}x with choice; target >= 50x; per env-step rates at "
+                f"different E) | old baseline SyncVectorEnv x GridWorldEnv {bu.fmt_rate(v['sync'])}/s -> "
+                f"{v['ratio_old']:.0f}x ({v['ratio_choose_old']:.0f}x) | "
                 f"trajectories agree: {v['same']}"
             )
         if "train" in sections:
@@ -464,10 +563,10 @@ def main() -> None:
                     f"winner search N={w['n']} D={sz.d} M={sz.m}",
                     th,
                     f"{bu.fmt_rate(w['searches_s'])}/s",
-                    f"cdist+argmin {bu.fmt_rate(w['cdist_s'])}/s",
+                    f"addmm + numpy argmin {bu.fmt_rate(w['fair_s'])}/s",
                     f"{w['ratio']:.2f}x",
-                    ">= 2x",
-                    f"{w['frac']:.1%} of sgemm {w['sgemm']:.0f} GFLOP/s",
+                    ">= 2x, >= 40% of sgemm",
+                    f"{w['frac']:.1%} of sgemm {w['sgemm']:.0f} GFLOP/s; old cdist+argmin {w['ratio_cdist']:.2f}x",
                 ]
             )
         if "env" in r:
@@ -477,10 +576,11 @@ def main() -> None:
                     f"GridWorld env-steps E={sz.envs}",
                     th,
                     f"{bu.fmt_rate(v['batched'])}/s",
-                    f"SyncVectorEnv E={sz.sync_envs} {bu.fmt_rate(v['sync'])}/s",
+                    f"SyncVectorEnv x lean env E={sz.sync_envs} {bu.fmt_rate(v['lean'])}/s",
                     f"{v['ratio']:.0f}x",
                     ">= 50x",
-                    f"{v['ratio_choose']:.0f}x with action choice in loop",
+                    f"{v['ratio_choose']:.0f}x with action choice in loop; old GridWorldEnv baseline "
+                    f"{v['ratio_old']:.0f}x",
                 ]
             )
         for row in r.get("train", []):

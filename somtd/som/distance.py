@@ -137,7 +137,9 @@ def winners(
     if x.device.type == "cpu" and _kernel_ok(x, w):
         if w_sq is None:
             w_sq = sq_norms(w)  # [A, N]
-        wt = w.transpose(1, 2).contiguous()  # [A, D, N]
+        a, n, d = w.shape
+        wt = w.new_zeros((a, kernels.padded_dim(d), n))  # [A, DP, N]  zero rows beyond D
+        wt[:, :d] = w.transpose(1, 2)  # [A, D, N]
         xn = x.to(w.dtype).contiguous()  # [A, M, D]
         i, v = kernels.winner_search(xn.numpy(), wt.numpy(), w_sq.to(w.dtype).contiguous().numpy())  # [A, M] x2
         idx, val = torch.from_numpy(i), torch.from_numpy(v)  # [A, M], [A, M]

@@ -15,12 +15,14 @@ callers keep their torch implementation (the batched ops are what a GPU is good 
   order from torch's ``bmm``, so results equal the torch loop to float rounding (~1e-7 relative per step), not
   bit for bit.
 - ``winner_search``: best-matching units for D <= ``SMALL_D``: the expanded score ||w||^2 - 2 x.w of one
-  sample against all N prototypes is built in a cache-resident row and reduced at once by a vectorised
+  sample against all N prototypes (D padded to 2, 4, 8 or 16, a compile-time constant, so every score
+  accumulates in a register) is built in a cache-resident row and reduced at once by a vectorised
   integer min over packed (score bits, index) keys, so ties go to the lowest index and the [M, N] score
   matrix is never written. NaN inputs are not supported (finite inputs only: a NaN score never wins).
 
-Thread count: the kernels run on ``torch.get_num_threads()`` threads (capped by numba's pool), so
-``--threads`` governs both; each map is computed by one thread, so results do not depend on the count.
+Thread count: the online kernel runs on ``torch.get_num_threads()`` threads (capped by numba's pool), so
+``--threads`` governs both; each map is computed by one thread, so results do not depend on the count. The
+winner search runs on one thread.
 """
 
 from __future__ import annotations
@@ -34,8 +36,6 @@ from numba import njit, prange
 
 # Largest input dimension served by the fused winner search (the RL case); larger D goes to the matmul path.
 SMALL_D = 16
-# Samples scored together per pass over a map's codebook in the winner search (reuses each loaded prototype).
-_ROWS = 4
 
 # Neighbourhood codes understood by the online kernel (others use the torch loop).
 NB_CODES = {"gaussian": 0, "bubble": 1, "mexican_hat": 2}
@@ -221,53 +221,82 @@ def online_rule(
         numba.set_num_threads(prev)
 
 
-def _winner_body(x, wt, wsq, idx, val, minus2):
-    """Kernel body (serial and parallel); see ``winner_search``; ``minus2`` is -2 in wt's dtype."""
+@njit(inline="always")
+def _winner_impl(x, wt, wsq, idx, val, minus2, dp):
+    """Winner search with the prototype dimension padded to the compile-time constant ``dp``.
+
+    A constant trip count lets LLVM unroll the dimension loop, so each score accumulates in a register while the
+    neuron loop is vectorised (1.2-1.5x over a runtime D).
+    """
     n_maps, m, d = x.shape
     n = wt.shape[2]
-    per = (m + _ROWS - 1) // _ROWS
-    for job in prange(n_maps * per):
-        a = job // per
-        r0 = (job % per) * _ROWS
-        r1 = min(m, r0 + _ROWS)
-        w = wt[a]  # [D, N]
+    row = np.empty(n, dtype=wt.dtype)  # [N]  one cache-resident score row
+    xm = np.zeros(dp, dtype=wt.dtype)  # [DP]  -2 x, zero-padded
+    for a in range(n_maps):
+        w = wt[a]  # [DP, N]
         ws = wsq[a]  # [N]
-        buf = np.empty((_ROWS, n), dtype=wt.dtype)  # [R, N]  one cache-resident score row per sample
-        for r in range(r1 - r0):
-            row = buf[r]  # [N]
-            xr = x[a, r0 + r]  # [D]
-            for j in range(n):
-                row[j] = ws[j]
+        for i in range(m):
             for k in range(d):
-                xk = minus2 * xr[k]
-                wk = w[k]  # [N]
-                for j in range(n):
-                    row[j] += xk * wk[j]
+                xm[k] = minus2 * x[a, i, k]
+            for j in range(n):
+                s = ws[j]
+                for k in range(dp):
+                    s += xm[k] * w[k, j]
+                row[j] = s
             c = _argmin_row(row)
-            idx[a, r0 + r] = c
-            val[a, r0 + r] = row[c]
+            idx[a, i] = c
+            val[a, i] = row[c]
 
 
-_winner_serial = njit(cache=True, fastmath={"contract"}, nogil=True)(_winner_body)
-_winner_parallel = njit(cache=True, fastmath={"contract"}, nogil=True, parallel=True)(_winner_body)
+# One compiled variant per padded dimension (the constants below are compile-time globals for numba).
+_DP2, _DP4, _DP8, _DP16 = 2, 4, 8, 16
+
+
+@njit(cache=True, fastmath={"contract"}, nogil=True)
+def _winners_2(x, wt, wsq, idx, val, minus2):
+    """``_winner_impl`` for D <= 2."""
+    _winner_impl(x, wt, wsq, idx, val, minus2, _DP2)
+
+
+@njit(cache=True, fastmath={"contract"}, nogil=True)
+def _winners_4(x, wt, wsq, idx, val, minus2):
+    """``_winner_impl`` for 2 < D <= 4."""
+    _winner_impl(x, wt, wsq, idx, val, minus2, _DP4)
+
+
+@njit(cache=True, fastmath={"contract"}, nogil=True)
+def _winners_8(x, wt, wsq, idx, val, minus2):
+    """``_winner_impl`` for 4 < D <= 8."""
+    _winner_impl(x, wt, wsq, idx, val, minus2, _DP8)
+
+
+@njit(cache=True, fastmath={"contract"}, nogil=True)
+def _winners_16(x, wt, wsq, idx, val, minus2):
+    """``_winner_impl`` for 8 < D <= 16."""
+    _winner_impl(x, wt, wsq, idx, val, minus2, _DP16)
+
+
+_WINNERS = ((2, _winners_2), (4, _winners_4), (8, _winners_8), (16, _winners_16))
+
+
+def padded_dim(d: int) -> int:
+    """The padded prototype dimension the winner kernel uses for D (2, 4, 8 or 16)."""
+    for dp, _ in _WINNERS:
+        if d <= dp:
+            return dp
+    raise ValueError(f"the winner kernel serves D <= {SMALL_D}, got D={d}")
 
 
 def winner_search(x: np.ndarray, wt: np.ndarray, wsq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Winners of x [A, M, D] among prototypes given as ``wt`` [A, D, N] and ``wsq`` [A, N] (||w||^2).
+    """Winners of x [A, M, D] among prototypes given as ``wt`` [A, DP, N] and ``wsq`` [A, N] (||w||^2).
 
-    Returns (index [A, M] int64, ||w||^2 - 2 x.w at the winner [A, M]); ties go to the lowest index.
+    ``wt`` holds the transposed prototypes zero-padded to DP = ``padded_dim(D)`` rows. Returns (index [A, M]
+    int64, ||w||^2 - 2 x.w at the winner [A, M]); ties go to the lowest index. One thread (the search is a
+    per-step call of the RL loop; its callers batch the maps).
     """
     a, m, _ = x.shape
     idx = np.empty((a, m), dtype=np.int64)  # [A, M]
     val = np.empty((a, m), dtype=wt.dtype)  # [A, M]
-    threads = _threads() if a * m > 4 * _ROWS else 1
-    if threads == 1:
-        _winner_serial(x, wt, wsq, idx, val, wt.dtype.type(-2.0))
-        return idx, val
-    prev = numba.get_num_threads()
-    numba.set_num_threads(threads)
-    try:
-        _winner_parallel(x, wt, wsq, idx, val, wt.dtype.type(-2.0))
-    finally:
-        numba.set_num_threads(prev)
+    fn = dict(_WINNERS)[wt.shape[1]]
+    fn(x, wt, wsq, idx, val, wt.dtype.type(-2.0))
     return idx, val
