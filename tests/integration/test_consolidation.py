@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 
 from somtd.config import load_config
@@ -10,14 +12,16 @@ from somtd.population import build_population, solo_configs
 from somtd.run.loop import initial_loop_state, train_steps
 from somtd.values.consolidation import ConsolidatingValue
 
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"  # not the working directory's
+
 
 def _trained(readout: str, buffer: int = 32, threshold: float = 0.3, episodes: int = 8):
     cfg = load_config(
-        "configs/gridworld.yaml",
+        CONFIGS / "gridworld.yaml",
         [
             "agents=2",
             f"episodes={episodes}",
-            f"agent.readout={readout}",
+            f"agent.som.readout={readout}",
             "logging.tensorboard=false",
             "pretrain.epochs=30",
         ],
@@ -68,7 +72,7 @@ def test_consolidation_keeps_values_and_empties_the_buffer():
 def test_learner_consolidates_every_n_episodes_and_is_deterministic():
     def run():
         cfg = load_config(
-            "configs/gridworld.yaml", ["agents=2", "episodes=6", "logging.tensorboard=false", "pretrain.epochs=30"]
+            CONFIGS / "gridworld.yaml", ["agents=2", "episodes=6", "logging.tensorboard=false", "pretrain.epochs=30"]
         )
         pop = build_population(solo_configs(cfg))
         cv = ConsolidatingValue(pop.value, threshold=0.3, buffer=16, seeds=pop.seeds)
@@ -91,7 +95,7 @@ def test_config_wiring():
     from somtd.config import ConfigError
 
     cfg = load_config(
-        "configs/gridworld.yaml",
+        CONFIGS / "gridworld.yaml",
         [
             "agents=1",
             "episodes=4",
@@ -107,6 +111,6 @@ def test_config_wiring():
     train_steps(pop, initial_loop_state(pop))
     assert pop.value.consolidations.tolist() == [2]
     with pytest.raises(ConfigError, match="consolidation"):
-        load_config("configs/gridworld.yaml", ["consolidation.enabled=true", "agent.learner=qlearning"])
+        load_config(CONFIGS / "gridworld.yaml", ["consolidation.enabled=true", "agent.learner=qlearning"])
     with pytest.raises(ConfigError, match="consolidation.buffer"):
-        load_config("configs/gridworld.yaml", ["consolidation.buffer=0"])
+        load_config(CONFIGS / "gridworld.yaml", ["consolidation.buffer=0"])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -14,6 +15,8 @@ from somtd.run.loop import initial_loop_state, train_steps
 from somtd.run.rollout import greedy_rollout
 from somtd.values.base import ActionValueFunction
 from somtd.values.qsom import QSomMap
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"  # not the working directory's
 
 
 def _tiny_map(readout: str, refine: bool = False) -> QSomMap:
@@ -129,12 +132,12 @@ def test_qsom_state_dict_roundtrip():
 
 
 def test_config_validation():
-    cfg = load_config("configs/gridworld.yaml", ["agent.learner=qlearning"])
+    cfg = load_config(CONFIGS / "gridworld.yaml", ["agent.learner=qlearning"])
     assert cfg.agent.learner == "qlearning"
     with pytest.raises(ConfigError, match="agent.value"):
-        load_config("configs/gridworld_table.yaml", ["agent.learner=qlearning"])
+        load_config(CONFIGS / "gridworld_table.yaml", ["agent.learner=qlearning"])
     with pytest.raises(ConfigError, match="agent.learner"):
-        load_config("configs/gridworld.yaml", ["agent.learner=sarsa"])
+        load_config(CONFIGS / "gridworld.yaml", ["agent.learner=sarsa"])
 
 
 class _NoModel:
@@ -158,7 +161,7 @@ def _qpop(cfg_path: str, overrides: list[str]):
 
 
 def test_successor_mask_gridworld():
-    _, pop = _qpop("configs/gridworld.yaml", ["agents=1", "pretrain.epochs=1"])
+    _, pop = _qpop(CONFIGS / "gridworld.yaml", ["agents=1", "pretrain.epochs=1"])
     env = pop.env
     fn = env.valid_actions_obs
     assert env.supports("valid_actions_obs")
@@ -168,7 +171,7 @@ def test_successor_mask_gridworld():
 
 def test_qlearning_never_uses_the_model_and_is_deterministic():
     def run():
-        _, pop = _qpop("configs/gridworld.yaml", ["agents=3", "episodes=3", "env.num_envs=2", "agent.epsilon=0.1"])
+        _, pop = _qpop(CONFIGS / "gridworld.yaml", ["agents=3", "episodes=3", "env.num_envs=2", "agent.epsilon=0.1"])
         assert isinstance(pop.learner, QLearning)
         ls = train_steps(pop, initial_loop_state(pop))
         return pop.value.q.clone(), [r[:5] for r in ls.rows]
@@ -184,7 +187,7 @@ def test_qsom_learns_paper17_without_a_model():
     must be within 10% of the 52-move optimum on at least 3 of 4 seeds (measured: optimal on 4/4, first optimal
     training episode ~50).
     """
-    _, pop = _qpop("configs/gridworld.yaml", ["agents=4", "episodes=80"])
+    _, pop = _qpop(CONFIGS / "gridworld.yaml", ["agents=4", "episodes=80"])
     train_steps(pop, initial_loop_state(pop))
     pop.env = pop.env._env  # the rollout builds its own env; nothing left to guard
     lengths = greedy_rollout(pop).greedy_lengths()
@@ -203,10 +206,10 @@ def test_qsom_khepera_collides_less_than_random():
         "agent.som.cols=15",
         "logging.tensorboard=false",
     ]
-    cfg_r = load_config("configs/khepera.yaml", ["agent.learner=random", *common])
+    cfg_r = load_config(CONFIGS / "khepera.yaml", ["agent.learner=random", *common])
     rand = build_population(solo_configs(cfg_r))
     ls_r = train_steps(rand, initial_loop_state(rand))
-    _, pop = _qpop("configs/khepera.yaml", common)
+    _, pop = _qpop(CONFIGS / "khepera.yaml", common)
     ls_q = train_steps(pop, initial_loop_state(pop))
 
     def last(rows):
