@@ -1,0 +1,94 @@
+"""``CartPole``: Gymnasium's ``CartPole-v1`` (Barto, Sutton & Anderson 1983), batched in torch, float64 state.
+
+Dynamics, constants and integrator are Gymnasium's ``CartPoleEnv`` (explicit Euler, tau = 0.02 s, force
++-10 N, gravity 9.8, cart 1.0 kg, pole 0.1 kg, half length 0.5 m), written as the same expressions in the same
+order so each step rounds like Gymnasium's. State ``(x, x_dot, theta, theta_dot)``; actions 0 push left, 1 push
+right. Start states uniform in [-0.05, 0.05]^4. Terminated when |x| > 2.4 or |theta| > 12 degrees; truncated
+at 500 steps; reward +1 every step, the terminating one included (``reward_threshold`` 475).
+
+Observation (D = 4), scaled to [0, 1] and clipped from these bounds:
+
+============  ==================  =============================================================
+feature       bounds              why
+============  ==================  =============================================================
+x             [-2.4, 2.4]         the termination threshold (only terminal successors lie beyond)
+x_dot         [-3.0, 3.0]         unbounded in Gymnasium; chosen: random-policy max 3.6, p99.9 2.0
+theta         [-0.2094, 0.2094]   12 degrees, the termination threshold
+theta_dot     [-3.5, 3.5]         unbounded in Gymnasium; chosen: random-policy max 3.8, p99.9 2.7
+============  ==================  =============================================================
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from somtd.envs.classic.common import ClassicControlEnv
+
+GRAVITY = 9.8
+MASSCART = 1.0
+MASSPOLE = 0.1
+TOTAL_MASS = MASSPOLE + MASSCART
+LENGTH = 0.5  # half the pole's length
+POLEMASS_LENGTH = MASSPOLE * LENGTH
+FORCE_MAG = 10.0
+TAU = 0.02
+THETA_THRESHOLD = 12 * 2 * math.pi / 360
+"""12 degrees in radians, as Gymnasium computes it."""
+X_THRESHOLD = 2.4
+X_DOT_BOUND = 3.0
+"""Clip bound of the scaled cart velocity (m/s)."""
+THETA_DOT_BOUND = 3.5
+"""Clip bound of the scaled pole angular velocity (rad/s)."""
+
+
+class CartPole(ClassicControlEnv):
+    """Batched ``CartPole-v1``: A agents x E envs; see the module docstring and ``ClassicControlEnv``."""
+
+    kind = "cartpole"
+    gym_id = "CartPole-v1"
+    default_max_steps = 500
+    reward_threshold = 475.0
+    num_actions = 2
+    obs_dim = 4
+    state_dim = 4
+    action_names = ("push_left", "push_right")
+    obs_meaning = (
+        "(x, x_dot, theta, theta_dot) of Gymnasium's CartPole-v1 scaled to [0, 1] from "
+        "x in [-2.4, 2.4], x_dot in [-3, 3], theta in [-12 deg, 12 deg], theta_dot in [-3.5, 3.5] (clipped)"
+    )
+    START_LOW = (-0.05,) * 4
+    START_HIGH = (0.05,) * 4
+    STATE_LOW = (-X_THRESHOLD, -X_DOT_BOUND, -THETA_THRESHOLD, -THETA_DOT_BOUND)
+    STATE_HIGH = (X_THRESHOLD, X_DOT_BOUND, THETA_THRESHOLD, THETA_DOT_BOUND)
+    OBS_LOW = STATE_LOW
+    OBS_HIGH = STATE_HIGH
+
+    def _dynamics(self, s: tuple[torch.Tensor, ...], actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """One Euler step of Gymnasium's cart-pole equations (same expressions and rounding): 4 x [...]."""
+        x, x_dot, theta, theta_dot = s  # [...] each
+        force = torch.where(actions == 1, FORCE_MAG, -FORCE_MAG)  # [...] float32: +-10, exact
+        costheta = torch.cos(theta)  # [...]
+        sintheta = torch.sin(theta)  # [...]
+        # temp = (force + POLEMASS_LENGTH * theta_dot**2 * sintheta) / TOTAL_MASS, in place
+        temp = theta_dot.square().mul_(POLEMASS_LENGTH).mul_(sintheta).add_(force).div_(TOTAL_MASS)  # [...]
+        # thetaacc = (GRAVITY * sintheta - costheta * temp) / (LENGTH * (4/3 - MASSPOLE * cos**2 / TOTAL_MASS))
+        denom = costheta.square().mul_(MASSPOLE).div_(TOTAL_MASS).neg_().add_(4.0 / 3.0).mul_(LENGTH)  # [...]
+        thetaacc = (sintheta * GRAVITY).sub_(costheta * temp).div_(denom)  # [...]
+        # xacc = temp - POLEMASS_LENGTH * thetaacc * costheta / TOTAL_MASS
+        xacc = (thetaacc * POLEMASS_LENGTH).mul_(costheta).div_(TOTAL_MASS).neg_().add_(temp)  # [...]
+        return (
+            x + TAU * x_dot,  # [...]
+            x_dot + TAU * xacc,  # [...]
+            theta + TAU * theta_dot,  # [...]
+            theta_dot + TAU * thetaacc,  # [...]
+        )
+
+    def _terminal(self, s: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """Cart off the track or pole past 12 degrees: [...] bool."""
+        return (s[0].abs() > X_THRESHOLD).logical_or_(s[2].abs() > THETA_THRESHOLD)  # [...]
+
+    def _reward(self, terminated: torch.Tensor) -> torch.Tensor:
+        """+1 for every step: [...] float32."""
+        return torch.ones(terminated.shape, dtype=torch.float32, device=terminated.device)  # [...]
