@@ -50,8 +50,9 @@ class MountainCar(ClassicControlEnv):
     def _dynamics(self, s: tuple[torch.Tensor, ...], actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """One step of Gymnasium's mountain-car update (same expressions and rounding): 2 x [...] float64."""
         position, velocity = s  # [...] each
-        push = (actions - 1).to(torch.float64).mul_(FORCE)  # [...]
-        velocity = (velocity + push.add_(torch.cos(3 * position).mul_(-GRAVITY))).clamp_(-MAX_SPEED, MAX_SPEED)
+        push = (actions - 1).to(torch.float64).mul_(FORCE)  # [...] (or broadcastable: model's [K, 1, 1])
+        accel = torch.cos(3 * position).mul_(-GRAVITY).add_(push)  # [...]: push + cos(3 p) * (-gravity)
+        velocity = (velocity + accel).clamp_(-MAX_SPEED, MAX_SPEED)  # [...]
         position = (position + velocity).clamp_(MIN_POSITION, MAX_POSITION)  # [...]
         velocity = velocity.masked_fill_((position == MIN_POSITION).logical_and_(velocity < 0), 0.0)  # [...]
         return position, velocity
