@@ -80,7 +80,7 @@ def test_auto_reset_next_obs_before_obs_after():
     env = CartPole(1, 64, None, torch.tensor([0]))
     state, _ = env.reset()
     seen_done = False
-    for t in range(60):
+    for _ in range(60):
         acts = torch.ones(1, 64, dtype=torch.long)  # push right: the pole falls in ~10 steps
         res = env.step(state, acts)
         done = res.terminated | res.truncated

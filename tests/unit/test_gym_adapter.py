@@ -44,7 +44,7 @@ def test_final_observation_is_next_obs_and_reset_obs_is_obs():
     scale = env._scale
     assert torch.equal(obs, scale(np.asarray(ref_obs, dtype=np.float64)[None, None]))
     episodes = 0
-    for t in range(200):
+    for _ in range(200):
         res = env.step(state, torch.tensor([[1]]))
         r_obs, r_rew, r_term, r_trunc, _ = ref.step(1)
         r_next = np.asarray(r_obs, dtype=np.float64)[None, None]
