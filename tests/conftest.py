@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[1]
 """The repository root."""
 
 TINY_GRIDWORLD = (
-    "env.map=tiny5",
+    "env.gridworld.map=tiny5",
     "episodes=20",
     "agent.som.rows=4",
     "agent.som.cols=4",

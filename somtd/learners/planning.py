@@ -10,7 +10,7 @@ every action and the valid mask. ``PlanningTD0`` keeps those look-aheads in a ri
 
 through the value function's own update (eq. 7 / the soft readout's rule / the table's eq. 5).
 
-``lower_only`` (``agent.planning_lower_only``, default on): a backup only applies where its target is below the
+``lower_only`` (``agent.planning.lower_only``, default on): a backup only applies where its target is below the
 current V(s). With an optimistic initialisation (``value_init`` at or above every true value: 0 with costs of
 -1) value iteration from above only ever lowers values, so for a table this changes nothing; for the soft SOM
 readout, whose semi-gradient update moves the neighbours of s too, two-sided backups under the max diverged
@@ -53,7 +53,7 @@ class PlanningTD0(TD0Model):
         lower_only: bool = True,
         **kwargs: Any,
     ) -> None:
-        """``TD0Model(value, **kwargs)`` plus the planning options (``agent.planning_*``, see the module doc)."""
+        """``TD0Model(value, **kwargs)`` plus the planning options (``agent.planning.*``, see the module doc)."""
         super().__init__(value, **kwargs)
         if planning_steps < 0 or planning_batch < 1 or planning_buffer < 1:
             raise ValueError("planning_steps >= 0, planning_batch >= 1 and planning_buffer >= 1 are required")

@@ -5,7 +5,7 @@ The CLI is ``somtd.cli.sweep`` (``somtd-sweep``).
 A sweep is a list of *members*: one configuration (the base config with some keys set) times K seeds
 (``seed_j = seed + j``). Members whose shapes and schedule names agree (``somtd.population.group_key``) train
 together as one population, one member per agent; members that differ in a shape key (``agent.som.rows``,
-``env.map``, ...) land in separate populations automatically. Randomness is counter-based per agent, so
+``env.gridworld.map``, ...) land in separate populations automatically. Randomness is counter-based per agent, so
 member k of a population is bit for bit the solo run of its config.
 
 - ``--grid KEY=V1,V2,...`` (repeatable): the cartesian product of the values, times ``--seeds`` K.

@@ -20,7 +20,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from somtd.config import Config, ConfigError, apply_override, config_from_dict, config_warnings, dump_config, read_yaml
+from somtd.config import (
+    Config,
+    ConfigError,
+    apply_override,
+    config_from_dict,
+    config_warnings,
+    dump_config,
+    read_yaml,
+    rename_aliases,
+    resolve_config_path,
+)
 from somtd.run.rundir import atomic_write, git_commit, versions
 from somtd.sweep.members import OBJECTIVES, MemberResult, Objective, group_members, make_members, run_members
 from somtd.sweep.report import config_stats, format_table, rank, write_best, write_outputs
@@ -164,8 +174,10 @@ def make_plan(opts: SweepOptions) -> SweepPlan:
     """
     if not opts.config:
         raise SweepError("the following arguments are required: --config")
-    base = read_yaml(opts.config)
+    path = resolve_config_path(opts.config)  # a file, or a built-in config name, exactly as somtd-train
+    base = read_yaml(path)
     opts, file_grid, file_dims = _sweep_section(base, opts)
+    rename_aliases(base, str(path))  # the 0.2 layout from here on (config.yaml, best.yaml, members)
     if opts.objective is None:
         opts = dataclasses.replace(opts, objective="episodes_to_optimal")
     if bool(opts.grid or file_grid) == bool(opts.search or file_dims):

@@ -8,6 +8,7 @@ its config. An ``Objective`` scores each finished member.
 
 from __future__ import annotations
 
+import importlib
 import math
 import sys
 import time
@@ -19,12 +20,28 @@ from typing import Any
 from tqdm import tqdm
 
 from somtd.config import Config
-from somtd.population import build_population, group_key
+from somtd.population import USER_ENV_MAX_STEPS, _own_max_steps, build_population, group_key
 from somtd.run.loop import EpisodeRow, initial_loop_state, train_steps
 from somtd.run.metrics import SUMMARY_METRICS, summarise
 from somtd.run.rollout import greedy_rollout
 from somtd.run.tblog import AgentBoard
 from somtd.sweep.space import member_config
+
+
+def env_cap(cfg: Config) -> int:
+    """The step cap of the member's env: ``env.max_steps``, or where unset the env's own cap.
+
+    ``env.max_steps`` is None only for a ``module:Class`` env (the built-in envs fill in their cap): its class's
+    own ``max_steps`` default, as ``somtd.population.build_env`` uses it, else ``USER_ENV_MAX_STEPS``.
+    """
+    if cfg.env.max_steps is not None:
+        return cfg.env.max_steps
+    mod_name, _, cls_name = cfg.env.name.partition(":")
+    try:
+        cls = getattr(importlib.import_module(mod_name), cls_name)
+    except (ImportError, AttributeError, ValueError):
+        return USER_ENV_MAX_STEPS
+    return _own_max_steps(cls)
 
 
 @dataclass(frozen=True)
@@ -45,7 +62,7 @@ OBJECTIVES: dict[str, Objective] = {
         # never optimal within the budget: one episode more than the budget
         Objective("episodes_to_optimal", "minimize", lambda c: float(c.episodes + 1)),
         # the greedy episode did not terminate within the cap: one step more than the cap
-        Objective("greedy_length", "minimize", lambda c: float(c.env.max_steps + 1)),
+        Objective("greedy_length", "minimize", lambda c: float(env_cap(c) + 1)),
         Objective("return_last10", "maximize", lambda c: -math.inf),
         Objective("greedy_return", "maximize", lambda c: -math.inf),
         Objective("collisions_last10", "minimize", lambda c: math.inf),

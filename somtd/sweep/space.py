@@ -2,8 +2,12 @@
 
 ``key_type`` is the one place in ``somtd.sweep`` that walks the config dataclasses (``typing.get_type_hints``
 from ``somtd.config.Config``); every swept key is checked through it. A point of the space (``params``, key ->
-value) becomes a member's config through ``member_config``: the base raw dict with the keys set, validated by
-``somtd.config.config_from_dict``.
+value) becomes a member's config through ``member_config``: the base raw dict (0.1 keys renamed) with the keys
+set, validated by ``somtd.config.config_from_dict``.
+
+Swept keys may be given in the 0.1 layout (``agent.readout``, ``env.map``, ``agent.planning_steps``, ...):
+``canonical_key`` maps them through ``somtd.config.ALIASES`` to their 0.2 key, with the deprecation warning
+``--set`` prints, so ``sweep.csv``, the Optuna parameters and ``best.yaml`` hold only 0.2 keys.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import itertools
+import logging
 import math
 import typing
 from dataclasses import dataclass
@@ -18,7 +23,9 @@ from typing import Any
 
 import yaml
 
-from somtd.config import Config, ConfigError, config_from_dict
+from somtd.config import ALIASES, Config, ConfigError, config_from_dict, rename_aliases
+
+log = logging.getLogger("somtd.config")
 
 FORBIDDEN_KEYS = {"seed": "use --seeds K (seed_j = seed + j)", "agents": "use --seeds K"}
 """Keys a sweep may not vary, and what to use instead."""
@@ -26,6 +33,28 @@ FORBIDDEN_KEYS = {"seed": "use --seeds K (seed_j = seed + j)", "agents": "use --
 
 class SweepError(Exception):
     """Bad sweep input: reported as one ``somtd-sweep: error: ...`` line, exit 2."""
+
+
+_WARNED: set[str] = set()
+
+
+def canonical_key(key: str, flag: str = "sweep") -> str:
+    """The 0.2 key of a swept key: each 0.1 key (``ALIASES``) of ``key`` or of linked ``a+b`` renamed.
+
+    ``agent.readout`` -> ``agent.som.readout``, ``agent.som.rows+agent.som.cols`` unchanged. An old key
+    logs the one-line deprecation warning (once per key and process), naming ``flag``.
+    """
+    parts = []
+    for part in key.split("+"):
+        one = part.strip()
+        new = ALIASES.get(one)
+        if new is not None:
+            if one not in _WARNED:
+                _WARNED.add(one)
+                log.warning("somtd: config key %s is deprecated, use %s (%s)", one, new, flag)
+            one = new
+        parts.append(one)
+    return "+".join(parts)
 
 
 def key_type(key: str) -> Any:
@@ -103,6 +132,7 @@ def parse_grid(spec: str) -> tuple[str, list[Any]]:
     if "=" not in spec:
         raise SweepError(f"--grid {spec}: expected KEY=V1,V2,..., e.g. online.sigma=0.25,0.5")
     key, raw = (s.strip() for s in spec.split("=", 1))
+    key = canonical_key(key, "--grid")
     check_key("--grid", spec, key)
     parts = [p.strip() for p in raw.split(",")]
     if not raw or any(p == "" for p in parts):
@@ -144,6 +174,7 @@ def parse_search(spec: str) -> SearchDim:
     if "=" not in spec:
         raise SweepError(f"--search {spec}: expected KEY=LOW:HIGH[:log], e.g. online.eta2=0.05:1:log")
     key, raw = (s.strip() for s in spec.split("=", 1))
+    key = canonical_key(key, "--search")
     tp = check_key("--search", spec, key)
     if ":" not in raw:
         parts = [p.strip() for p in raw.split(",")]
@@ -188,14 +219,16 @@ def section_space(sec: dict[str, Any]) -> tuple[list[tuple[str, list[Any]]], lis
     """
     grid, dims = [], []
     for key, values in (sec.get("grid") or {}).items():
-        check_key("sweep.grid", str(key), str(key))
+        new = canonical_key(str(key), "sweep.grid")
+        check_key("sweep.grid", str(key), new)
         if not isinstance(values, list) or not values:
             raise SweepError(f"sweep.grid.{key}: expected a list of values, e.g. [0.25, 0.5]")
-        grid.append((str(key), values))
+        grid.append((new, values))
     for key, spec in (sec.get("search") or {}).items():
         if isinstance(spec, list):  # categorical: a list of choices
-            check_key("sweep.search", str(key), str(key))
-            dims.append(SearchDim(str(key), "categorical", choices=tuple(spec)))
+            new = canonical_key(str(key), "sweep.search")
+            check_key("sweep.search", str(key), new)
+            dims.append(SearchDim(new, "categorical", choices=tuple(spec)))
         else:  # "LOW:HIGH[:log]"
             dims.append(parse_search(f"{key}={spec}"))
     return grid, dims
@@ -214,15 +247,18 @@ def set_key(data: dict[str, Any], key: str, value: Any) -> None:
         node[last] = value
 
 
-def member_config(base: dict[str, Any], params: dict[str, Any], seed_index: int = 0) -> Config:
+def member_config(base: dict[str, Any], params: dict[str, Any], seed_index: int = 0, *, warn: bool = False) -> Config:
     """The base raw config with ``params`` set, validated, as a one-agent config with seed + seed_index.
+
+    The base's 0.1 keys are renamed first (``rename_aliases``; ``warn`` prints their deprecation warnings), so
+    a base in the old layout and a swept 0.2 key do not conflict; ``params`` keys may be 0.1 keys too.
 
     Raises:
         ConfigError: a value the config does not accept.
     """
-    data = copy.deepcopy(base)
+    data = rename_aliases(copy.deepcopy(base), "base config", warn=warn)
     for k, v in params.items():
-        set_key(data, k, v)
+        set_key(data, canonical_key(k), v)
     cfg = config_from_dict(data)
     return dataclasses.replace(cfg, seed=cfg.seed + seed_index, agents=1)
 
@@ -237,6 +273,7 @@ __all__ = [
     "FORBIDDEN_KEYS",
     "SearchDim",
     "SweepError",
+    "canonical_key",
     "check_key",
     "expand_grid",
     "key_type",

@@ -2,7 +2,7 @@
 
 A SOM whose neurons carry one output weight per action, ``q`` [A, N, K], so Q(s, a) needs no model of the environment.
 
-Readouts are those of ``SomValueMap`` (``agent.readout``):
+Readouts are those of ``SomValueMap`` (``agent.som.readout``):
 
 - ``winner``: Q(s, .) = q_c(.) of the winner neuron c;
 - ``soft``: Q(s, .) = sum_i g_i(s) q_i(.) with the same normalised Gaussian g (width ``soft_width`` mean

@@ -1,6 +1,6 @@
 """SOM value map (paper section 4): a Kohonen map whose neurons carry one output weight each, the state value.
 
-Readouts (``agent.readout``):
+Readouts (``agent.som.readout``):
 
 - ``winner`` (the paper): V(s) is the output weight of the winner neuron (eq. 1). V is then constant over each
   neuron's Voronoi cell, so a greedy look-ahead sees no gradient between states mapped to the same neuron.

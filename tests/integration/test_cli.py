@@ -12,7 +12,7 @@ from somtd.cli.train import main
 
 TINY = [
     "--set",
-    "env.map=tiny5",
+    "env.gridworld.map=tiny5",
     "--set",
     "episodes=6",
     "--set",
@@ -111,9 +111,9 @@ def test_bad_inputs_exit_2_with_one_line_naming_the_problem(tmp_path, capsys):
         (["--config", str(cfg), "--set", "agent.som.rowz=3"], "agent.som.rowz"),
         (["--config", str(cfg), "--set", "agent.gamma=2"], "agent.gamma"),
         (["--config", str(cfg), "--set", "agent.epsilon=lots"], "agent.epsilon"),
-        (["--config", str(cfg), "--set", "env.map=" + str(bad_map)], ":2:2: unknown character"),
-        (["--config", str(cfg), "--set", "env.map=" + str(unreachable)], "unreachable"),
-        (["--config", str(cfg), "--set", "env.map=nosuchmap"], "env.map"),
+        (["--config", str(cfg), "--set", "env.gridworld.map=" + str(bad_map)], ":2:2: unknown character"),
+        (["--config", str(cfg), "--set", "env.gridworld.map=" + str(unreachable)], "unreachable"),
+        (["--config", str(cfg), "--set", "env.gridworld.map=nosuchmap"], "env.gridworld.map"),
         (["--config", str(cfg), "--set", "env.name=atari"], "env.name"),
         (["--config", str(tmp_path / "missing.yaml")], "config file not found"),
         (["--config", str(badyaml)], "y.yaml:"),
@@ -197,7 +197,7 @@ def test_pretrain_arenas_are_checked(tmp_path, capsys):
 
 @pytest.mark.parametrize(
     "option",
-    ["agent.planning_steps=2", "consolidation.enabled=true", "agent.learner=qlearning"],
+    ["agent.planning.steps=2", "consolidation.enabled=true", "agent.learner=qlearning"],
     ids=["planning", "consolidation", "qsom"],
 )
 def test_resume_with_each_option_equals_uninterrupted_run(tmp_path, option):

@@ -39,7 +39,9 @@ def test_eval_fresh_seeds_png_and_gif(run: Path, tmp_path: Path, capsys) -> None
     assert main([str(run), "--episodes", "2", "--out", str(tmp_path / "t.png")]) == 0
     assert "khepera office" in capsys.readouterr().out
     assert 0 < (tmp_path / "t.png").stat().st_size < 100_000
-    assert main([str(run), "--render", "gif", "--out", str(tmp_path / "t.gif"), "--set", "env.arena=empty"]) == 0
+    assert (
+        main([str(run), "--render", "gif", "--out", str(tmp_path / "t.gif"), "--set", "env.khepera.arena=empty"]) == 0
+    )
     from PIL import Image
 
     with Image.open(tmp_path / "t.gif") as im:

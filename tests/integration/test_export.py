@@ -21,7 +21,7 @@ def run(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory, train_tiny: Callable[..., Path]
 ) -> Path:
     logdir = tmp_path_factory.mktemp(f"export_{request.param}")
-    return train_tiny(logdir, "r", f"agent.readout={request.param}", "agents=2")
+    return train_tiny(logdir, "r", f"agent.som.readout={request.param}", "agents=2")
 
 
 def docs_policy(npz: Path) -> dict:

@@ -15,7 +15,7 @@ from somtd.cli.train import main as train_main
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = ["--config", str(REPO / "configs/gridworld.yaml"), "--quiet"]
-for _o in ("env.map=tiny5", "episodes=6", "agent.som.rows=4", "agent.som.cols=4", "pretrain.epochs=5"):
+for _o in ("env.gridworld.map=tiny5", "episodes=6", "agent.som.rows=4", "agent.som.cols=4", "pretrain.epochs=5"):
     TINY += ["--set", _o]
 
 

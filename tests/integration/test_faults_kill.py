@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys_path = str(REPO / "tests")
 
 GRID = (
-    "env.map=tiny5",
+    "env.gridworld.map=tiny5",
     "episodes=12",
     "agent.som.rows=4",
     "agent.som.cols=4",

@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _argv(tmp_path: Path, storage: str) -> list[str]:
     out = [sys.executable, "-m", "somtd.cli.sweep", "--config", str(REPO / "configs/gridworld.yaml"), "--quiet"]
-    for o in ("env.map=tiny5", "episodes=6", "agent.som.rows=4", "agent.som.cols=4", "pretrain.epochs=5"):
+    for o in ("env.gridworld.map=tiny5", "episodes=6", "agent.som.rows=4", "agent.som.cols=4", "pretrain.epochs=5"):
         out += ["--set", o]
     out += ["--set", "logging.tensorboard=false", "--search", "agent.epsilon=0.0:0.3", "--trials", "4"]
     out += ["--batch", "2", "--storage", storage, "--study", "s", "--heartbeat", "1", "--sampler-seed", "0"]

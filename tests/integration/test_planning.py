@@ -20,20 +20,20 @@ def _pop(cfg_path: str, overrides: list[str]):
 
 def test_config_wiring_and_validation():
     assert isinstance(_pop("configs/gridworld_table.yaml", []).learner, TD0Model)
-    pop = _pop("configs/gridworld_table.yaml", ["agent.planning_steps=3", "agent.planning_batch=5"])
+    pop = _pop("configs/gridworld_table.yaml", ["agent.planning.steps=3", "agent.planning.batch=5"])
     assert isinstance(pop.learner, PlanningTD0)
     assert (pop.learner.planning_steps, pop.learner.planning_batch) == (3, 5)
-    with pytest.raises(ConfigError, match="agent.planning_steps"):
-        load_config("configs/gridworld.yaml", ["agent.planning_steps=-1"])
-    with pytest.raises(ConfigError, match="agent.planning_steps"):
-        load_config("configs/gridworld.yaml", ["agent.planning_steps=2", "agent.learner=qlearning"])
+    with pytest.raises(ConfigError, match="agent.planning.steps"):
+        load_config("configs/gridworld.yaml", ["agent.planning.steps=-1"])
+    with pytest.raises(ConfigError, match="agent.planning.steps"):
+        load_config("configs/gridworld.yaml", ["agent.planning.steps=2", "agent.learner=qlearning"])
 
 
 def test_planning_backup_equals_value_iteration_on_the_table():
     """One planning step on the table, batch covering a remembered state, equals the Bellman backup there."""
     pop = _pop(
         "configs/gridworld_table.yaml",
-        ["agents=1", "agent.planning_steps=1", "agent.planning_batch=1", "agent.planning_buffer=1"],
+        ["agents=1", "agent.planning.steps=1", "agent.planning.batch=1", "agent.planning.buffer=1"],
     )
     env, learner, value = pop.env, pop.learner, pop.value
     state, obs = env.reset()
@@ -55,7 +55,7 @@ def test_planning_backup_equals_value_iteration_on_the_table():
 def test_buffer_is_a_bounded_ring():
     pop = _pop(
         "configs/gridworld_table.yaml",
-        ["agents=2", "episodes=2", "env.num_envs=3", "agent.planning_steps=1", "agent.planning_buffer=7"],
+        ["agents=2", "episodes=2", "env.num_envs=3", "agent.planning.steps=1", "agent.planning.buffer=7"],
     )
     train_steps(pop, initial_loop_state(pop))
     assert pop.learner._buf["obs"].shape == (2, 7, 2)
@@ -63,7 +63,7 @@ def test_buffer_is_a_bounded_ring():
 
 
 def test_planning_is_deterministic_and_agents_match_solo_runs():
-    over = ["episodes=3", "agent.planning_steps=2", "agent.planning_batch=4", "agent.epsilon=0.1"]
+    over = ["episodes=3", "agent.planning.steps=2", "agent.planning.batch=4", "agent.epsilon=0.1"]
 
     def run(extra):
         pop = _pop("configs/gridworld.yaml", [*over, *extra])
@@ -84,7 +84,7 @@ def test_planning_is_deterministic_and_agents_match_solo_runs():
 def test_table_planning_reaches_the_optimum_within_10_episodes():
     """Tabular Dyna on paper17: 4 backups of 16 remembered states per step; every seed scores the optimal
     return -52 within 10 episodes (without planning the table needs a median 27.5)."""
-    pop = _pop("configs/gridworld_table.yaml", ["agents=4", "episodes=10", "agent.planning_steps=4"])
+    pop = _pop("configs/gridworld_table.yaml", ["agents=4", "episodes=10", "agent.planning.steps=4"])
     ls = train_steps(pop, initial_loop_state(pop))
     for k in range(4):
         assert any(r.ret == -52 for r in ls.rows if r.agent == k), k
@@ -96,7 +96,7 @@ def test_som_planning_reaches_the_optimum_within_10_episodes():
     """10x10 soft SOM (configs/gridworld.yaml) with 4 one-sided backups of 16 remembered states per real step:
     at least 3 of 4 seeds score the optimal return -52 within 10 episodes and walk the optimal greedy path
     (measured on seeds 0-7: first optimal episode 4-9, greedy path 52 on 8/8; the paper's learner: median 20.5)."""
-    pop = _pop("configs/gridworld.yaml", ["agents=4", "episodes=10", "agent.planning_steps=4"])
+    pop = _pop("configs/gridworld.yaml", ["agents=4", "episodes=10", "agent.planning.steps=4"])
     ls = train_steps(pop, initial_loop_state(pop))
     hit = [any(r.ret == -52 for r in ls.rows if r.agent == k) for k in range(4)]
     assert sum(hit) >= 3, hit

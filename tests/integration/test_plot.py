@@ -88,7 +88,7 @@ def test_real_run(tmp_path: Path) -> None:
     from somtd.cli.train import main as train_main
 
     config = Path(__file__).resolve().parents[2] / "configs/gridworld_table.yaml"
-    argv = ["--config", str(config), "--set", "env.map=tiny5", "--set", "episodes=5",
+    argv = ["--config", str(config), "--set", "env.gridworld.map=tiny5", "--set", "episodes=5",
             "--set", "agents=2", "--set", "logging.tensorboard=false", "--quiet",
             "--logdir", str(tmp_path), "--run-name", "t"]  # fmt: skip
     assert train_main(argv) == 0

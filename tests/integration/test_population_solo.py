@@ -10,15 +10,25 @@ from somtd.config import load_config
 from somtd.population import build_population, solo_configs
 from somtd.run.loop import initial_loop_state, train_steps
 
-GRID = ("env.map=tiny5", "agent.som.rows=4", "agent.som.cols=4", "pretrain.epochs=5", "episodes=4", "env.num_envs=2")
+GRID = (
+    "env.gridworld.map=tiny5",
+    "agent.som.rows=4",
+    "agent.som.cols=4",
+    "pretrain.epochs=5",
+    "episodes=4",
+    "env.num_envs=2",
+)
 KHEPERA = ("episodes=2", "env.max_steps=25", "agent.som.rows=4", "agent.som.cols=4", "pretrain.sample=200")
 
 KINDS = {
     "som_soft": ("gridworld.yaml", (*GRID, "agent.epsilon=0.1")),
-    "som_winner_refine": ("gridworld.yaml", (*GRID, "agent.readout=winner", "online.refine=true", "online.eta=0.1")),
-    "table": ("gridworld_table.yaml", ("env.map=tiny5", "episodes=4", "env.num_envs=2", "agent.epsilon=0.1")),
+    "som_winner_refine": (
+        "gridworld.yaml",
+        (*GRID, "agent.som.readout=winner", "online.refine=true", "online.eta=0.1"),
+    ),
+    "table": ("gridworld_table.yaml", ("env.gridworld.map=tiny5", "episodes=4", "env.num_envs=2", "agent.epsilon=0.1")),
     "qsom": ("gridworld.yaml", (*GRID, "agent.learner=qlearning", "agent.epsilon=0.1")),
-    "planning": ("gridworld.yaml", (*GRID, "agent.planning_steps=2", "agent.planning_batch=4")),
+    "planning": ("gridworld.yaml", (*GRID, "agent.planning.steps=2", "agent.planning.batch=4")),
     "consolidation": ("gridworld.yaml", (*GRID, "consolidation.enabled=true", "consolidation.every=2")),
     "khepera_som": ("khepera.yaml", KHEPERA),
     "khepera_random": ("khepera.yaml", (*KHEPERA, "agent.learner=random")),

@@ -25,7 +25,7 @@ from somtd.sweep.space import SweepError, expand_grid, parse_grid, parse_search
 TINY = {
     "seed": 3,
     "episodes": 6,
-    "env": {"name": "gridworld", "map": "tiny5", "max_steps": 100},
+    "env": {"name": "gridworld", "gridworld": {"map": "tiny5"}, "max_steps": 100},
     "agent": {"epsilon": 0.1, "som": {"rows": 3, "cols": 3}},
     "pretrain": {"epochs": 4},
     "online": {"sigma": 0.5, "eta": 0.1, "eta2": 0.5, "refine": True},
@@ -83,13 +83,13 @@ def test_search_parsing_ints_logs_and_choices():
     assert (d.kind, d.low, d.high, d.log) == ("int", 2, 6, False)
     d = parse_search("online.eta2=0.01:1:log")
     assert (d.kind, d.low, d.high, d.log) == ("float", 0.01, 1.0, True)
-    d = parse_search("agent.readout=winner,soft")
+    d = parse_search("agent.som.readout=winner,soft")
     assert d.kind == "categorical" and d.choices == ("winner", "soft")
     bad_specs = (
         "agent.som.rows=2.5:6",
         "online.eta2=1:0.1",
         "online.eta2=0:1:log",
-        "agent.readout=0:1",
+        "agent.som.readout=0:1",
         "x=1:2",
     )
     for bad in bad_specs:
@@ -359,7 +359,7 @@ def test_repo_sweep_config_and_its_documented_command(tmp_path: Path):
     assert [len(g) for g in groups] == [40] * 4
     assert {(m.cfg.agent.som.rows, m.cfg.agent.som.cols) for m in members} == {(6, 6), (8, 8), (10, 10), (12, 12)}
     assert {m.cfg.online.sigma for m in members} == {0.1, 0.25, 0.5, 1.0}
-    assert members[0].cfg.agent.readout == "winner"
+    assert members[0].cfg.agent.som.readout == "winner"
     assert {m.cfg.seed for m in members} == set(range(10))
 
 
@@ -395,7 +395,7 @@ def test_sweeping_a_key_that_does_nothing_warns(tmp_path, capsys):
         "--seeds",
         "1",
         "--set",
-        "env.map=tiny5",
+        "env.gridworld.map=tiny5",
         "--set",
         "episodes=2",
         "--set",
@@ -411,3 +411,82 @@ def test_sweeping_a_key_that_does_nothing_warns(tmp_path, capsys):
     ]
     assert main(argv) == 0
     assert "somtd-sweep: warning: online.sigma has no effect" in capsys.readouterr().err
+
+
+# -- built-in config names and the 0.1 keys (issue 12) ----------------------------------------------------------
+
+TINY_SET = ("env.gridworld.map=tiny5", "episodes=3", "agent.som.rows=3", "agent.som.cols=3", "pretrain.epochs=2")
+
+
+def test_a_builtin_config_name_resolves_as_in_somtd_train(tmp_path: Path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)  # no gridworld.yaml here: only the built-in name can resolve
+    argv = ["--config", "gridworld.yaml", "--grid", "online.sigma=0.5,1", "--seeds", "1"]
+    for o in TINY_SET:
+        argv += ["--set", o]
+    assert main([*argv, "--logdir", str(tmp_path), "--run-name", "b", "--quiet"]) == 0, capsys.readouterr().err
+    rows = read_csv(tmp_path / "b" / "sweep.csv")
+    assert [r["online.sigma"] for r in rows] == ["0.5", "1"] and {r["status"] for r in rows} == {"ok"}
+    best = yaml.safe_load((tmp_path / "b" / "best.yaml").read_text())
+    assert best["env"]["gridworld"]["map"] == "tiny5"
+    # a bare name without .yaml too, as somtd-train takes it; an unknown name lists the built-in configs
+    assert main(["--config", "gridworld", *argv[2:], "--logdir", str(tmp_path), "--run-name", "c", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["--config", "nosuch.yaml", *argv[2:], "--logdir", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "config file not found" in err and "gridworld.yaml" in err
+
+
+def test_old_swept_keys_map_to_the_new_layout(tmp_path: Path, caplog):
+    from somtd.sweep.space import canonical_key, member_config, section_space
+
+    assert canonical_key("agent.readout") == "agent.som.readout"
+    assert canonical_key("agent.planning_steps+agent.planning_batch") == "agent.planning.steps+agent.planning.batch"
+    assert canonical_key("agent.som.rows") == "agent.som.rows"
+    assert parse_grid("agent.readout=winner,soft") == ("agent.som.readout", ["winner", "soft"])
+    assert parse_search("agent.soft_width=0.5:2").key == "agent.som.soft_width"
+    grid, dims = section_space({"grid": {"env.map": ["tiny5"]}, "search": {"agent.table_alpha": "0.1:1"}})
+    assert grid == [("env.gridworld.map", ["tiny5"])] and dims[0].key == "agent.table.alpha"
+    # a base config in the old layout and a swept new key (or old key) do not conflict
+    old = {**TINY, "env": {"name": "gridworld", "map": "tiny5", "max_steps": 100}}
+    old["agent"] = {**TINY["agent"], "readout": "winner"}
+    for key in ("agent.som.readout", "agent.readout"):
+        cfg = member_config(old, {key: "soft"})
+        assert cfg.agent.som.readout == "soft" and cfg.env.gridworld.map == "tiny5"
+    assert old["agent"]["readout"] == "winner"  # the base is not modified
+
+
+def test_cli_sweeps_an_old_key_over_an_old_layout_base(tmp_path: Path, capsys):
+    old = {**TINY, "env": {"name": "gridworld", "map": "tiny5", "max_steps": 100}}
+    old["agent"] = {**TINY["agent"], "readout": "winner"}
+    p = tmp_path / "old.yaml"
+    p.write_text(yaml.safe_dump(old))
+    argv = ["--config", str(p), "--grid", "agent.readout=winner,soft", "--seeds", "1", "--set", "episodes=3"]
+    assert main([*argv, "--logdir", str(tmp_path), "--run-name", "o", "--quiet"]) == 0, capsys.readouterr().err
+    rows = read_csv(tmp_path / "o" / "sweep.csv")
+    assert [r["agent.som.readout"] for r in rows] == ["winner", "soft"]
+    saved = yaml.safe_load((tmp_path / "o" / "config.yaml").read_text())
+    assert "map" not in saved["env"] and saved["env"]["gridworld"]["map"] == "tiny5"
+    best = yaml.safe_load((tmp_path / "o" / "best.yaml").read_text())
+    assert best["agent"]["som"]["readout"] in ("winner", "soft") and "readout" not in best["agent"]
+    # an old key and its new key are one key: given twice
+    argv = ["--config", str(p), "--grid", "agent.readout=winner,soft", "--grid", "agent.som.readout=soft,winner"]
+    assert main([*argv, "--logdir", str(tmp_path), "--quiet"]) == 2
+    assert "given twice" in capsys.readouterr().err
+
+
+def test_greedy_length_worst_uses_the_envs_own_cap(tmp_path: Path, monkeypatch):
+    from somtd.population import USER_ENV_MAX_STEPS
+    from somtd.sweep.members import env_cap
+
+    (tmp_path / "capped_env.py").write_text(
+        "class Capped:\n"
+        "    def __init__(self, num_agents, num_envs, max_steps=37, seeds=None, device=None):\n"
+        "        pass\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    length = OBJECTIVES["greedy_length"]
+    for name, cap in (("capped_env:Capped", 37), ("no_such_module_xyz:Env", USER_ENV_MAX_STEPS)):
+        cfg = config_from_dict({**TINY, "env": {"name": name}})
+        assert cfg.env.max_steps is None and env_cap(cfg) == cap
+        assert length.worst(cfg) == cap + 1
+    assert env_cap(config_from_dict({**TINY, "env": {"name": "gridworld"}})) == 1000

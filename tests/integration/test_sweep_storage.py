@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[2]
 TINY = {
     "seed": 0,
     "episodes": 4,
-    "env": {"name": "gridworld", "map": "tiny5", "max_steps": 100},
+    "env": {"name": "gridworld", "gridworld": {"map": "tiny5"}, "max_steps": 100},
     "agent": {"som": {"rows": 3, "cols": 3}},
     "pretrain": {"epochs": 3},
     "online": {"sigma": 0.5, "eta": 0.0, "eta2": 0.5, "refine": False},
