@@ -10,8 +10,11 @@ Workloads
 - A: 30x30 map, 8-dim uniform inputs, 10,000 samples, 10 epochs, sigma 5 -> 0.5, eta 0.5 -> 0.01 (linear).
 - B: 10x10 map, the 289 cell coordinates of a 17x17 grid scaled to [0, 1], 100 epochs, sigma 3 -> 0.5,
   eta 0.5 -> 0.01 (linear; the gridworld pre-training values in configs/gridworld.yaml).
-- Winner search: 900x8 codebook at batch 4096, and batched [A=64, M=48, N=900, D=8], against
-  torch.cdist + argmin, as a fraction of the fp32 matmul bound measured in the same run.
+- Winner search: 900x8 codebook at batch 4096, and batched [A=64, M=48, N=900, D=8], against the fair
+  baseline (one addmm/baddbmm of ||w||^2 - 2 x.w, then numpy's argmin on the scores; the old baseline
+  torch.cdist + argmin is an extra column), as a fraction of the fp32 matmul bound measured in the same run.
+- Online rule over many maps (issue 17): 64 maps of 30x30x8, one epoch of 1000 samples each, somtd's
+  ``online_epoch`` at 1 and 2 threads against 64 MiniSom runs (measured), and one map, 5000 samples.
 - Population: 64 independent 30x30 maps (workload A each, own seed and data) trained at once by somtd,
   against 64 sequential runs of each peer (extrapolated from the workload-A runs, and said so).
 
@@ -354,22 +357,115 @@ def matmul_gflops() -> float:
 
 
 def winner_search(peak: float) -> list[tuple[str, float, float, float]]:
+    """``S.winners`` against the fair baseline (addmm of ||w||^2 - 2 x.w + numpy argmin), interleaved repeats.
+
+    Returns (name, somtd seconds, fair-baseline seconds, FLOPs) per shape; cdist + argmin (the old baseline,
+    whose torch argmin is the slow part) is printed as an extra column.
+    """
     out = []
     g = torch.Generator().manual_seed(0)
     for name, a, m in (("900x8 codebook, batch 4096", 1, 4096), ("batched A=64, M=48, N=900, D=8", 64, 48)):
         x = torch.rand(a, m, 8, generator=g)  # [A, M, D]
         w = torch.rand(a, 900, 8, generator=g)  # [A, N, D]
-        reps = 50
-        t_s = _best_time(lambda x=x, w=w: S.winners(x, w), reps)
-        t_c = _best_time(lambda x=x, w=w: torch.cdist(x, w).argmin(-1), reps)
-        assert torch.equal(S.winners(x, w)[0], torch.cdist(x, w).argmin(-1)), "winner mismatch"
+        w_sq = (w * w).sum(-1, keepdim=True).transpose(1, 2)  # [A, 1, N]
+        score = torch.empty(a, m, 900)  # [A, M, N]
+
+        def fair(x=x, w=w, w_sq=w_sq, score=score) -> np.ndarray:
+            torch.baddbmm(w_sq, x, w.transpose(1, 2), alpha=-2.0, out=score)  # [A, M, N]  ||w||^2 - 2 x.w
+            return np.argmin(score.numpy(), axis=-1)  # [A, M]
+
+        fns = {
+            "somtd": lambda x=x, w=w: S.winners(x, w),
+            "fair": fair,
+            "cdist": lambda x=x, w=w: torch.cdist(x, w).argmin(-1),
+        }
+        assert np.array_equal(S.winners(x, w)[0].numpy(), fair()), "winner mismatch"
+        for f in fns.values():
+            f()
+        times: dict[str, list[float]] = {k: [] for k in fns}
+        for _ in range(7 if ARGS.quick else 25):
+            for k, f in fns.items():
+                t = time.perf_counter()
+                for _ in range(5):
+                    f()
+                times[k].append((time.perf_counter() - t) / 5)
+        t_s, t_f, t_c = (float(np.median(times[k])) for k in ("somtd", "fair", "cdist"))
+        ratio = float(np.median([f / s for f, s in zip(times["fair"], times["somtd"], strict=True)]))
+        ratio_c = float(np.median([c / s for c, s in zip(times["cdist"], times["somtd"], strict=True)]))
         flops = 2 * a * m * 900 * 8
-        out.append((name, t_s, t_c, flops))
+        out.append((name, t_s, t_f, flops, ratio))
         print(
             f"\n{name}: somtd winners {t_s * 1e3:.3f} ms ({flops / t_s / 1e9:.2f} GFLOP/s = "
-            f"{flops / t_s / 1e9 / peak:.1%} of the matmul bound), cdist+argmin {t_c * 1e3:.3f} ms "
-            f"({flops / t_c / 1e9 / peak:.1%}), speed-up {t_c / t_s:.2f}x"
+            f"{flops / t_s / 1e9 / peak:.1%} of the matmul bound) | fair baseline addmm + numpy argmin "
+            f"{t_f * 1e3:.3f} ms ({flops / t_f / 1e9 / peak:.1%}) -> {ratio:.2f}x | old baseline cdist + torch "
+            f"argmin {t_c * 1e3:.3f} ms -> {ratio_c:.2f}x (paired medians of interleaved repeats)"
         )
+    return out
+
+
+def online_population_epoch(n_maps: int, m: int, threads: tuple[int, ...]) -> dict[str, float]:
+    """Issue 17's workload: n_maps 30x30x8 maps, one online epoch of m samples each, fixed sigma and eta.
+
+    somtd: one ``online_epoch`` call over all maps (the fused kernel, at each thread count). MiniSom: ``n_maps``
+    runs of ``train`` over the same samples in the same order with the same fixed sigma/eta (its decay
+    overridden to constants), measured, not extrapolated. Repeats interleave both; ratios are paired medians.
+    """
+    rows, cols, d, sigma, eta = 30, 30, 8, 2.0, 0.1
+    g = torch.Generator().manual_seed(17)
+    x = torch.rand(n_maps, m, d, generator=g)  # [A, M, D]
+    w0 = torch.rand(n_maps, rows * cols, d, generator=g)  # [A, N, D]
+    gd2 = S.grid_sq_dists(S.grid_coords(rows, cols))  # [N, N]
+    out: dict[str, float] = {}
+    if "minisom" not in PEERS:
+        print("\nonline population epoch: MiniSom missing, skipped")
+        return out
+    MiniSom = PEERS["minisom"]
+
+    def minisom_all() -> np.ndarray:
+        last = None
+        for k in range(n_maps):
+            ms = MiniSom(rows, cols, d, sigma=sigma, learning_rate=eta, neighborhood_function="gaussian")
+            ms._weights = w0[k].double().numpy().reshape(rows, cols, d).copy()
+            ms._learning_rate_decay_function = lambda lr, t, T: lr
+            ms._sigma_decay_function = lambda s, t, T: s
+            ms.train(x[k].double().numpy(), m, random_order=False)
+            last = ms.get_weights().reshape(rows * cols, d)
+        return last
+
+    def somtd_run(th: int):
+        def run() -> torch.Tensor:
+            prev = torch.get_num_threads()
+            torch.set_num_threads(th)
+            try:
+                return S.online_epoch(w0, x, gd2, sigma, eta)  # [A, N, D]
+            finally:
+                torch.set_num_threads(prev)
+
+        return run
+
+    fns = {f"somtd {th}t": somtd_run(th) for th in threads}
+    fns[f"MiniSom x{n_maps}"] = minisom_all
+    ours = fns[f"somtd {threads[0]}t"]()
+    theirs = minisom_all()
+    err = float(np.abs(ours[-1].double().numpy() - theirs).max())
+    for f in list(fns.values())[:-1]:
+        f()
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(2 if ARGS.quick else 3):
+        for k, f in fns.items():
+            t = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t)
+    base = times[f"MiniSom x{n_maps}"]
+    total = n_maps * m
+    print(f"\n### Online rule, {n_maps} maps x 30x30x8, one epoch of {m} samples each (sigma {sigma}, eta {eta})\n")
+    print(f"(max |w_somtd - w_MiniSom| of the last map after the epoch: {err:.2e}; MiniSom runs float64)\n")
+    print(f"| implementation | seconds (median) | aggregate samples/s | vs MiniSom x{n_maps} (paired median) |")
+    print("|---|---:|---:|---:|")
+    for k, ts in times.items():
+        r = float(np.median([b / t for b, t in zip(base, ts, strict=True)]))
+        out[k] = r
+        print(f"| {k} | {np.median(ts):.3f} | {total / np.median(ts):,.0f} | {r:.1f}x |")
     return out
 
 
@@ -471,6 +567,10 @@ def main() -> None:
     print("\n## Winner search")
     ws = winner_search(peak)
 
+    print("\n## Online rule over many maps (issue 17)")
+    pop_e = online_population_epoch(8 if quick else 64, 200 if quick else 1000, (1, 2))
+    solo_e = online_population_epoch(1, 500 if quick else 5000, (1,))
+
     sp_pop = {}
     if not ARGS.no_population:
         n_maps = 8 if quick else 64
@@ -524,8 +624,17 @@ def main() -> None:
             if ours in sp_pop and theirs in sp_pop:
                 r = sp_pop[ours] / sp_pop[theirs]
                 print(f"  (for reference, not a target: {ours} vs {theirs} sequential: {r:.1f}x)")
-    for name, t_s, t_c, _ in ws:
-        check(f"winner search {name} >= 2x cdist+argmin", t_c / t_s >= 2, f"{t_c / t_s:.2f}x")
+    for name, t_s, _t_f, flops, ratio in ws:
+        frac = flops / t_s / 1e9 / peak
+        check(
+            f"winner search {name} >= 2x addmm + numpy argmin and >= 40% of the matmul rate",
+            ratio >= 2 and frac >= 0.4,
+            f"{ratio:.2f}x, {frac:.1%}",
+        )
+    for label, res, goal in ((f"{8 if quick else 64} maps", pop_e, 30), ("1 map", solo_e, 20)):
+        for k, r in res.items():
+            if k.startswith("somtd"):
+                check(f"online rule, {label}, {k} >= {goal}x MiniSom (one epoch, measured)", r >= goal, f"{r:.1f}x")
     _memory_table()
     print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
 

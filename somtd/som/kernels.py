@@ -71,7 +71,7 @@ def _argmin_row(v):
     return c
 
 
-def _online_body(wt, x, keep, grid_d2, table, lo, hi, sig, eta, code, tiny, log_tiny, one):  # noqa: PLR0913
+def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tiny, one):  # noqa: PLR0913
     """Kernel body (compiled twice: serial and ``parallel=True``); see ``online_rule`` for the arguments.
 
     ``one`` is 1 in wt's dtype, so the float32 arithmetic never promotes to float64.
@@ -83,6 +83,8 @@ def _online_body(wt, x, keep, grid_d2, table, lo, hi, sig, eta, code, tiny, log_
     for a in prange(n_maps):
         dist = np.empty(n, dtype=wt.dtype)  # [N]
         step = np.empty(n, dtype=wt.dtype)  # [N]
+        lo = np.full(n, -1, dtype=np.int64)  # [N]  table mode: nonzero range of each winner's row, found lazily
+        hi = np.zeros(n, dtype=np.int64)  # [N]
         w = wt[a]  # [D, N]
         for i in range(m):
             if not keep[a, i]:
@@ -103,9 +105,21 @@ def _online_body(wt, x, keep, grid_d2, table, lo, hi, sig, eta, code, tiny, log_
             c = _argmin_row(dist)
             # eq. 2: the step weights eta * h of this winner, and the index range where they are nonzero
             if code == TABLE:
-                row = table[a, c]  # [N]
-                j0 = lo[a, c]
-                j1 = hi[a, c]
+                lu = lut[a]  # [U]
+                gc = gcode[c]  # [N]
+                if lo[c] < 0:
+                    j0 = 0
+                    while j0 < n and lu[gc[j0]] == 0.0:
+                        j0 += 1
+                    j1 = n
+                    while j1 > j0 and lu[gc[j1 - 1]] == 0.0:
+                        j1 -= 1
+                    lo[c] = j0
+                    hi[c] = j1
+                j0 = lo[c]
+                j1 = hi[c]
+                for j in range(j0, j1):
+                    step[j] = lu[gc[j]]
             else:
                 s = sig[a, i]
                 e = eta[a, i]
@@ -132,11 +146,10 @@ def _online_body(wt, x, keep, grid_d2, table, lo, hi, sig, eta, code, tiny, log_
                     if step[j] != 0.0:
                         j0 = min(j0, j)
                         j1 = j + 1
-                row = step
             if j1 <= j0:
                 continue
             # eq. 3: w + eta h (x - w) as torch's vectorised lerp (one fma either way); zero weights are exact
-            rr = row[j0:j1]  # [J]
+            rr = step[j0:j1]  # [J]
             for k in range(d):
                 xk = xi[k]
                 wk = w[k, j0:j1]  # [J]
@@ -151,42 +164,14 @@ _online_serial = njit(cache=True, fastmath={"contract"}, nogil=True)(_online_bod
 _online_parallel = njit(cache=True, fastmath={"contract"}, nogil=True, parallel=True)(_online_body)
 
 
-@njit(cache=True, nogil=True)
-def _ranges(table, lo, hi):
-    """Fill lo/hi [A, N] with the first and one-past-last nonzero index of each row of table [A, N, N]."""
-    n_maps, n, _ = table.shape
-    for a in range(n_maps):
-        for c in range(n):
-            row = table[a, c]  # [N]
-            j0 = 0
-            while j0 < n and row[j0] == 0.0:
-                j0 += 1
-            j1 = n
-            while j1 > j0 and row[j1 - 1] == 0.0:
-                j1 -= 1
-            lo[a, c] = j0
-            hi[a, c] = j1
-
-
-def table_ranges(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First and one-past-last index of the nonzero entries of each table row, [A, N, N] -> ([A, N], [A, N]).
-
-    An all-zero row (eta = 0) gets an empty range (lo == hi).
-    """
-    a, n, _ = table.shape
-    lo = np.empty((a, n), dtype=np.int64)  # [A, N]
-    hi = np.empty((a, n), dtype=np.int64)  # [A, N]
-    _ranges(table, lo, hi)
-    return lo, hi
-
-
 def online_rule(
     wt: np.ndarray,
     x: np.ndarray,
     keep: np.ndarray,
     grid_d2: np.ndarray,
     *,
-    table: np.ndarray | None = None,
+    lut: np.ndarray | None = None,
+    gcode: np.ndarray | None = None,
     sig: np.ndarray | None = None,
     eta: np.ndarray | None = None,
     code: int = TABLE,
@@ -195,20 +180,19 @@ def online_rule(
     """The online rule in place on transposed codebooks ``wt`` [A, D, N] (C-contiguous, float32 or float64).
 
     ``x`` [A, M, D] samples in visiting order, ``keep`` [A, M] bool (False skips a sample), ``grid_d2`` [N, N].
-    Table mode (``code=TABLE``): ``table`` [A, N, N] holds eta * h for every winner row (already cut at
-    ``tiny``). Otherwise ``sig``/``eta`` [A, M] per sample and ``code`` a ``NB_CODES`` value. All arrays share
-    wt's dtype (indices int64).
+    Table mode (``code=TABLE``): the step weight of neuron j for winner c is ``lut[a, gcode[c, j]]``, with
+    ``lut`` [A, U] eta * h at the U distinct grid distances (already cut at ``tiny``) and ``gcode`` [N, N] int64
+    the index of each grid distance among them, so no [A, N, N] table is built. Otherwise ``sig``/``eta``
+    [A, M] per sample and ``code`` a ``NB_CODES`` value. All float arrays share wt's dtype.
     """
     a, _, n = wt.shape
     dt = wt.dtype
-    if table is None:
-        table = np.zeros((1, 1, 1), dtype=dt)  # [1, 1, 1] unused
-        lo = hi = np.zeros((1, 1), dtype=np.int64)  # [1, 1] unused
-    else:
-        lo, hi = table_ranges(table)  # [A, N], [A, N]
+    if lut is None or gcode is None:
+        lut = np.zeros((1, 1), dtype=dt)  # [1, 1] unused
+        gcode = np.zeros((1, 1), dtype=np.int64)  # [1, 1] unused
     if sig is None or eta is None:
         sig = eta = np.zeros((1, 1), dtype=dt)  # [1, 1] unused
-    args = (wt, x, keep, grid_d2, table, lo, hi, sig, eta, code, tiny, math.log(tiny), dt.type(1.0))
+    args = (wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, math.log(tiny), dt.type(1.0))
     threads = _threads() if a > 1 else 1
     if threads == 1:
         _online_serial(*args)

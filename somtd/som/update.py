@@ -233,6 +233,26 @@ def _use_table(sigma: PerMap, eta: PerMap, m: int, n: int, allow_table: bool) ->
     return allow_table and _is_per_map(sigma) and _is_per_map(eta) and m >= _TABLE_MIN_M and n * n <= _TABLE_MAX_ELEMS
 
 
+_GRID_CODES: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+
+
+def _grid_codes(gd: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The distinct values of a grid-distance matrix and each entry's index among them: ([N, N] long, [U]).
+
+    Integer-valued distances (every rectangular grid) index themselves (U = max + 1, values 0..max); any other
+    grid goes through ``torch.unique``, whose result is cached for the last few grids (compared by value).
+    """
+    if gd.numel() and bool((gd >= 0).all()) and float(gd.max()) < 1 << 20 and torch.equal(gd, gd.round()):
+        return gd.to(torch.int64), torch.arange(int(gd.max()) + 1, dtype=gd.dtype)  # [N, N], [U]
+    for ref, code, uvals in _GRID_CODES:
+        if ref.shape == gd.shape and ref.dtype == gd.dtype and torch.equal(ref, gd):
+            return code, uvals
+    uvals, code = torch.unique(gd, return_inverse=True)  # [U], [N, N]
+    _GRID_CODES.insert(0, (gd.clone(), code, uvals))
+    del _GRID_CODES[4:]
+    return code, uvals
+
+
 def _online_loop(
     w: torch.Tensor,
     x: torch.Tensor,
@@ -245,9 +265,9 @@ def _online_loop(
 ) -> torch.Tensor:
     """The sequential rule over x [A, M, D] from w [A, N, D]: the fused CPU kernel, else the torch loop.
 
-    CPU (float32/float64): ``kernels.online_rule``, maps outermost, in groups whose [g, N, N] step table stays
-    below _TABLE_MAX_ELEMS. The table (or, per sample, the neighbourhood) is what the torch loop uses, so the
-    two differ only by the order in which the distance sums are rounded. CUDA, other dtypes and neighbourhoods
+    CPU (float32/float64): ``kernels.online_rule``, maps outermost. Its step weights are the torch loop's table
+    evaluated at the distinct grid distances (or, per sample, the same neighbourhood), so the two differ only
+    by the order in which the distance sums are rounded. CUDA, other dtypes and neighbourhoods
     the kernel does not know in the per-sample mode: ``_online_loop_torch``.
     """
     a, m, d = x.shape
@@ -269,13 +289,14 @@ def _online_loop(
     )  # [A, M]
     gd = grid_d2.to(dtype=w.dtype).contiguous()  # [N, N]
     if table_mode:
-        group = max(1, _TABLE_MAX_ELEMS // max(1, n * n))
-        for a0 in range(0, a, group):
-            sl = slice(a0, a0 + group)
-            g = wt[sl].shape[0]
-            table = _h_table(neighbourhood, gd, _per_map(_rows(sigma, sl), g, w))  # [g, N, N]
-            table = _flush_tiny(table.mul_(_per_map(_rows(eta, sl), g, w)))  # [g, N, N]
-            kernels.online_rule(wt[sl].numpy(), xn[sl].numpy(), keep[sl].numpy(), gd.numpy(), table=table.numpy())
+        # The torch loop's table, evaluated only at the U distinct grid distances (the same floats through the
+        # same ops, so the same step weights): [A, U] instead of [A, N, N].
+        gcode, uvals = _grid_codes(gd)  # [N, N], [U]
+        lut = _h_table(neighbourhood, uvals.view(1, -1), _per_map(sigma, a, w))  # [A, 1, U]
+        lut = _flush_tiny(lut.mul_(_per_map(eta, a, w))).reshape(a, -1)  # [A, U]
+        kernels.online_rule(
+            wt.numpy(), xn.numpy(), keep.numpy(), gd.numpy(), lut=lut.contiguous().numpy(), gcode=gcode.numpy()
+        )
         return wt.transpose(1, 2).contiguous()  # [A, N, D]
     sig = _per_sample(sigma, a, m, w).contiguous()  # [A, M]
     et = _per_sample(eta, a, m, w).contiguous()  # [A, M]
