@@ -41,3 +41,5 @@ online:                # phase 2: value learning (eq. 7) and map refinement (eq.
 
 logging:
   checkpoint_every: 50
+  eval_every: 20         # TensorBoard eval/* and som/* curves every 20 episodes
+  image_every: 50        # TensorBoard IMAGES (value map, neurons, trajectory) every 50 episodes

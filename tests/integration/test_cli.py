@@ -231,3 +231,15 @@ def test_quiet_keeps_the_run_directory_line(tmp_path, capsys):
     _train(tmp_path, "q")  # TINY has --quiet
     out = capsys.readouterr().out.splitlines()
     assert out == [f"run directory: {tmp_path / 'q'}"]
+
+
+def test_eval_curves_and_images_change_no_result(tmp_path):
+    """The shipped configs log eval/* and images (issue 12): greedy rollouts draw no random numbers, so the
+    training episodes are bit for bit those of a run without them."""
+    a = _train(tmp_path, "plain", "--set", "agent.epsilon=0.2", "--set", "logging.tensorboard=true")
+    b = _train(
+        tmp_path, "logged", "--set", "agent.epsilon=0.2", "--set", "logging.tensorboard=true",
+        "--set", "logging.eval_every=2", "--set", "logging.image_every=3",
+    )  # fmt: skip
+    assert (a / "episodes.csv").read_text() == (b / "episodes.csv").read_text()
+    assert any((b / "agent_000").iterdir())

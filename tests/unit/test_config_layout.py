@@ -1,6 +1,7 @@
 """The 0.2 config layout (issue 12): one key per setting, only the sections a run reads, 0.1 keys as aliases,
 0.1 dicts (config.yaml, checkpoint["config"]) normalised to the new layout."""
 
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -321,8 +322,11 @@ def _fresh_warnings():
 
 @pytest.mark.parametrize("path", sorted((ROOT / "configs").glob("*.yaml")), ids=lambda p: p.name)
 def test_shipped_configs_equal_the_frozen_old_layout_ones(path):
+    """Same settings as the frozen 0.1 configs, except logging: the shipped configs now log eval curves and
+    images (issue 12), which draw no random numbers and change no result (test_cli checks it)."""
     new = load_config(path)
-    assert new == load_config(GOLDEN / path.name)
+    old = load_config(GOLDEN / path.name)
+    assert dataclasses.replace(new, logging=old.logging) == old
     assert config_from_dict(config_to_dict(new)) == new
     assert config_from_dict(yaml.safe_load(dump_config(new))) == new
 
