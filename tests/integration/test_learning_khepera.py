@@ -1,4 +1,8 @@
-"""Khepera learning outcomes: fewer collisions than the random policy; bounded values with gamma = 1."""
+"""Khepera learning outcomes: the documented collision figure (docs/results/khepera_raw.json,
+scripts/reproduce_khepera.py, seeds from 1000) and bounded values with gamma = 1."""
+
+import json
+from pathlib import Path
 
 import pytest
 
@@ -6,11 +10,22 @@ from somtd.config import load_config
 from somtd.population import build_population, solo_configs
 from somtd.run.loop import initial_loop_state, train_steps
 
-SMALL = ["agent.som.rows=4", "agent.som.cols=4", "pretrain.sample=300", "pretrain.epochs=10", "env.arena=cluttered"]
+ROOT = Path(__file__).resolve().parents[2]
+RAW = ROOT / "docs" / "results" / "khepera_raw.json"
+SMALL = [
+    "agent.som.rows=4",
+    "agent.som.cols=4",
+    "pretrain.sample=300",
+    "pretrain.epochs=10",
+    "env.khepera.arena=cluttered",
+]
+SEEDS = 8
+"""The first 8 of the documented seeds: enough that one bad seed (a handful of collisions) cannot fail the
+test alone, few enough to train in about 20 s on one core."""
 
 
 def _run(overrides):
-    cfg = load_config("khepera.yaml", overrides)
+    cfg = load_config(ROOT / "configs" / "khepera.yaml", [*overrides, "logging.tensorboard=false"])
     pop = build_population(solo_configs(cfg))
     ls = initial_loop_state(pop)
     train_steps(pop, ls)
@@ -29,14 +44,16 @@ def test_values_stay_bounded_when_the_time_limit_ends_the_return():
 
 
 @pytest.mark.slow
-def test_learned_som_policy_halves_collisions_of_the_random_policy():
-    # the paper's setting (30x30 map, look-ahead on V only) in the default office arena, last 10 of 100 episodes
-    base = ["agents=3", "episodes=100", "pretrain.sample=2000"]
-    _, ls_som = _run(base)
-    _, ls_rand = _run([*base, "agent.learner=random"])
-
-    def last10(ls):
-        per = [[r.collisions for r in ls.rows if r.agent == k][-10:] for k in range(3)]
-        return sum(sum(p) / len(p) for p in per) / 3
-
-    assert last10(ls_som) <= 0.5 * last10(ls_rand), (last10(ls_som), last10(ls_rand))
+def test_learned_som_policy_collides_as_documented():
+    # the figure-6 row (30x30 map, look-ahead on V only, office arena), last 10 of 100 episodes, on the first
+    # SEEDS documented seeds; fails when collisions rise to 3x the documented 20-seed mean (or 10% of random)
+    raw = json.loads(RAW.read_text())
+    meta, doc, rand = raw["meta"], raw["methods"]["som"], raw["methods"]["random"]
+    documented = sum(doc["last10"]) / len(doc["last10"])
+    random_level = sum(rand["last10"]) / len(rand["last10"])
+    overrides = [o for o in doc["overrides"] if not o.startswith(("agents=", "episodes=", "seed="))]
+    _, ls = _run([*overrides, f"seed={meta['seed0']}", f"agents={SEEDS}", f"episodes={meta['episodes']}"])
+    per = [[r.collisions for r in ls.rows if r.agent == k][-10:] for k in range(SEEDS)]
+    got = sum(sum(p) / len(p) for p in per) / SEEDS
+    assert got <= max(3 * documented, 0.1 * random_level), (got, documented, random_level)
+    assert not bool(ls.failed.any())
