@@ -319,7 +319,7 @@ KINDS = ("soft", "winner", "table")
 def _config(kind: str, a: int, e: int, pretrain_epochs: int | None) -> Any:
     from somtd.config import load_config
 
-    ov = [f"agents={a}", f"env.num_envs={e}", "episodes=1000000000"]
+    ov = [f"agents={a}", f"env.num_envs={e}", "episodes=4000"]  # enough; the config caps episode-row memory
     if kind == "table":
         return load_config(ROOT / "configs" / "gridworld_table.yaml", ov)
     ov.append(f"agent.som.readout={kind}")

@@ -66,13 +66,39 @@ class PlanningTD0(TD0Model):
         self._ptr = 0  # next slot to write (shared: every agent writes E slots per step)
         self._filled = 0  # slots holding a look-ahead
         self._step = 0  # the training step of the last act (keys the planning draws)
+        # With static value features (a SOM without refinement) the features of every remembered state are kept
+        # next to it: "obs" [A, B(, N)] and "next_obs" [A, B, K(, N)] (winners, or soft weights), so a backup
+        # evaluates nothing but the output weights. Derived data: not checkpointed, rebuilt after a load.
+        self._fbuf: dict[str, torch.Tensor] | None = None
+        self._pending_feat: torch.Tensor | None = None  # features of the last act's successors [A, E*K(, N)]
+        self._obs_feat: torch.Tensor | None = None  # features of the last learned states [A, E(, N)]
+
+    def _static(self) -> bool:
+        """Whether the value's features stay valid across updates (``SomValueMap`` without refinement)."""
+        return bool(getattr(self.value, "static_features", lambda: False)())
+
+    def _q_from(self, v_next: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """``score``'s arithmetic on successor values [A, M, K] already evaluated (same ops, same order)."""
+        v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)  # [A, M, K]
+        q = self.gamma.view(-1, 1, 1) * v_next  # [A, M, K]
+        if self.model_reward:
+            q = q + reward  # [A, M, K]
+        return q
 
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         """``TD0Model.act``, remembering the training act's look-ahead for the buffer."""
         if greedy:
             return super().act(env, state, obs, step, greedy=True)
         pred = env.model(state)
-        q, valid = self.score(pred.next_obs, pred.reward, pred.terminated), pred.valid  # [A, E, K], [A, E, K]
+        if self._static():
+            # the look-ahead's features are evaluated once here and remembered for the planning backups
+            a, e, k, d = pred.next_obs.shape  # A, E, K, D
+            self._pending_feat = self.value.features(pred.next_obs.reshape(a, e * k, d))  # [A, E*K(, N)]
+            v_next = self.value.value_from(self._pending_feat).view(a, e, k)  # [A, E, K]
+            q = self._q_from(v_next, pred.reward, pred.terminated)  # [A, E, K]
+        else:
+            q = self.score(pred.next_obs, pred.reward, pred.terminated)  # [A, E, K]
+        valid = pred.valid  # [A, E, K]
         self._pending = (pred.next_obs, pred.reward, pred.terminated, pred.valid)
         self._step = step
         return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
@@ -96,8 +122,40 @@ class PlanningTD0(TD0Model):
         self._buf["reward"][:, slots] = rew  # [A, E, K]
         self._buf["terminated"][:, slots] = term  # [A, E, K]
         self._buf["valid"][:, slots] = valid  # [A, E, K]
+        self._remember_features(slots, a, e, k)
         self._ptr = (self._ptr + e) % self.capacity
         self._filled = min(self._filled + e, self.capacity)
+
+    def _remember_features(self, slots: torch.Tensor, a: int, e: int, k: int) -> None:
+        """Store this step's features next to its look-aheads (static features and a buffer under 512 MiB)."""
+        f_next, f_obs = self._pending_feat, self._obs_feat
+        self._pending_feat = self._obs_feat = None
+        if f_next is None or f_obs is None:
+            self._fbuf = None
+            return
+        per = f_obs.shape[2] if f_obs.dim() == 3 else 1  # N (soft weights) or 1 (winner)
+        if a * self.capacity * (k + 1) * per * f_obs.element_size() > 512 << 20:
+            self._fbuf = None
+            return
+        if self._fbuf is None:
+            if self._filled:  # e.g. after a load: rebuild from the remembered states
+                self._fbuf = self._features_of_buffer()
+            else:
+                b = self.capacity
+                self._fbuf = {
+                    "obs": f_obs.new_zeros((a, b, *f_obs.shape[2:])),  # [A, B(, N)]
+                    "next_obs": f_next.new_zeros((a, b, k, *f_next.shape[2:])),  # [A, B, K(, N)]
+                }
+        self._fbuf["obs"][:, slots] = f_obs  # [A, E(, N)]
+        self._fbuf["next_obs"][:, slots] = f_next.view(a, e, k, *f_next.shape[2:])  # [A, E, K(, N)]
+
+    def _features_of_buffer(self) -> dict[str, torch.Tensor]:
+        """Features of every remembered state, evaluated from the buffer (after ``load_state_dict``)."""
+        buf = self._buf
+        a, b, k, d = buf["next_obs"].shape  # A, B, K, D
+        f_obs = self.value.features(buf["obs"])  # [A, B(, N)]
+        f_next = self.value.features(buf["next_obs"].reshape(a, b * k, d))  # [A, B*K(, N)]
+        return {"obs": f_obs, "next_obs": f_next.view(a, b, k, *f_next.shape[2:])}
 
     def state_dict(self) -> dict[str, Any]:
         """The remembered look-aheads, for checkpoints (a resumed run replays the same states)."""
@@ -107,35 +165,102 @@ class PlanningTD0(TD0Model):
         """Restore the remembered look-aheads of ``state_dict``."""
         self._buf = dict(state["buf"]) or None
         self._ptr, self._filled = int(state["ptr"]), int(state["filled"])
+        self._fbuf = None  # derived from the buffer; rebuilt on the next remembered step
+
+    def _draw_index(self, j: int) -> torch.Tensor:
+        """The buffer slots [A, M] of backup j of this step (counter-based, per agent)."""
+        counter = self._step * self.planning_steps + j
+        return rng.randint(self.seeds, rng.STREAM_PLANNING, counter, (self.planning_batch,), self._filled)  # [A, M]
+
+    def _draw_indices(self) -> torch.Tensor:
+        """Every backup's slots of this step [A, P*M] in one RNG call, equal to P calls of ``_draw_index``.
+
+        The seeds are repeated per backup with the backup's counter as a tensor: element for element the same
+        SplitMix64 keys and positions as the separate draws.
+        """
+        p, m = self.planning_steps, self.planning_batch
+        a = self.seeds.shape[0]
+        seeds = self.seeds.repeat_interleave(p)  # [A*P]
+        counters = (self._step * p + torch.arange(p, device=seeds.device)).repeat(a).unsqueeze(-1)  # [A*P, 1]
+        idx = rng.randint(seeds, rng.STREAM_PLANNING, counters, (m,), self._filled)  # [A*P, M]
+        return idx.view(a, p * m)  # [A, P*M]
+
+    def _draw(self, j: int) -> dict[str, torch.Tensor]:
+        """The remembered look-aheads of backup j of this step (see ``_gather``)."""
+        return self._gather(self._draw_index(j))
+
+    def _gather(self, idx: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The remembered look-aheads at slots idx [A, M].
+
+        obs [A, M, D], next_obs [A, M, K, D], reward / terminated / valid [A, M, K].
+        """
+        return {key: self._gather_feat(t, idx) for key, t in self._buf.items()}
+
+    def _backup(self, q: torch.Tensor, valid: torch.Tensor, v_obs, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Targets max_a q [A, M] over valid actions and the mask of backups that apply ([A, M] each)."""
+        q = torch.where(valid, q, torch.full_like(q, -torch.inf))  # [A, M, K]
+        y = q.amax(dim=-1)  # [A, M]
+        ok = mask & valid.any(dim=-1)  # [A, M]
+        if self.lower_only:
+            ok = ok & (y < v_obs())  # [A, M]
+        return torch.where(ok, y, torch.zeros_like(y)), ok  # [A, M], [A, M]
 
     def plan(self, active: torch.Tensor) -> None:
-        """``planning_steps`` batched backups on remembered states, for agents where ``active`` [A]."""
-        buf = self._buf
+        """``planning_steps`` batched backups on remembered states, for agents where ``active`` [A].
+
+        When the value's features are static (a SOM without refinement: the prototypes never move), every
+        backup's states are drawn first and their features (winners or soft weights) evaluated in ONE batched
+        call; the backups then run in order on the output weights only, with exactly the arithmetic of
+        ``score`` and ``update`` (the same targets and values, a fraction of the work).
+        """
         m = self.planning_batch
         mask = active.view(-1, 1).expand(-1, m)  # [A, M]
-        for j in range(self.planning_steps):
-            counter = self._step * self.planning_steps + j
-            idx = rng.randint(self.seeds, rng.STREAM_PLANNING, counter, (m,), self._filled)  # [A, M]
-            obs = torch.gather(buf["obs"], 1, idx.unsqueeze(-1).expand(-1, -1, buf["obs"].shape[-1]))  # [A, M, D]
-            k, d = buf["next_obs"].shape[2], buf["next_obs"].shape[3]  # K, D
-            ix4 = idx.view(*idx.shape, 1, 1).expand(-1, -1, k, d)  # [A, M, K, D]
-            nxt = torch.gather(buf["next_obs"], 1, ix4)  # [A, M, K, D]
-            ix3 = idx.unsqueeze(-1).expand(-1, -1, k)  # [A, M, K]
-            rew = torch.gather(buf["reward"], 1, ix3)  # [A, M, K]
-            term = torch.gather(buf["terminated"], 1, ix3)  # [A, M, K]
-            valid = torch.gather(buf["valid"], 1, ix3)  # [A, M, K]
-            q = self.score(nxt, rew, term)  # [A, M, K]
-            q = torch.where(valid, q, torch.full_like(q, -torch.inf))  # [A, M, K]
-            y = q.amax(dim=-1)  # [A, M]
-            ok = mask & valid.any(dim=-1)  # [A, M]
-            if self.lower_only:
-                ok = ok & (y < self.value.value(obs))  # [A, M]
-            y = torch.where(ok, y, torch.zeros_like(y))  # [A, M]
-            self.value.update(obs, y, ok)  # [A, M]
+        value = self.value
+        if not (hasattr(value, "static_features") and value.static_features()):
+            for j in range(self.planning_steps):
+                b = self._draw(j)
+                q = self.score(b["next_obs"], b["reward"], b["terminated"])  # [A, M, K]
+                y, ok = self._backup(q, b["valid"], lambda b=b: value.value(b["obs"]), mask)  # [A, M], [A, M]
+                value.update(b["obs"], y, ok)  # [A, M]
+            return
+        p = self.planning_steps
+        idx = self._draw_indices()  # [A, P*M]  every backup's slots, one draw
+        allb = self._gather(idx)  # obs [A, P*M, D], next_obs [A, P*M, K, D], ... [A, P*M, K]
+        a, _, k, d = allb["next_obs"].shape  # A, P*M, K, D
+        if self._fbuf is not None:
+            f_obs_all = self._gather_feat(self._fbuf["obs"], idx)  # [A, P*M(, N)]
+            f_next_all = self._gather_feat(self._fbuf["next_obs"], idx)  # [A, P*M, K(, N)]
+            f_next_all = f_next_all.reshape(a, -1, *f_next_all.shape[3:])  # [A, P*M*K(, N)]
+        else:
+            states = torch.cat((allb["next_obs"].reshape(a, p * m * k, d), allb["obs"]), dim=1)  # [A, P*M*(K+1), D]
+            feats = value.features(states)  # [A, P*M*(K+1)(, N)]
+            f_next_all, f_obs_all = feats[:, : p * m * k], feats[:, p * m * k :]  # [A, P*M*K(, N)], [A, P*M(, N)]
+        draws = [{key: t[:, j * m : (j + 1) * m] for key, t in allb.items()} for j in range(p)]
+        for j, b in enumerate(draws):
+            f_next = f_next_all[:, j * m * k : (j + 1) * m * k]  # [A, M*K(, N)]
+            f_obs = f_obs_all[:, j * m : (j + 1) * m]  # [A, M(, N)]
+            v_next = value.value_from(f_next).view(a, m, k)  # [A, M, K]
+            q = self._q_from(v_next, b["reward"], b["terminated"])  # [A, M, K]  as in ``score``
+            y, ok = self._backup(q, b["valid"], lambda f=f_obs: value.value_from(f), mask)  # [A, M], [A, M]
+            value.update_from(f_obs, y, ok)  # [A, M]
+
+    @staticmethod
+    def _gather_feat(f: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """Rows idx [A, R] of a buffer [A, B, ...] -> [A, R, ...] (one ``index_select`` of whole rows)."""
+        a, b = f.shape[0], f.shape[1]
+        flat = (idx + torch.arange(a, device=idx.device).unsqueeze(-1) * b).reshape(-1)  # [A*R]
+        rows = torch.index_select(f.reshape(a * b, -1), 0, flat)  # [A*R, prod(...)]
+        return rows.view(a, idx.shape[1], *f.shape[2:])  # [A, R, ...]
 
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
         """The real TD(0) update, then remember this step's look-aheads and plan; returns the TD error [A, E]."""
-        td = super().learn(obs, result, active)  # [A, E]
+        if self._pending is not None and self._pending_feat is not None:
+            # TD0Model.learn with the learned states' features kept for the buffer (the same update)
+            y = self.targets(result)  # [A, E]
+            self._obs_feat = self.value.features(obs)  # [A, E(, N)]
+            td = self.value.update_from(self._obs_feat, y, active.view(-1, 1).expand_as(y))  # [A, E]
+        else:
+            td = super().learn(obs, result, active)  # [A, E]
         if self._pending is not None:
             self._remember(obs)
             self._pending = None

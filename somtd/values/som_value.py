@@ -110,12 +110,52 @@ class SomValueMap(SomMapBase):
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """V(s) for obs [A, M, D]; returns [A, M]."""
+        return self.value_from(self.features(obs))  # [A, M]
+
+    # -- features: what V(s) and its update need from the prototypes ---------------------------------------------
+    def static_features(self) -> bool:
+        """Whether ``features`` of a state stay valid across updates (the prototypes never move: no refinement).
+
+        Then a caller may evaluate many states' features in one batch and reuse them (planning does).
+        """
+        return not self.refine
+
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        """The readout's dependence on the prototypes: winner indices [A, M] long, or soft weights [A, M, N].
+
+        Winner readout: the winner (blocked search: ~3x faster than distances + argmin). Soft readout: the
+        normalised Gaussian g of the input-space distances.
+        """
         if self.readout == "winner":
-            c, _ = winners(obs, self.w)  # [A, M] (blocked search: ~3x faster than distances + argmin)
-            return torch.gather(self.v, 1, c)  # [A, M]
+            return winners(obs, self.w)[0]  # [A, M]
         d2 = sq_distances(obs, self.w)  # [A, M, N]
-        g = torch.softmax(self._soft_logits(d2), dim=-1)  # [A, M, N]
-        return torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+        return torch.softmax(self._soft_logits(d2), dim=-1)  # [A, M, N]
+
+    def value_from(self, feat: torch.Tensor) -> torch.Tensor:
+        """V [A, M] from ``features`` (with the current output weights)."""
+        if self.readout == "winner":
+            return torch.gather(self.v, 1, feat)  # [A, M]
+        return torch.bmm(feat, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+
+    def update_from(self, feat: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Eq. 7 for states given by their ``features``, toward ``target`` [A, M] where ``mask`` [A, M].
+
+        Only without refinement (``static_features``): the prototypes do not move. Returns the TD error before
+        the update [A, M] (0 where masked out); the same arithmetic as ``update``.
+        """
+        m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
+        if self.readout == "winner":
+            h = self._h_tab[self._h_idx.view(-1, 1), feat] * m  # [A, M, N]
+            before = torch.gather(self.v, 1, feat)  # [A, M]
+            dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
+        else:
+            g = feat * m  # [A, M, N]
+            before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+            err = (target - before).unsqueeze(-1) * m  # [A, M, 1]
+            den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
+            dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
+        self.v += dv.squeeze(-1)  # [A, N]
+        return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
 
     # -- learning --------------------------------------------------------------------------------------------
     def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -123,11 +163,12 @@ class SomValueMap(SomMapBase):
 
         7, optional eq. 3 refinement); returns the TD error before the update [A, M] (0 where masked out).
         """
+        if not self.refine:
+            return self.update_from(self.features(obs), target, mask)  # [A, M]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         d2 = sq_distances(obs, self.w) if self.readout == "soft" else None  # [A, M, N]
-        if self.readout == "winner" or self.refine:  # the soft readout without refinement needs no winner
-            c = winners(obs, self.w)[0] if d2 is None else d2.argmin(dim=-1)  # [A, M]
-            h = self._h_tab[self._h_idx.view(-1, 1), c] * m  # [A, M, N]
+        c = winners(obs, self.w)[0] if d2 is None else d2.argmin(dim=-1)  # [A, M]
+        h = self._h_tab[self._h_idx.view(-1, 1), c] * m  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
             # eq. 7: each neuron moves toward the target by its neighbourhood weight
@@ -141,8 +182,7 @@ class SomValueMap(SomMapBase):
             den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
             dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
-        if self.refine:
-            self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
+        self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
         return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
 
     # -- bookkeeping -----------------------------------------------------------------------------------------
