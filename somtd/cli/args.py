@@ -104,7 +104,8 @@ def one_line(exc: BaseException) -> str:
         return f"out of memory{': ' + str(exc) if str(exc) else ''} (use a smaller config)"
     text = str(exc).strip()
     first = text.splitlines()[0] if text else exc.__class__.__name__
-    return first if isinstance(exc, ValueError | UsageError) else f"{exc.__class__.__name__}: {first}"
+    builtin = type(exc).__module__ == "builtins" and not isinstance(exc, ValueError)
+    return f"{exc.__class__.__name__}: {first}" if builtin else first  # somtd's own errors read as they are
 
 
 def write_traceback(where: Path | None) -> Path:

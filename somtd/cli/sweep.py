@@ -32,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="somtd-sweep",
         description="Hyperparameter sweeps of somtd configs, run as batched populations (grid or Optuna).",
     )
-    p.add_argument("--config", help="base YAML config (required)")
+    p.add_argument("--config", help="base YAML config file, or a built-in config name (required)")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...", help="grid values (repeatable)")
     p.add_argument(
         "--search",

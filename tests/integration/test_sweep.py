@@ -182,10 +182,17 @@ def test_failure_midway_keeps_earlier_episodes_and_masks_the_rest():
 
 
 def test_cli_failed_member_is_marked_in_sweep_csv(base_yaml: Path, tmp_path: Path, capsys):
-    # value_init = inf makes every TD error NaN at the first step: a legitimate config that diverges
+    # the eta2 = 0.9 members' values become NaN before the first step (value_init: inf, which did this before,
+    # is now refused by the config's finite-float check)
+    def poison(pop, group):
+        for k, m in enumerate(group):
+            if m.params["online.eta2"] == 0.9:
+                pop.value.v[k] = float("nan")  # [N]
+
     rc = main(
-        ["--config", str(base_yaml), "--grid", "agent.value_init=0,.inf", "--seeds", "2"]
-        + ["--logdir", str(tmp_path), "--run-name", "f"]
+        ["--config", str(base_yaml), "--grid", "online.eta2=0.5,0.9", "--seeds", "2"]
+        + ["--logdir", str(tmp_path), "--run-name", "f"],
+        _inject=poison,
     )
     assert rc == 0
     rows = read_csv(tmp_path / "f" / "sweep.csv")
@@ -194,7 +201,7 @@ def test_cli_failed_member_is_marked_in_sweep_csv(base_yaml: Path, tmp_path: Pat
     out = capsys.readouterr().out
     assert "failed" in out.splitlines()[0]
     best = yaml.safe_load((tmp_path / "f" / "best.yaml").read_text())
-    assert best["agent"]["value_init"] == 0.0
+    assert best["online"]["eta2"] == 0.5
 
 
 # -- outputs -------------------------------------------------------------------------------------------------

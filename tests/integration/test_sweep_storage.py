@@ -283,8 +283,7 @@ def test_an_error_mid_batch_leaves_no_trial_running(base_yaml: Path, tmp_path: P
     def boom(pop, group):
         raise RuntimeError("bug in training")
 
-    with pytest.raises(RuntimeError, match="bug in training"):
-        main(argv, _inject=boom)
+    assert main(argv, _inject=boom) == 1  # a bug: one line naming its traceback file, exit 1 (error boundary)
     from optuna.storages.journal import JournalFileBackend, JournalStorage
 
     assert states(load(JournalStorage(JournalFileBackend(str(journal))), "e")) == {"FAIL": 2}
