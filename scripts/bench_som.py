@@ -37,6 +37,11 @@ def _args() -> argparse.Namespace:
     p.add_argument("--seeds", type=int, default=None, help="seeds for workloads A and B (default 5, quick 1)")
     p.add_argument("--no-population", action="store_true", help="skip the 64-map population case")
     p.add_argument("--torchsom-seeds", type=int, default=1, help="torchsom is slow (batch_size=1): seeds to run")
+    p.add_argument(
+        "--sections",
+        default="workloads,winners,online,population",
+        help="comma-separated subset of workloads (A and B), winners, online (issue 17's epoch), population",
+    )
     return p.parse_args()
 
 
@@ -556,23 +561,34 @@ def main() -> None:
     peak = matmul_gflops()
     print(f"fp32 matmul bound: {peak:.1f} GFLOP/s (torch.mm 2048^3, {ARGS.threads} thread(s))")
 
-    print(f"\n## Workload A: 30x30 map, 8-D uniform, {m_a} samples, {cfg_a.epochs} epochs, seeds {seeds}")
-    res_a = run_workload(cfg_a, data_a, seeds)
-    sp_a = print_table(f"Workload A ({m_a} samples x {cfg_a.epochs} epochs, 30x30, D=8)", res_a)
+    sections = set(ARGS.sections.split(","))
+    res_a: dict = {}
+    sp_a: dict = {}
+    if "workloads" in sections:
+        print(f"\n## Workload A: 30x30 map, 8-D uniform, {m_a} samples, {cfg_a.epochs} epochs, seeds {seeds}")
+        res_a = run_workload(cfg_a, data_a, seeds)
+        sp_a = print_table(f"Workload A ({m_a} samples x {cfg_a.epochs} epochs, 30x30, D=8)", res_a)
 
-    print(f"\n## Workload B: 10x10 map, 289 cells of a 17x17 grid in [0, 1]^2, {cfg_b.epochs} epochs, seeds {seeds}")
-    res_b = run_workload(cfg_b, data_b, seeds)
-    print_table(f"Workload B (289 samples x {cfg_b.epochs} epochs, 10x10, D=2)", res_b)
+        print(
+            f"\n## Workload B: 10x10 map, 289 cells of a 17x17 grid in [0, 1]^2, {cfg_b.epochs} epochs, seeds {seeds}"
+        )
+        res_b = run_workload(cfg_b, data_b, seeds)
+        print_table(f"Workload B (289 samples x {cfg_b.epochs} epochs, 10x10, D=2)", res_b)
 
-    print("\n## Winner search")
-    ws = winner_search(peak)
+    ws = []
+    if "winners" in sections:
+        print("\n## Winner search")
+        ws = winner_search(peak)
 
-    print("\n## Online rule over many maps (issue 17)")
-    pop_e = online_population_epoch(8 if quick else 64, 200 if quick else 1000, (1, 2))
-    solo_e = online_population_epoch(1, 500 if quick else 5000, (1,))
+    pop_e: dict = {}
+    solo_e: dict = {}
+    if "online" in sections:
+        print("\n## Online rule over many maps (issue 17)")
+        pop_e = online_population_epoch(8 if quick else 64, 200 if quick else 1000, (1, 2))
+        solo_e = online_population_epoch(1, 500 if quick else 5000, (1,))
 
     sp_pop = {}
-    if not ARGS.no_population:
+    if not ARGS.no_population and "population" in sections and res_a:
         n_maps = 8 if quick else 64
         sp_pop = population(cfg_a, data_a, n_maps, res_a)
 
@@ -586,7 +602,7 @@ def main() -> None:
     def check(name, ok, detail):
         print(f"- {'MET ' if ok else 'MISSED'} {name}: {detail}")
 
-    if "XPySom batch (numpy)" in res_a:
+    if "XPySom batch (numpy)" in res_a and sp_a:
         r = sp_a["somtd batch map"] / sp_a["XPySom batch (numpy)"]
         (q1, t1), (q2, t2) = qual("somtd batch map"), qual("XPySom batch (numpy)")
         check(
@@ -594,7 +610,7 @@ def main() -> None:
             r >= 3 and abs(q1 - q2) <= 0.02 * q2 and abs(t1 - t2) <= 0.01,
             f"{r:.2f}x, QE {q1:.4f} vs {q2:.4f} ({(q1 - q2) / q2:+.1%}), TE {t1:.4f} vs {t2:.4f}",
         )
-    if "MiniSom online (per-epoch)" in res_a:
+    if "MiniSom online (per-epoch)" in res_a and sp_a:
         for ours, theirs in (
             ("somtd online (per-epoch sched.)", "MiniSom online (per-epoch)"),
             ("somtd online (per-sample sched.)", "MiniSom online (per-sample)"),
