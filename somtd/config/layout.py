@@ -26,6 +26,7 @@ from somtd.config.schema import (
     PretrainConfig,
     SomConfig,
     TableConfig,
+    SarsaConfig,
     TilesConfig,
 )
 
@@ -64,6 +65,8 @@ def sections_read(cfg: Config) -> set[str]:
         out |= {"pretrain", "online"}
     if cfg.agent.planning.steps > 0:
         out.add("agent.planning")
+    if cfg.agent.learner == "sarsa":
+        out.add("agent.sarsa")
     if cfg.consolidation.enabled:
         out.add("consolidation")
     return out
@@ -89,6 +92,7 @@ def canonical(cfg: Config) -> Config:
         table=keep("agent.table", a.table, TableConfig()),
         tiles=keep("agent.tiles", a.tiles, TilesConfig()),
         planning=keep("agent.planning", a.planning, PlanningConfig()),
+        sarsa=keep("agent.sarsa", a.sarsa, SarsaConfig()),
     )
     return dataclasses.replace(
         cfg,
@@ -126,6 +130,8 @@ def config_to_dict(cfg: Any) -> dict[str, Any]:
             del out[sec][name]
     if "agent.planning" not in read:
         del out["agent"]["planning"]
+    if "agent.sarsa" not in read:
+        del out["agent"]["sarsa"]
     for sec in ("pretrain", "online", "consolidation"):
         if sec not in read:
             del out[sec]

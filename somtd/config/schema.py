@@ -179,16 +179,18 @@ class TableConfig:
 
 @dataclass(frozen=True)
 class TilesConfig:
-    """``agent.tiles``: tile coding (reserved for the ``tiles`` value kind, read when ``agent.value`` is ``tiles``)."""
+    """``agent.tiles``: Sutton's tile coding (``somtd.values.tiles``), read when ``agent.value`` is ``tiles``."""
 
     tilings: int = 8
-    """Offset tilings."""
+    """Offset tilings (T), displaced by (1, 3, 5, ...) tile widths / T (Sutton & Barto 2018, 9.5.4)."""
     per_dim: int = 8
-    """Tiles per observation dimension in each tiling."""
+    """Tiles per observation dimension in each tiling (over the env's [0, 1] scaled observations)."""
     size: int = 4096
-    """Hashed weights per tiling set."""
+    """Weights (per action) available: when the full grid has more tiles it is hashed into them as tiles3
+    does; otherwise every tile has its own weight."""
     alpha: float = 0.5
-    """Step size, divided among the tilings."""
+    """The book's step size alpha: each of the tilings steps alpha / tilings (at most 1 per tiling)."""
+
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
@@ -196,7 +198,31 @@ class TilesConfig:
             _check(getattr(self, name) >= 1, f"{path}.{name}", f"must be >= 1, got {getattr(self, name)}")
         _at_most(self.size, MAX_BUFFER, f"{path}.size")
         _at_most(self.tilings, 1 << 10, f"{path}.tilings")
-        _check(0.0 < self.alpha <= 1.0, f"{path}.alpha", f"must be in (0, 1], got {self.alpha}")
+        _check(
+            0.0 < self.alpha <= self.tilings,
+            f"{path}.alpha",
+            f"must be in (0, tilings = {self.tilings}], got {self.alpha}",
+        )
+
+
+@dataclass(frozen=True)
+class SarsaConfig:
+    """``agent.sarsa``: Sarsa(lambda) (``somtd.learners.sarsa``), read when ``agent.learner`` is ``sarsa``."""
+
+    trace_decay: float = 0.9
+    """The book's lambda (``lambda`` is a Python keyword): traces decay by gamma * trace_decay per step."""
+    traces: str = "replacing"
+    """``replacing`` (a visited feature's trace is set to its activation, at least) or ``accumulating``
+    (activations add up)."""
+
+    def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
+        _check(0.0 <= self.trace_decay <= 1.0, f"{path}.trace_decay", f"must be in [0, 1], got {self.trace_decay}")
+        _check(
+            self.traces in ("replacing", "accumulating"),
+            f"{path}.traces",
+            f"expected replacing or accumulating, got {self.traces!r}",
+        )
 
 
 @dataclass(frozen=True)
@@ -247,7 +273,9 @@ class AgentConfig:
     table: TableConfig = field(default_factory=TableConfig)
     """The look-up table (``value: table``)."""
     tiles: TilesConfig = field(default_factory=TilesConfig)
-    """Tile coding (``value: tiles``, reserved)."""
+    """Tile coding (``value: tiles``)."""
+    sarsa: SarsaConfig = field(default_factory=SarsaConfig)
+    """Sarsa(lambda)'s traces (``learner: sarsa``)."""
     planning: PlanningConfig = field(default_factory=PlanningConfig)
     """Dyna planning (``learner: td0_model``)."""
 
@@ -263,9 +291,9 @@ class AgentConfig:
         )
         _check(self.value in VALUES, f"{path}.value", f"unknown {self.value!r}; expected one of {', '.join(VALUES)}")
         _check(
-            self.learner != "qlearning" or self.value == "som",
+            self.learner != "qlearning" or self.value in ("som", "tiles"),
             f"{path}.value",
-            f"qlearning needs value: som (a Q-SOM), got {self.value!r}",
+            f"qlearning needs value: som (a Q-SOM) or tiles, got {self.value!r}",
         )
         _check(
             self.planning.steps == 0 or self.learner == "td0_model",

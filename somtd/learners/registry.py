@@ -18,6 +18,7 @@ from somtd.envs.base import EnvBase
 from somtd.learners.base import LearnerBase
 from somtd.learners.planning import PlanningTD0
 from somtd.learners.qlearning import QLearning
+from somtd.learners.sarsa import Sarsa
 from somtd.learners.td0 import RandomPolicy, TD0Model
 
 
@@ -85,6 +86,21 @@ def build_qlearning(ctx: LearnerContext) -> QLearning:
     )
 
 
+def build_sarsa(ctx: LearnerContext) -> Sarsa:
+    """Sarsa(lambda) of ``agent.sarsa`` (traces over tiles, a Q-SOM's readout weights or a table of Q)."""
+    s = ctx.agent.sarsa
+    return Sarsa(
+        ctx.value,
+        gamma=ctx.per_agent("agent.gamma"),
+        epsilon=ctx.per_agent("agent.epsilon"),
+        trace_decay=ctx.per_agent("agent.sarsa.trace_decay"),
+        seeds=ctx.seeds,
+        env=ctx.env,
+        traces=s.traces,
+        bootstrap_truncated=ctx.agent.bootstrap_truncated,
+    )
+
+
 def build_random(ctx: LearnerContext) -> RandomPolicy:
     """The uniform random policy over valid actions."""
     return RandomPolicy(ctx.seeds)
@@ -93,6 +109,7 @@ def build_random(ctx: LearnerContext) -> RandomPolicy:
 LEARNERS: dict[str, LearnerEntry] = {
     "td0_model": LearnerEntry(build_td0, needs_model=True),
     "qlearning": LearnerEntry(build_qlearning, action_values=True),
+    "sarsa": LearnerEntry(build_sarsa, action_values=True),
     "random": LearnerEntry(build_random, needs_value=False),
 }
 """``agent.learner`` name -> entry."""

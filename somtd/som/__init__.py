@@ -6,6 +6,7 @@
 - ``schedules``: sigma / eta decay and the ``SCHEDULES`` registry.
 - ``init``: codebook initialisation from per-agent seeds.
 - ``update``: the online rule (eq. 3), the batch map, offline training.
+- ``kernels``: the fused numba CPU kernels behind the online rule and small-D winner search.
 - ``quality``: quantization / topographic error, U-matrix, neighbour spacing.
 """
 

@@ -20,6 +20,7 @@ import torch
 from somtd.values.qsom import QSomMap
 from somtd.values.som_value import SomValueMap
 from somtd.values.table import TableValue
+from somtd.values.tiles import TileCoder, TileQ, TileValue
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,8 @@ class ValueContext:
     """[A, N, D] pre-classified prototypes (entries with ``prototypes=True``)."""
     action_values: bool = False
     """The learner wants Q(s, a) (an ``ActionValueFunction``) instead of V(s)."""
+    obs_dim: int | None = None
+    """D, the env's observation features (None: taken from the env that ``state_index`` is bound to)."""
 
 
 @dataclass(frozen=True)
@@ -92,8 +95,24 @@ def build_table(ctx: ValueContext) -> TableValue:
     )
 
 
+def build_tiles(ctx: ValueContext) -> TileValue | TileQ:
+    """Tile coding of ``agent.tiles`` over the env's observations: V for model-based learners, else Q [..., K]."""
+    d = ctx.obs_dim
+    if d is None:  # the env is the owner of the bound method state_index
+        d = getattr(getattr(ctx.state_index, "__self__", None), "obs_dim", None)
+    if d is None:
+        raise ValueError("tile coding needs the env's obs_dim (ValueContext.obs_dim)")
+    t = ctx.agent.tiles
+    coder = TileCoder(int(d), t.tilings, t.per_dim, t.size)
+    init, alpha = ctx.per_agent("agent.value_init"), ctx.per_agent("agent.tiles.alpha")
+    if ctx.action_values:
+        return TileQ(coder, ctx.num_actions, init, alpha)
+    return TileValue(coder, init, alpha)
+
+
 VALUES: dict[str, ValueEntry] = {
     "som": ValueEntry(build_som, prototypes=True),
     "table": ValueEntry(build_table, discrete_states=True),
+    "tiles": ValueEntry(build_tiles),
 }
 """``agent.value`` name -> entry."""
