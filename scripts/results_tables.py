@@ -479,10 +479,12 @@ def gridworld_claims(results: Path) -> list[str]:
 def khepera_claims(results: Path) -> list[str]:
     """Claims of section 5.2 against ``khepera_raw.json``."""
     rows = khepera_rows(load(results / "khepera_raw.json"))
-    paper, best, rand = rows["som_online_pretrain"], rows["som"], rows["random"]
-    for name in ("som_model_reward", "som_forward"):
-        if name in rows and rows[name]["last10"] < best["last10"]:
-            best = rows[name]
+    paper, rand = rows["som_online_pretrain"], rows["random"]
+    soms = [r for k, r in rows.items() if k not in ("random", "table")]
+    best = min(soms, key=lambda r: r["last10"])
+    other = "best method"
+    if best is paper:  # the paper's method is the best: compare with the default config instead
+        best, other = rows["som"], "the default config"
 
     def fall(r: dict[str, Any]) -> str:
         return (
@@ -505,21 +507,19 @@ def khepera_claims(results: Path) -> list[str]:
     n = paper["n"]
     return [
         "| claim (section 5.2, figure 6) | paper | ours, the paper's method (winner readout, sequential "
-        f"pre-classification) | ours, best method ({best['label']}) | verdict |",
+        f"pre-classification) | ours, {other} ({best['label']}) | verdict |",
         "| --- | --- | --- | --- | --- |",
         f"| collisions fall during learning ('significantly less' after 45 episodes) | one robot, figure 6 "
-        f"| {fall(paper)} | {fall(best)} | paper's method: {fall_verdict(paper)}; best: {fall_verdict(best)} |",
+        f"| {fall(paper)} | {fall(best)} | paper's method: {fall_verdict(paper)}; {other}: {fall_verdict(best)} |",
         f"| the robot learned to avoid obstacles in a huge state space (8 sensors) | qualitative "
         f"| last 10 episodes: {vs_random(paper)} | {vs_random(best)} | paper's method: {rand_verdict(paper)}; "
-        f"best: {rand_verdict(best)} |",
+        f"{other}: {rand_verdict(best)} |",
         f"| (failed agents: values NaN/inf) | - | {paper['failed']}/{n} | {best['failed']}/{best['n']} | - |",
     ]
 
 
 def beyond_claims(results: Path) -> list[str]:
     """Claims of section 6 against the beyond and consolidation-quality raw JSON."""
-    raw_grid = load(results / "beyond_raw_grid_paper17.json")
-    grid = {r["method"]: r for r in beyond_grid_rows(raw_grid["grid"], int(raw_grid["meta"]["grid_episodes"]))}
     kh = {
         (r["arena"], r["method"]): r for r in beyond_khepera_rows(load(results / "beyond_raw_khepera.json")["khepera"])
     }
@@ -527,9 +527,9 @@ def beyond_claims(results: Path) -> list[str]:
         (r["arena"], r["consolidation"]): r
         for r in consolidation_rows(load(results / "consolidation_quality_raw.json"))
     }
-    q, s, pl = grid["qsom"], grid["som"], grid["som_plan"]
-    qo, so, plo = kh[("office", "qsom")], kh[("office", "som")], kh[("office", "som_plan")]
-    q_better = q["median"] < s["median"] and qo["last10"] < so["last10"]
+    qo, so = kh[("office", "qsom")], kh[("office", "som")]
+    best = min((kh[("office", m)] for m in ("som", "som_plan", "som_consol")), key=lambda r: r["last10"])
+    q_better = qo["last10"] < so["last10"]
     arenas = sorted({a for a, _ in cq})
     spec = " ".join(
         f"{a}: TE {cq[(a, False)]['te_visited']:.3f} on visited states vs {cq[(a, False)]['te_sample']:.3f} on "
@@ -549,10 +549,9 @@ def beyond_claims(results: Path) -> list[str]:
         "| claim (section 6) | paper | ours, the paper's method (as we built it) | ours, best method | verdict |",
         "| --- | --- | --- | --- | --- |",
         "| Q-learning with the modified SOM 'yields better results' than the model-based SOM | a belief, not "
-        f"measured | Q-SOM (no model): paper17 median {q['median']:g} episodes to optimal (reached "
-        f"{q['reached']}/{q['n']}), office {qo['last10']:.2f} collisions/episode, last 10; SOM TD(0) with the "
-        f"model: {s['median']:g} episodes, {so['last10']:.2f} collisions | SOM TD(0) + planning 4x16: paper17 "
-        f"{pl['median']:g} episodes, office {plo['last10']:.2f} collisions "
+        f"measured | Q-SOM (no model), office: {qo['first10']:.2f} -> {qo['last10']:.2f} collisions/episode (first "
+        f"vs last 10 of 60 episodes, {qo['n']} seeds); SOM TD(0) with the model: {so['first10']:.2f} -> "
+        f"{so['last10']:.2f} | {best['label']}: {best['first10']:.2f} -> {best['last10']:.2f} "
         f"| {'reproduced' if q_better else 'not reproduced (model-free, but worse than the model-based SOM)'} |",
         "| online relearning with a small neighbourhood makes the map too specific (generalisation reduced) "
         f"| qualitative | online refinement sigma 0.1, eta 0.3 (no consolidation): {spec} | - "

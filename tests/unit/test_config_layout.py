@@ -323,9 +323,14 @@ def _fresh_warnings():
 @pytest.mark.parametrize("path", sorted((ROOT / "configs").glob("*.yaml")), ids=lambda p: p.name)
 def test_shipped_configs_equal_the_frozen_old_layout_ones(path):
     """Same settings as the frozen 0.1 configs, except logging: the shipped configs now log eval curves and
-    images (issue 12), which draw no random numbers and change no result (test_cli checks it)."""
+    images (issue 12), which draw no random numbers and change no result (test_cli checks it).
+
+    ``khepera_fig6.yaml`` is the former ``khepera.yaml`` (issue 16); configs with no frozen one are skipped."""
     new = load_config(path)
-    old = load_config(GOLDEN / path.name)
+    frozen = GOLDEN / {"khepera_fig6.yaml": "khepera.yaml", "khepera.yaml": ""}.get(path.name, path.name)
+    if not frozen.is_file():
+        pytest.skip(f"{path.name} has no frozen 0.1 counterpart")
+    old = load_config(frozen)
     assert dataclasses.replace(new, logging=old.logging) == old
     assert config_from_dict(config_to_dict(new)) == new
     assert config_from_dict(yaml.safe_load(dump_config(new))) == new
