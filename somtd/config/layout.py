@@ -16,6 +16,7 @@ import yaml
 
 from somtd.config.loading import apply_override, build_config, read_yaml, rename_aliases, resolve_config_path
 from somtd.config.schema import (
+    BraitenbergConfig,
     Config,
     ConsolidationConfig,
     GridworldConfig,
@@ -65,6 +66,8 @@ def sections_read(cfg: Config) -> set[str]:
         out |= {"pretrain", "online"}
     if cfg.agent.planning.steps > 0:
         out.add("agent.planning")
+    if cfg.agent.learner == "braitenberg":
+        out.add("agent.braitenberg")
     if cfg.agent.learner == "sarsa":
         out.add("agent.sarsa")
     if cfg.consolidation.enabled:
@@ -92,6 +95,7 @@ def canonical(cfg: Config) -> Config:
         table=keep("agent.table", a.table, TableConfig()),
         tiles=keep("agent.tiles", a.tiles, TilesConfig()),
         planning=keep("agent.planning", a.planning, PlanningConfig()),
+        braitenberg=keep("agent.braitenberg", a.braitenberg, BraitenbergConfig()),
         sarsa=keep("agent.sarsa", a.sarsa, SarsaConfig()),
     )
     return dataclasses.replace(
@@ -130,6 +134,8 @@ def config_to_dict(cfg: Any) -> dict[str, Any]:
             del out[sec][name]
     if "agent.planning" not in read:
         del out["agent"]["planning"]
+    if "agent.braitenberg" not in read:
+        del out["agent"]["braitenberg"]
     if "agent.sarsa" not in read:
         del out["agent"]["sarsa"]
     for sec in ("pretrain", "online", "consolidation"):

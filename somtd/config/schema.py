@@ -226,6 +226,23 @@ class SarsaConfig:
 
 
 @dataclass(frozen=True)
+class BraitenbergConfig:
+    """``agent.braitenberg``: the reference obstacle avoider, read when ``agent.learner`` is ``braitenberg``.
+
+    ``somtd.learners.braitenberg`` (Khepera only; it learns nothing).
+    """
+
+    threshold: float = 0.3
+    """Drive forward while every front and side sensor (0-5) reads at most this fraction of its range, else
+    turn away from the side that reads more. 0.3 was tuned on the training arenas (office, cluttered):
+    docs/results/khepera_driving.md."""
+
+    def validate(self, path: str) -> None:
+        """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
+        _check(0.0 <= self.threshold < 1.0, f"{path}.threshold", f"must be in [0, 1), got {self.threshold}")
+
+
+@dataclass(frozen=True)
 class PlanningConfig:
     """``agent.planning``: Dyna planning of ``td0_model`` (``somtd.learners.planning``), read when steps > 0."""
 
@@ -278,6 +295,8 @@ class AgentConfig:
     """Sarsa(lambda)'s traces (``learner: sarsa``)."""
     planning: PlanningConfig = field(default_factory=PlanningConfig)
     """Dyna planning (``learner: td0_model``)."""
+    braitenberg: BraitenbergConfig = field(default_factory=BraitenbergConfig)
+    """The reference obstacle avoider (``learner: braitenberg``)."""
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""

@@ -16,6 +16,7 @@ import torch
 
 from somtd.envs.base import EnvBase
 from somtd.learners.base import LearnerBase
+from somtd.learners.braitenberg import Braitenberg
 from somtd.learners.planning import PlanningTD0
 from somtd.learners.qlearning import QLearning
 from somtd.learners.sarsa import Sarsa
@@ -101,6 +102,11 @@ def build_sarsa(ctx: LearnerContext) -> Sarsa:
     )
 
 
+def build_braitenberg(ctx: LearnerContext) -> Braitenberg:
+    """The Braitenberg obstacle avoider of ``agent.braitenberg`` (Khepera only, learns nothing)."""
+    return Braitenberg(ctx.per_agent("agent.braitenberg.threshold"))
+
+
 def build_random(ctx: LearnerContext) -> RandomPolicy:
     """The uniform random policy over valid actions."""
     return RandomPolicy(ctx.seeds)
@@ -111,5 +117,6 @@ LEARNERS: dict[str, LearnerEntry] = {
     "qlearning": LearnerEntry(build_qlearning, action_values=True),
     "sarsa": LearnerEntry(build_sarsa, action_values=True),
     "random": LearnerEntry(build_random, needs_value=False),
+    "braitenberg": LearnerEntry(build_braitenberg, needs_value=False, needs_model=False),
 }
 """``agent.learner`` name -> entry."""
