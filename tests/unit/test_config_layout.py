@@ -500,8 +500,14 @@ def test_gym_section_is_reserved_and_validated():
         load_config(None, ["env.name=gym:"])
 
 
-def test_tiles_section_is_reserved_with_its_defaults():
+def test_tiles_and_sarsa_sections_are_read_only_by_their_kinds():
     t = Config().agent.tiles
     assert (t.tilings, t.per_dim, t.size, t.alpha) == (8, 8, 4096, 0.5)
-    with pytest.raises(ConfigError, match="agent.value: unknown 'tiles'"):
-        config_from_dict({"agent": {"value": "tiles"}})
+    s = Config().agent.sarsa
+    assert (s.trace_decay, s.traces) == (0.9, "replacing")
+    d = config_to_dict(config_from_dict({"agent": {"value": "tiles", "learner": "sarsa"}}))
+    assert "tiles" in d["agent"] and "sarsa" in d["agent"] and "som" not in d["agent"]
+    d = config_to_dict(config_from_dict({"agent": {"sarsa": {"trace_decay": 0.5}}}))
+    assert "tiles" not in d["agent"] and "sarsa" not in d["agent"]
+    with pytest.raises(ConfigError, match="agent.sarsa.traces"):
+        config_from_dict({"agent": {"learner": "sarsa", "sarsa": {"traces": "dutch"}}})
