@@ -10,12 +10,14 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import torch
 
-from somtd.config import Config, ConfigError, config_to_dict, flatten
+from somtd.config import Config, ConfigError, config_to_dict, flatten, uses_som
+from somtd.config.schema import AUTO, MAX_NEURONS
 from somtd.envs.base import EnvBase, EnvProtocolError, check_env
 from somtd.learners.consolidation import with_consolidation
 from somtd.learners.registry import LEARNERS, LearnerContext
@@ -27,6 +29,7 @@ PER_AGENT_KEYS = (
     "seed",
     "agents",
     "episodes",
+    "steps",
     "agent.gamma",
     "agent.epsilon",
     "agent.value_init",
@@ -42,6 +45,7 @@ PER_AGENT_KEYS = (
     "logging.checkpoint_every",
     "logging.image_every",
     "logging.eval_every",
+    "logging.eval_episodes",
     "logging.tensorboard",
 )
 
@@ -104,8 +108,26 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
             raise ConfigError(f"env.khepera.arena: {exc}") from None
         env = KheperaEnv(arena, e.khepera.params(), num_agents, e.num_envs, e.max_steps, seeds, device=device)
         return check_env(env, e.name)
-    if e.name.startswith("gym:"):
-        raise ConfigError(f"env.name: {e.name}: Gymnasium envs are not supported yet (env.gym is reserved)")
+    from somtd.envs import registry
+
+    if registry.is_known(e.name):
+        options: dict[str, Any] = {}
+        if e.name.startswith(registry.GYM_PREFIX):
+            options = {"kwargs": dict(e.gym.kwargs), "vectorization": e.gym.vectorization}
+        try:
+            env = registry.build(
+                e.name,
+                num_agents=num_agents,
+                num_envs=e.num_envs,
+                max_steps=e.max_steps,
+                seeds=seeds,
+                device=device,
+                options=options,
+            )
+        except Exception as exc:  # gymnasium raises its own errors for bad ids and kwargs: one line each
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+            raise ConfigError(f"env.name: {msg}") from None
+        return env
     if ":" in e.name:
         mod_name, _, cls_name = e.name.partition(":")
         try:
@@ -122,7 +144,106 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
             return check_env(env, e.name)
         except EnvProtocolError as exc:
             raise ConfigError(f"env.name: {exc}") from None
-    raise ConfigError(f"env.name: unknown env {e.name!r}; expected gridworld, khepera or module:Class")
+    raise ConfigError(
+        f"env.name: unknown env {e.name!r}; expected gridworld, khepera, mountaincar, cartpole, acrobot, gym:<ID> "
+        "or module:Class"
+    )
+
+
+PAPER_MAP_SIZE = (10, 10)
+"""``agent.som.rows/cols: auto`` on a built-in gridworld map or Khepera arena: the paper's (and 0.1's) 10 x 10."""
+SIZING_SEED = 0
+"""Seed of the representative states that size an ``auto`` map: the size depends on the env config only, not
+on an agent's seed, so every agent of a population (and its solo run) gets the same shape."""
+NEURONS_PER_SQRT_SAMPLE = 5.0
+"""N ~ 5 sqrt(M) neurons for M sampled states (the SOM Toolbox's ``som_topol_struct`` heuristic)."""
+
+
+def auto_map_size(points: torch.Tensor, *, discrete: bool, rows: int = AUTO, cols: int = AUTO) -> tuple[int, int]:
+    """Rows and columns of a map for the representative states ``points`` [M, D].
+
+    The neuron count is N = M for an env whose representative states are all its states (``discrete``: the
+    gridworld's free cells; a SOM cannot resolve more), else N = 5 sqrt(M) (the SOM Toolbox's heuristic). The
+    aspect ratio cols / rows is the ratio of the standard deviations along the two largest principal
+    components of ``points`` (as ``som_topol_struct``), so a 12 x 20 maze gets a wide map, not a square one.
+    A given ``rows`` or ``cols`` (not ``AUTO``) is kept and the other is N divided by it.
+    """
+    m = int(points.shape[0])
+    n = float(m) if discrete else NEURONS_PER_SQRT_SAMPLE * math.sqrt(m)
+    n = min(max(n, 4.0), float(MAX_NEURONS))
+    if rows != AUTO:
+        return rows, max(1, min(MAX_NEURONS // rows, round(n / rows)), 2 if rows == 1 else 1)
+    if cols != AUTO:
+        return max(1, min(MAX_NEURONS // cols, round(n / cols)), 2 if cols == 1 else 1), cols
+    x = points.double() - points.double().mean(dim=0)  # [M, D]
+    ratio = 1.0
+    if x.shape[1] >= 2 and m >= 2:
+        eig = torch.linalg.eigvalsh(x.T @ x / (m - 1)).flip(0).clamp_min(0.0)  # [D] descending
+        ratio = math.sqrt(float(eig[0]) / float(eig[1])) if float(eig[1]) > 0 else n
+    elif x.shape[1] == 1:
+        ratio = n  # one feature: a line of neurons
+    ratio = min(max(ratio, 1.0), n / 2.0)
+    r = max(1, round(math.sqrt(n / ratio)))
+    c = max(2, round(n / r))
+    return r, c
+
+
+def _sizing_points(env: EnvBase, samples: torch.Tensor) -> torch.Tensor:
+    """[M, D] points where an ``auto`` map measures the spread of the representative states ``samples``.
+
+    The gridworld's cells in cell units (its observations scale each axis to [0, 1], which would make every
+    maze square); any other env's observations as they are.
+    """
+    if env.kind == "gridworld":
+        scale = torch.tensor([max(env.height - 1, 1), max(env.width - 1, 1)], dtype=samples.dtype)  # [2]
+        return samples * scale.to(samples.device)  # [M, 2]
+    return samples  # [M, D]
+
+
+def _builtin_setting(cfg: Config) -> bool:
+    """Whether the run's env is a built-in gridworld map or Khepera arena (the paper's settings)."""
+    if cfg.env.name == "gridworld":
+        from somtd.envs.gridworld import BUILTIN_MAPS
+
+        return cfg.env.gridworld.map in BUILTIN_MAPS
+    if cfg.env.name == "khepera":
+        from somtd.envs.khepera.arena import builtin_arenas
+
+        return cfg.env.khepera.arena in builtin_arenas()
+    return False
+
+
+def resolve_map_size(cfg: Config, device: torch.device | str = "cpu") -> Config:
+    """``cfg`` with ``agent.som.rows/cols: auto`` replaced by the sizes ``auto_map_size`` chooses.
+
+    Unchanged when the run builds no SOM or both sizes are set. A built-in gridworld map or Khepera arena gets
+    ``PAPER_MAP_SIZE``; anything else (user maps and arenas, classic-control and Gymnasium envs, user envs) is
+    sized from ``pretrain.sample`` representative states of a one-agent, one-env copy seeded ``SIZING_SEED``.
+    ``somtd-train`` resolves before it writes config.yaml, so resume, somtd-eval and export rebuild the shapes.
+    """
+    som = cfg.agent.som
+    if not uses_som(cfg) or (som.rows != AUTO and som.cols != AUTO):
+        return cfg
+    if _builtin_setting(cfg):
+        rows = som.rows if som.rows != AUTO else PAPER_MAP_SIZE[0]
+        cols = som.cols if som.cols != AUTO else PAPER_MAP_SIZE[1]
+    else:
+        one = dataclasses.replace(cfg, agents=1, env=dataclasses.replace(cfg.env, num_envs=1))
+        seeds = torch.tensor([SIZING_SEED], dtype=torch.int64, device=torch.device(device))  # [1]
+        env = build_env(one, 1, seeds, torch.device(device))
+        try:
+            if cfg.pretrain.arenas:
+                samples = _samples_from_arenas(env, one)[0]  # [M, D]
+            else:
+                samples = env.representative_states(cfg.pretrain.sample)[0]  # [M, D]
+        finally:
+            close = getattr(env, "close", None)
+            if callable(close):
+                close()
+        discrete = env.num_states is not None and env.kind == "gridworld"
+        rows, cols = auto_map_size(_sizing_points(env, samples), discrete=discrete, rows=som.rows, cols=som.cols)
+    sized = dataclasses.replace(som, rows=rows, cols=cols)
+    return dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, som=sized))
 
 
 def pretrain_som(cfgs: list[Config], env: EnvBase, seeds: torch.Tensor, samples: torch.Tensor) -> torch.Tensor:
@@ -210,8 +331,9 @@ class Population:
     env: EnvBase
     value: Any  # ValueFunction | ActionValueFunction | None (random policy)
     learner: Any  # LearnerBase
-    episodes: torch.Tensor  # [A] long: episode budget per agent
+    episodes: torch.Tensor  # [A] long: episode budget per agent (0: no episode limit)
     samples: torch.Tensor | None = None  # [A, M, D] the pre-classification sample (SOM value maps)
+    steps: torch.Tensor | None = None  # [A] long: env-step budget per agent, its E envs together (0: off)
 
     @property
     def num_agents(self) -> int:
@@ -228,6 +350,13 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
         if group_key(c) != key:
             raise ValueError("configs of one population must agree on every key but the per-agent ones")
     device = torch.device(device)
+    if uses_som(cfgs[0]) and AUTO in (cfgs[0].agent.som.rows, cfgs[0].agent.som.cols):
+        sized = resolve_map_size(cfgs[0], device).agent.som  # one size for all: it depends on the env config only
+        shape = {"rows": sized.rows, "cols": sized.cols}
+        cfgs = [
+            dataclasses.replace(c, agent=dataclasses.replace(c.agent, som=dataclasses.replace(c.agent.som, **shape)))
+            for c in cfgs
+        ]
     c0 = cfgs[0]
     a = len(cfgs)
     seeds = torch.tensor([c.seed for c in cfgs], dtype=torch.int64, device=device)  # [A]
@@ -252,7 +381,10 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
     else:
         learner = build_learner(value)
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
-    return Population(cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes, samples=samples)
+    steps = torch.tensor([c.steps for c in cfgs], dtype=torch.int64)  # [A]
+    return Population(
+        cfgs=cfgs, seeds=seeds, env=env, value=value, learner=learner, episodes=episodes, samples=samples, steps=steps
+    )
 
 
 def solo_configs(cfg: Config) -> list[Config]:
@@ -260,4 +392,12 @@ def solo_configs(cfg: Config) -> list[Config]:
     return [dataclasses.replace(cfg, seed=cfg.seed + k, agents=1) for k in range(cfg.agents)]
 
 
-__all__ = ["PER_AGENT_KEYS", "Population", "build_population", "group_key", "solo_configs"]
+__all__ = [
+    "PER_AGENT_KEYS",
+    "Population",
+    "auto_map_size",
+    "build_population",
+    "group_key",
+    "resolve_map_size",
+    "solo_configs",
+]

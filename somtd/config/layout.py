@@ -16,6 +16,8 @@ import yaml
 
 from somtd.config.loading import apply_override, build_config, read_yaml, rename_aliases, resolve_config_path
 from somtd.config.schema import (
+    AUTO,
+    CLASSIC_ENV_NAMES,
     BraitenbergConfig,
     Config,
     ConsolidationConfig,
@@ -25,9 +27,9 @@ from somtd.config.schema import (
     OnlineConfig,
     PlanningConfig,
     PretrainConfig,
+    SarsaConfig,
     SomConfig,
     TableConfig,
-    SarsaConfig,
     TilesConfig,
 )
 
@@ -48,9 +50,11 @@ def uses_som(cfg: Config) -> bool:
 
 
 def env_kind(name: str) -> str:
-    """``gridworld``, ``khepera``, ``gym`` (for ``gym:<ID>``) or ``user`` (``module:Class``)."""
+    """``gridworld``, ``khepera``, ``classic`` (mountaincar, cartpole, acrobot), ``gym`` (``gym:<ID>``) or ``user``."""
     if name in ("gridworld", "khepera"):
         return name
+    if name in CLASSIC_ENV_NAMES:
+        return "classic"
     return "gym" if name.startswith("gym:") else "user"
 
 
@@ -58,7 +62,7 @@ def sections_read(cfg: Config) -> set[str]:
     """The optional sections the run reads, as key paths (``env.gridworld``, ``agent.som``, ``pretrain``, ...)."""
     out = set()
     kind = env_kind(cfg.env.name)
-    if kind != "user":
+    if kind in ("gridworld", "khepera", "gym"):
         out.add(f"env.{kind}")
     if uses_value(cfg) and cfg.agent.value in ("som", "table", "tiles"):
         out.add(f"agent.{cfg.agent.value}")
@@ -66,10 +70,10 @@ def sections_read(cfg: Config) -> set[str]:
         out |= {"pretrain", "online"}
     if cfg.agent.planning.steps > 0:
         out.add("agent.planning")
-    if cfg.agent.learner == "braitenberg":
-        out.add("agent.braitenberg")
     if cfg.agent.learner == "sarsa":
         out.add("agent.sarsa")
+    if cfg.agent.learner == "braitenberg":
+        out.add("agent.braitenberg")
     if cfg.consolidation.enabled:
         out.add("consolidation")
     return out
@@ -95,8 +99,8 @@ def canonical(cfg: Config) -> Config:
         table=keep("agent.table", a.table, TableConfig()),
         tiles=keep("agent.tiles", a.tiles, TilesConfig()),
         planning=keep("agent.planning", a.planning, PlanningConfig()),
-        braitenberg=keep("agent.braitenberg", a.braitenberg, BraitenbergConfig()),
         sarsa=keep("agent.sarsa", a.sarsa, SarsaConfig()),
+        braitenberg=keep("agent.braitenberg", a.braitenberg, BraitenbergConfig()),
     )
     return dataclasses.replace(
         cfg,
@@ -134,13 +138,18 @@ def config_to_dict(cfg: Any) -> dict[str, Any]:
             del out[sec][name]
     if "agent.planning" not in read:
         del out["agent"]["planning"]
-    if "agent.braitenberg" not in read:
-        del out["agent"]["braitenberg"]
     if "agent.sarsa" not in read:
         del out["agent"]["sarsa"]
+    if "agent.braitenberg" not in read:
+        del out["agent"]["braitenberg"]
     for sec in ("pretrain", "online", "consolidation"):
         if sec not in read:
             del out[sec]
+    som = out["agent"].get("som")
+    if som is not None:  # the int sentinel reads back as the word
+        for name in ("rows", "cols"):
+            if som[name] == AUTO:
+                som[name] = "auto"
     if "khepera" in out["env"]:
         k = out["env"]["khepera"]
         out["env"]["khepera"] = {n: k[n] for n in _KHEPERA_FIRST} | {

@@ -19,7 +19,7 @@ from typing import Any
 
 import yaml
 
-from somtd.config.schema import Config, ConfigError
+from somtd.config.schema import AUTO, AUTO_KEYS, Config, ConfigError
 
 log = logging.getLogger("somtd.config")
 
@@ -241,6 +241,8 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
             raise ConfigError(f"{path}: expected true or false, got {value!r}")
         return value
     if tp is int:
+        if path in AUTO_KEYS and value == "auto":
+            return AUTO
         if isinstance(value, float) and math.isfinite(value) and value.is_integer():
             return int(value)  # 1e3 -> 1000
         if isinstance(value, bool) or not isinstance(value, int):

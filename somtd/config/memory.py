@@ -36,6 +36,23 @@ def _gridworld_cells(name: str) -> int:
         return 4096
 
 
+def _episode_bound(cfg: Config) -> int:
+    """Episodes an agent may finish: ``episodes`` or ``steps`` / 8, whichever is smaller.
+
+    A step budget allows at most ``steps`` / 8 episodes if episodes take 8 or more steps (CartPole's shortest).
+    """
+    bounds = [b for b in (cfg.episodes, -(-cfg.steps // 8) if cfg.steps else 0) if b > 0]
+    return min(bounds)
+
+
+def _neurons(cfg: Config, samples: int) -> int:
+    """Neurons of the map: rows x cols, or for an ``auto`` size the largest ``auto_map_size`` can choose."""
+    s = cfg.agent.som
+    if s.rows and s.cols:
+        return s.rows * s.cols
+    return max(100, samples, 2 * s.rows * s.cols)
+
+
 def memory_terms(cfg: Config) -> dict[str, int]:
     """The estimate's parts in bytes, by what needs them (``estimate_memory_bytes`` is their sum)."""
     a, e = cfg.agents, cfg.env.num_envs
@@ -44,16 +61,15 @@ def memory_terms(cfg: Config) -> dict[str, int]:
     ae = a * e
     terms = {
         "per-agent objects (agents)": a * ((2 << 20) if cfg.logging.tensorboard else (64 << 10)),
-        "episode rows (agents x episodes)": a * cfg.episodes * 256,
+        "episode rows (agents x episodes)": a * _episode_bound(cfg) * 256,
         "env copies (agents x env.num_envs)": ae * (_ENV_BYTES.get(kind, 4 << 10) + 2 * (d + k + 8) * _F),
     }
     if not uses_value(cfg):
         return terms
     v = cfg.agent.value
     if v == "som":
-        s = cfg.agent.som
-        n = s.rows * s.cols
         m = _gridworld_cells(cfg.env.gridworld.map) if kind == "gridworld" else cfg.pretrain.sample
+        n = _neurons(cfg, m)
         terms["SOM (agents x neurons x dims)"] = 2 * _F * (a * n * (d + k + 2) + n * n)
         terms["look-ahead distances (agents x env.num_envs x actions x neurons)"] = 2 * _F * ae * k * (n + d)
         if uses_som(cfg):
@@ -68,12 +84,12 @@ def memory_terms(cfg: Config) -> dict[str, int]:
         terms["tiles (agents x tilings x size)"] = 2 * _F * a * t.tilings * t.size * k
     p = cfg.agent.planning
     if p.steps > 0:
-        n = cfg.agent.som.rows * cfg.agent.som.cols if v == "som" else 1
+        n = _neurons(cfg, cfg.pretrain.sample) if v == "som" else 1
         terms["planning buffer (agents x agent.planning.buffer)"] = 2 * _F * a * p.buffer * (k * (d + 2) + d + 2)
         terms["planning backups (agents x agent.planning.batch x neurons)"] = 2 * _F * a * p.batch * k * (n + d)
     c = cfg.consolidation
     if c.enabled:
-        nb = cfg.agent.som.rows * cfg.agent.som.cols + c.buffer
+        nb = _neurons(cfg, cfg.pretrain.sample) + c.buffer
         terms["consolidation (agents x (neurons + buffer)^2)"] = 2 * _F * a * nb * (nb + d + 2)
     return terms
 

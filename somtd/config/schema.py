@@ -24,8 +24,24 @@ def _check(cond: bool, path: str, msg: str) -> None:
         raise ConfigError(f"{path}: {msg}")
 
 
-BUILTIN_MAX_STEPS: dict[str, int] = {"gridworld": 1000, "khepera": 50}
-"""``env.max_steps`` when the config does not set it, per built-in env kind (user envs: their own or 1000)."""
+BUILTIN_MAX_STEPS: dict[str, int] = {
+    "gridworld": 1000,
+    "khepera": 50,
+    "mountaincar": 200,
+    "cartpole": 500,
+    "acrobot": 500,
+}
+"""``env.max_steps`` when the config does not set it, per built-in env kind (user envs: their own or 1000; a
+``gym:<ID>`` env: its spec's ``max_episode_steps``, resolved when the env is built). The classic envs' caps are
+Gymnasium's (``somtd.envs.registry.default_max_steps``; a test checks they agree)."""
+
+CLASSIC_ENV_NAMES: tuple[str, ...] = ("mountaincar", "cartpole", "acrobot")
+"""The native classic-control envs (``somtd.envs.registry.CLASSIC_NAMES``)."""
+
+AUTO = 0
+"""``agent.som.rows`` / ``cols`` value meaning ``auto`` (sized from the representative states); YAML ``auto``."""
+AUTO_KEYS: frozenset[str] = frozenset({"agent.som.rows", "agent.som.cols"})
+"""Int keys that also take the string ``auto`` (stored as ``AUTO``, written back as ``auto``)."""
 
 MAX_AGENTS = 65536
 """Hard ceiling of ``agents`` (checked before any per-agent object is built)."""
@@ -80,15 +96,23 @@ class KheperaConfig(KheperaParams):
 
 @dataclass(frozen=True)
 class GymConfig:
-    """``env.gym``: read when ``env.name`` is ``gym:<ID>`` (a Gymnasium env; reserved for the gym adapter)."""
+    """``env.gym``: read when ``env.name`` is ``gym:<ID>`` (a Gymnasium env through ``somtd.envs.gym_adapter``)."""
 
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments passed to ``gymnasium.make(ID, **kwargs)``."""
+    vectorization: str = "sync"
+    """``sync`` (a ``SyncVectorEnv`` of E copies per agent) or ``vector_entry_point`` (the env's own vector env,
+    only one that auto-resets in the same step)."""
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         for k in self.kwargs:
             _check(isinstance(k, str) and k.isidentifier(), f"{path}.kwargs", f"bad keyword {k!r}")
+        _check(
+            self.vectorization in ("sync", "vector_entry_point"),
+            f"{path}.vectorization",
+            f"expected sync or vector_entry_point, got {self.vectorization!r}",
+        )
 
 
 @dataclass(frozen=True)
@@ -96,13 +120,16 @@ class EnvConfig:
     """Which environment, how many copies per agent, its episode cap, and one section per env kind."""
 
     name: str = "gridworld"
-    """``gridworld``, ``khepera``, ``gym:<ID>`` (reserved) or ``module:Class`` for your own env (docs/envs.md)."""
+    """``gridworld``, ``khepera``, ``mountaincar``, ``cartpole``, ``acrobot`` (native classic control,
+    docs/control.md), ``gym:<ID>`` (any Gymnasium env with Discrete actions, e.g. ``gym:CartPole-v1``) or
+    ``module:Class`` for your own env (docs/envs.md)."""
     num_envs: int = 1
     """E: parallel environments per agent."""
     max_steps: int | None = None
     """Episode cap in steps (an episode that reaches it is truncated). Unset (null): the env kind's own cap,
-    filled in when the config is built: gridworld 1000, khepera 50; a ``module:Class`` env's own default of
-    its ``max_steps`` argument, else 1000 (resolved when the env is built)."""
+    filled in when the config is built: gridworld 1000, khepera 50, mountaincar 200, cartpole 500, acrobot
+    500; a ``gym:<ID>`` env's spec ``max_episode_steps`` and a ``module:Class`` env's own default of its
+    ``max_steps`` argument, else 1000 (both resolved when the env is built)."""
     gridworld: GridworldConfig = field(default_factory=GridworldConfig)
     """The gridworld's settings."""
     khepera: KheperaConfig = field(default_factory=KheperaConfig)
@@ -123,6 +150,12 @@ class EnvConfig:
             f"{path}.name",
             "expected gym:<ID>, e.g. gym:CartPole-v1",
         )
+        _check(
+            ":" in self.name or self.name in BUILTIN_MAX_STEPS,
+            f"{path}.name",
+            f"unknown env {self.name!r}; expected gridworld, khepera, {', '.join(CLASSIC_ENV_NAMES)}, gym:<ID> "
+            "or module:Class",
+        )
         _check(self.num_envs >= 1, f"{path}.num_envs", f"must be >= 1, got {self.num_envs}")
         _at_most(self.num_envs, MAX_NUM_ENVS, f"{path}.num_envs")
         if self.max_steps is not None:
@@ -134,10 +167,12 @@ class EnvConfig:
 class SomConfig:
     """``agent.som``: the Kohonen map and its readout (read when ``agent.value`` is ``som``)."""
 
-    rows: int = 10
-    """Neuron rows."""
-    cols: int = 10
-    """Neuron columns (N = rows * cols)."""
+    rows: int = AUTO
+    """Neuron rows, or ``auto`` (stored as 0): sized from the representative states when the population is
+    built (``somtd.population.auto_map_size``; the built-in gridworld maps and Khepera arenas get the paper's
+    10 x 10), and the resolved size is what config.yaml and checkpoints record."""
+    cols: int = AUTO
+    """Neuron columns (N = rows * cols), or ``auto``."""
     neighbourhood: str = "gaussian"
     """Neighbourhood function: ``gaussian`` (eq. 2), ``bubble`` or ``mexican_hat``."""
     init: str = "uniform"
@@ -151,9 +186,12 @@ class SomConfig:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         from somtd.som import NEIGHBOURHOODS
 
-        _check(self.rows >= 1, f"{path}.rows", f"must be >= 1, got {self.rows}")
-        _check(self.cols >= 1, f"{path}.cols", f"must be >= 1, got {self.cols}")
-        _check(self.rows * self.cols >= 2, f"{path}", "a map needs at least 2 neurons")
+        _check(self.rows >= 0, f"{path}.rows", f"must be >= 1 or auto, got {self.rows}")
+        _check(self.cols >= 0, f"{path}.cols", f"must be >= 1 or auto, got {self.cols}")
+        _at_most(self.rows, MAX_NEURONS, f"{path}.rows")
+        _at_most(self.cols, MAX_NEURONS, f"{path}.cols")
+        sized = AUTO not in (self.rows, self.cols)
+        _check(not sized or self.rows * self.cols >= 2, f"{path}", "a map needs at least 2 neurons")
         _check(self.rows * self.cols <= MAX_NEURONS, f"{path}", f"rows * cols must be <= {MAX_NEURONS}")
         _check(
             self.neighbourhood in NEIGHBOURHOODS,
@@ -190,7 +228,6 @@ class TilesConfig:
     does; otherwise every tile has its own weight."""
     alpha: float = 0.5
     """The book's step size alpha: each of the tilings steps alpha / tilings (at most 1 per tiling)."""
-
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
@@ -271,7 +308,8 @@ class AgentConfig:
 
     learner: str = "td0_model"
     """``td0_model`` (the paper: TD(0) value iteration with a model), ``qlearning`` (model-free Q-learning on a
-    Q-SOM, ``somtd.learners.qlearning``; needs ``value: som``) or ``random`` (baseline policy)."""
+    Q-SOM or, with ``value: table``, a table of [S, K] action values; ``somtd.learners.qlearning``) or
+    ``random`` (baseline policy)."""
     value: str = "som"
     """``som`` (the paper's SOM value map, ``agent.som``) or ``table`` (a look-up table over the env's discrete
     states, ``agent.table``)."""
@@ -310,9 +348,9 @@ class AgentConfig:
         )
         _check(self.value in VALUES, f"{path}.value", f"unknown {self.value!r}; expected one of {', '.join(VALUES)}")
         _check(
-            self.learner != "qlearning" or self.value in ("som", "tiles"),
+            self.learner != "qlearning" or self.value in ("som", "table", "tiles"),
             f"{path}.value",
-            f"qlearning needs value: som (a Q-SOM) or tiles, got {self.value!r}",
+            f"qlearning needs value: som (a Q-SOM), table or tiles, got {self.value!r}",
         )
         _check(
             self.planning.steps == 0 or self.learner == "td0_model",
@@ -439,10 +477,14 @@ class LoggingConfig:
     """Log pictures to TensorBoard every this many episodes; 0 turns them off."""
     eval_every: int = 0
     """Run a greedy evaluation episode every this many episodes; 0 turns it off."""
+    eval_episodes: int = 100
+    """Greedy episodes after training, on fresh seeds (the agent's seed + 1,000,000, as somtd-eval), summarised
+    in summary.json (``eval_return100``, ...); a deterministic env (the gridworld) runs one; 0 turns it off."""
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
-        for name in ("checkpoint_every", "image_every", "eval_every"):
+        _at_most(self.eval_episodes, MAX_NUM_ENVS, f"{path}.eval_episodes")
+        for name in ("checkpoint_every", "image_every", "eval_every", "eval_episodes"):
             _check(getattr(self, name) >= 0, f"{path}.{name}", f"must be >= 0, got {getattr(self, name)}")
 
 
@@ -453,7 +495,11 @@ class Config:
     seed: int = 0
     """Seed of agent 0; agent k uses seed + k."""
     episodes: int = 100
-    """Training episodes per agent."""
+    """Training episodes per agent; 0: no episode limit (then ``steps`` must be > 0)."""
+    steps: int = 0
+    """Env steps per agent (its E envs together, CleanRL's ``total_timesteps``); 0 turns the limit off.
+    Training ends at whichever of ``episodes`` and ``steps`` comes first. E envs step together, so an agent
+    stops at the first multiple of E that is >= ``steps`` (exactly ``steps`` when E divides it)."""
     agents: int = 1
     """A: independent learners trained together as one batch, each with its own seed."""
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -479,8 +525,15 @@ class Config:
             _check(self.agent.learner == "td0_model", "consolidation.enabled", "needs agent.learner: td0_model")
         _check(self.seed >= 0, "seed", f"must be >= 0, got {self.seed}")
         _at_most(self.seed, (1 << 62) - MAX_AGENTS, "seed")
-        _check(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
+        _check(self.episodes >= 0, "episodes", f"must be >= 0, got {self.episodes}")
         _at_most(self.episodes, 1 << 40, "episodes")
+        _check(self.steps >= 0, "steps", f"must be >= 0, got {self.steps}")
+        _at_most(self.steps, 1 << 50, "steps")
+        _check(
+            self.episodes > 0 or self.steps > 0,
+            "episodes",
+            f"must be >= 1 without a step budget, got {self.episodes} (0 means no episode limit: set steps > 0)",
+        )
         _check(self.agents >= 1, "agents", f"must be >= 1, got {self.agents}")
         _at_most(self.agents, MAX_AGENTS, "agents")
         _check(

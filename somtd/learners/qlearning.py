@@ -1,4 +1,4 @@
-"""Q-learning with a Q-SOM (paper section 6): model-free, batched over agents and envs.
+"""Q-learning with a Q-SOM (paper section 6) or a [S, K] table: model-free, batched over agents and envs.
 
 act: Q(s, .) from the map, epsilon-greedy over the valid actions of s (``env.valid_actions``; the shared
 ``epsilon_greedy``, so tie-breaking and exploration use the same random streams as ``TD0Model``).

@@ -1,7 +1,8 @@
 """The learner registry: ``agent.learner`` name -> constructor (``LEARNERS``).
 
 Each entry builds the learner of a population from a ``LearnerContext`` and declares what it needs: a value
-function at all (``random`` does not), action values (``qlearning``: the value registry then builds a Q-SOM)
+function at all (``random`` does not), action values (``qlearning``: the value registry then builds a Q-SOM, or a
+[S, K] table with ``agent.value: table``)
 and the env's model (``td0_model``). Planning is an option of ``td0_model`` (``agent.planning.steps > 0``
 builds a ``PlanningTD0``).
 """

@@ -67,6 +67,10 @@ class LoopState:
     """Seconds of training before this process (resume)."""
     failed: torch.Tensor | None = None  # [A] bool
     """Agents whose values became NaN/inf: masked out of learning from then on."""
+    agent_steps: torch.Tensor | None = None  # [A] long
+    """Env steps each agent has taken while training, its E envs together (the ``steps`` budget counts these)."""
+    row_steps: list[int] = field(default_factory=list)
+    """``agent_steps`` of each row's agent when the row's episode finished (parallel to ``rows``)."""
     action_log: list[torch.Tensor] | None = None  # chunks [S_i, A, E] int8
     """Every action taken since the env's reset (None: not recorded). Envs whose simulator keeps state that
     ``get_state`` cannot capture (Khepera's pymunk warm starts) are resumed by replaying it."""
@@ -97,7 +101,28 @@ def initial_loop_state(pop: Population) -> LoopState:
         ep_distance=z.clone(),
         episodes_done=torch.zeros(a, dtype=torch.int64),  # [A]
         td_abs_sum=torch.zeros(a, dtype=torch.float32, device=obs.device),  # [A]
+        agent_steps=torch.zeros(a, dtype=torch.int64),  # [A]
     )
+
+
+NO_LIMIT = 1 << 62
+"""The budget of a limit that is off (``episodes: 0``, ``steps: 0``)."""
+
+
+def budgets(pop: Population) -> tuple[torch.Tensor, torch.Tensor]:
+    """The episode and step budgets [A] long of every agent, ``NO_LIMIT`` where a limit is off."""
+    ep = torch.where(pop.episodes > 0, pop.episodes, NO_LIMIT)  # [A]
+    steps = pop.steps if pop.steps is not None else torch.zeros_like(pop.episodes)  # [A]
+    return ep, torch.where(steps > 0, steps, NO_LIMIT)  # [A], [A]
+
+
+def agents_done(pop: Population, ls: LoopState) -> torch.Tensor:
+    """[A] bool: agents that completed their budget (episodes or steps, whichever came first)."""
+    ep, st = budgets(pop)  # [A], [A]
+    done = ls.episodes_done >= ep  # [A]
+    if ls.agent_steps is not None:
+        done = done | (ls.agent_steps >= st)  # [A]
+    return done
 
 
 def train_steps(
@@ -107,23 +132,35 @@ def train_steps(
     should_stop: Callable[[LoopState], bool] | None = None,
     on_step_end: Callable[[LoopState], None] | None = None,
 ) -> LoopState:
-    """Run the online phase until every agent has completed its episode budget (or ``should_stop``).
+    """Run the online phase until every agent has completed its budget (or ``should_stop``).
+
+    The budget of an agent is ``episodes`` finished episodes or ``steps`` env steps of its E envs together,
+    whichever comes first (0 turns either off). E envs step together, so an agent stops at the first multiple of
+    E that is >= ``steps``: exactly ``steps`` when E divides it.
 
     Each step: act (model look-ahead, epsilon-greedy), step all envs, TD(0) update for agents still training,
-    bookkeeping of finished episodes. Agents that reached their budget are masked out of learning; their envs
-    keep stepping so the batch keeps its shape. ``on_episodes`` sees the rows of each step that finished
-    episodes; ``should_stop`` is asked before every step; ``on_step_end`` sees the state at the end of every
-    step, after the env state and observations moved on: one consistent instant (a checkpoint is taken there).
+    bookkeeping of finished episodes. Agents that reached their budget are masked out of learning and their
+    episodes are no longer recorded; their envs keep stepping so the batch keeps its shape. ``on_episodes``
+    sees the rows of each step that finished episodes; ``should_stop`` is asked before every step;
+    ``on_step_end`` sees the state at the end of every step, after the env state and observations moved on:
+    one consistent instant (a checkpoint is taken there).
     """
     env, learner = pop.env, pop.learner
     if ls.failed is None:
         ls.failed = torch.zeros(pop.num_agents, dtype=torch.bool)  # [A]
+    if ls.agent_steps is None:
+        ls.agent_steps = torch.zeros(pop.num_agents, dtype=torch.int64)  # [A]
+    ep_budget, step_budget = budgets(pop)  # [A], [A]
+    e = int(ls.obs.shape[1])  # E
     # a failed agent's budget shrinks to the episodes it completed: it stops learning and logging
-    budget = torch.where(ls.failed, ls.episodes_done, pop.episodes)  # [A]
-    while bool((ls.episodes_done < budget).any()):
+    budget = torch.where(ls.failed, ls.episodes_done, ep_budget)  # [A]
+    while True:
+        running = (ls.episodes_done < budget) & (ls.agent_steps < step_budget)  # [A]
+        if not bool(running.any()):
+            break
         if should_stop is not None and should_stop(ls):
             break
-        active = (ls.episodes_done < budget).to(ls.obs.device)  # [A]
+        active = running.to(ls.obs.device)  # [A]
         actions = learner.act(env, ls.env_state, ls.obs, ls.step)  # [A, E]
         if ls.action_log is not None:
             ls.action_log.append(actions.to(device="cpu", dtype=torch.int8)[None])  # [1, A, E]
@@ -133,6 +170,7 @@ def train_steps(
         if bool(bad.any()):
             ls.failed |= bad  # [A]
             budget = torch.where(ls.failed, torch.minimum(ls.episodes_done, budget), budget)  # [A]
+        ls.agent_steps += running.long() * e  # [A]
         ls.td_abs_sum += td.abs().sum(dim=1)  # [A]
         ls.ep_return += res.reward  # [A, E]
         ls.ep_length += 1  # [A, E]
@@ -143,7 +181,8 @@ def train_steps(
         done = res.terminated | res.truncated  # [A, E]
         ls.step += 1
         if bool(done.any()):
-            new_rows = _finish_episodes(ls, done, budget)
+            open_budget = torch.where(running, budget, ls.episodes_done)  # [A]: no rows for agents already done
+            new_rows = _finish_episodes(ls, done, open_budget)
             if new_rows and on_episodes is not None:
                 on_episodes(new_rows)
         ls.env_state, ls.obs = res.state, res.obs
@@ -173,6 +212,7 @@ def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) ->
     length = ls.ep_length.tolist()
     col = ls.ep_collisions.tolist()
     dist = ls.ep_distance.tolist()
+    steps = ls.agent_steps.tolist() if ls.agent_steps is not None else [0] * int(done.shape[0])
     new_rows = []
     for a, e in idx:
         if int(ls.episodes_done[a]) >= int(budget[a]):
@@ -180,6 +220,7 @@ def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) ->
         ls.episodes_done[a] += 1
         row = EpisodeRow(a, e, int(ls.episodes_done[a]), ret[a][e], length[a][e], col[a][e], round(dist[a][e], 6))
         new_rows.append(row)
+        ls.row_steps.append(steps[a])
     ls.rows.extend(new_rows)
     ls.ep_return[done] = 0.0
     ls.ep_length[done] = 0
@@ -188,4 +229,14 @@ def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) ->
     return new_rows
 
 
-__all__ = ["EPISODE_COLUMNS", "EpisodeRow", "LoopState", "initial_loop_state", "nonfinite_agents", "train_steps"]
+__all__ = [
+    "EPISODE_COLUMNS",
+    "NO_LIMIT",
+    "EpisodeRow",
+    "LoopState",
+    "agents_done",
+    "budgets",
+    "initial_loop_state",
+    "nonfinite_agents",
+    "train_steps",
+]

@@ -1,7 +1,9 @@
 """The one greedy rollout: every env of a population runs one greedy episode with the learned values.
 
 There is no learning. Used by the end-of-training summary, the ``eval/*`` TensorBoard curves, the pictures and
-somtd-eval.
+somtd-eval. ``evaluation_episodes`` is the evaluation protocol of summary.json: ``logging.eval_episodes`` greedy
+episodes per agent on fresh seeds (agent seed + ``EVAL_SEED_OFFSET``, as somtd-eval), one env per episode; a
+deterministic env (the gridworld) runs one, since every episode would be the same.
 
 Greedy means epsilon 0 and ties broken by the lowest action index (``learner.act(..., greedy=True)``), so a
 rollout draws no random numbers and never disturbs a training run's random streams.
@@ -18,6 +20,9 @@ import torch
 
 from somtd.envs.base import BatchedEnv
 from somtd.population import Population, build_env
+
+EVAL_SEED_OFFSET = 1_000_000
+"""Evaluation env seed = the agent's seed + this (fresh env randomness; ``somtd.run.evaluate`` uses the same)."""
 
 
 @dataclass
@@ -66,11 +71,21 @@ class GreedyEpisodes:
     """Poses where the env has them (Khepera), else None."""
     collided: np.ndarray | None  # [A, E, T+1] bool
     """Contact on arrival at each pose, where the env has poses."""
+    distance: np.ndarray | None = None  # [A, E] float64
+    """Metres driven, where the env reports ``info["distance"]`` (Khepera), else None."""
 
     @property
     def num_agents(self) -> int:
         """A."""
         return int(self.ret.shape[0])
+
+    def displacement(self) -> np.ndarray | None:
+        """Straight-line metres from each episode's start to its end pose [A, E]; None without poses."""
+        if self.poses is None:
+            return None
+        a_n, e_n = self.length.shape  # A, E
+        end = self.poses[np.arange(a_n)[:, None], np.arange(e_n)[None, :], self.length]  # [A, E, 3]
+        return np.hypot(*(end[..., :2] - self.poses[:, :, 0, :2]).transpose(2, 0, 1))  # [A, E]
 
     def greedy_length(self, a: int, e: int = 0) -> int | None:
         """Steps to the terminal state of agent ``a``'s env ``e``; None if it did not terminate."""
@@ -113,15 +128,18 @@ class GreedyEpisodes:
         return [[self.record(a, e) for e in range(e_n)] for a in range(a_n)]
 
 
-def fresh_env(pop: Population, num_envs: int = 1, seed: int | None = None) -> BatchedEnv:
+def fresh_env(pop: Population, num_envs: int = 1, seed: int | torch.Tensor | None = None) -> BatchedEnv:
     """A new env like ``pop``'s (same config) with ``num_envs`` envs per agent.
 
-    Agent ``k``'s env seeds are ``seed + k`` (default: the population's seeds), so an evaluation never touches
-    the training env.
+    Agent ``k``'s env seeds are ``seed + k`` for an int ``seed``, ``seed[k]`` for an [A] tensor (default: the
+    population's seeds), so an evaluation never touches the training env.
     """
     c0 = pop.cfgs[0]
     cfg = dataclasses.replace(c0, env=dataclasses.replace(c0.env, num_envs=num_envs))
-    seeds = pop.seeds if seed is None else seed + torch.arange(pop.num_agents, device=pop.seeds.device)  # [A]
+    if isinstance(seed, torch.Tensor):
+        seeds = seed.to(device=pop.seeds.device, dtype=torch.int64)  # [A]
+    else:
+        seeds = pop.seeds if seed is None else seed + torch.arange(pop.num_agents, device=pop.seeds.device)  # [A]
     return build_env(cfg, pop.num_agents, seeds, pop.seeds.device)
 
 
@@ -139,6 +157,8 @@ def greedy_episodes(learner: Any, env: BatchedEnv, seeds: Any, max_steps: int | 
     running = torch.ones(a, e, dtype=torch.bool, device=dev)  # [A, E]
     ret = torch.zeros(a, e, dtype=torch.float64, device=dev)  # [A, E]
     col = torch.zeros(a, e, dtype=torch.float64, device=dev)  # [A, E]
+    dist = torch.zeros(a, e, dtype=torch.float64, device=dev)  # [A, E]
+    has_dist = False
     steps = torch.zeros(a, e, dtype=torch.int64, device=dev)  # [A, E] moves while running
     term = torch.zeros(a, e, dtype=torch.bool, device=dev)  # [A, E] ended in a terminal state
     path = [obs]  # T+1 x [A, E, D]
@@ -151,6 +171,9 @@ def greedy_episodes(learner: Any, env: BatchedEnv, seeds: Any, max_steps: int | 
             c = res.info["collision"].bool() if "collision" in res.info else torch.zeros_like(running)  # [A, E]
             ret += torch.where(running, res.reward.double(), 0.0)  # [A, E]
             col += (running & c).double()  # [A, E]
+            if "distance" in res.info:
+                has_dist = True
+                dist += torch.where(running, res.info["distance"].double(), 0.0)  # [A, E]
             steps += running.long()  # [A, E]
             path.append(res.next_obs)  # [A, E, D]
             if has_pose:
@@ -170,6 +193,7 @@ def greedy_episodes(learner: Any, env: BatchedEnv, seeds: Any, max_steps: int | 
         obs=torch.stack(path, dim=2).cpu().numpy(),  # [A, E, T+1, D]
         poses=torch.stack(poses, dim=2).cpu().numpy() if has_pose else None,  # [A, E, T+1, 3]
         collided=torch.stack(hits, dim=2).cpu().numpy() if has_pose else None,  # [A, E, T+1]
+        distance=dist.cpu().numpy() if has_dist else None,  # [A, E]
     )
 
 
@@ -178,4 +202,31 @@ def greedy_rollout(pop: Population, max_steps: int | None = None) -> GreedyEpiso
     return greedy_episodes(pop.learner, fresh_env(pop), pop.seeds, max_steps)
 
 
-__all__ = ["EpisodeRecord", "GreedyEpisodes", "fresh_env", "greedy_episodes", "greedy_rollout"]
+def evaluation_episodes(pop: Population, episodes: int | None = None) -> GreedyEpisodes | None:
+    """The evaluation protocol: ``episodes`` (default ``logging.eval_episodes``) greedy episodes per agent.
+
+    One fresh env per episode, agent k's seeded ``pop.seeds[k] + EVAL_SEED_OFFSET`` (somtd-eval's default); a
+    deterministic env runs one episode. The random policy is evaluated too (its own random actions). None when
+    ``episodes`` is 0.
+    """
+    n = pop.cfgs[0].logging.eval_episodes if episodes is None else episodes
+    if n <= 0:
+        return None
+    env = fresh_env(pop, 1 if pop.env.deterministic else n, pop.seeds + EVAL_SEED_OFFSET)
+    try:
+        return greedy_episodes(pop.learner, env, pop.seeds + EVAL_SEED_OFFSET)
+    finally:
+        close = getattr(env, "close", None)
+        if callable(close):
+            close()
+
+
+__all__ = [
+    "EVAL_SEED_OFFSET",
+    "EpisodeRecord",
+    "GreedyEpisodes",
+    "evaluation_episodes",
+    "fresh_env",
+    "greedy_episodes",
+    "greedy_rollout",
+]

@@ -13,12 +13,12 @@ from typing import Any
 import torch
 
 from somtd.config import Config, config_to_dict, dump_config, flatten
-from somtd.population import Population, build_population, solo_configs
+from somtd.population import Population, build_population, resolve_map_size, solo_configs
 from somtd.run.interrupt import Interrupt
-from somtd.run.loop import EpisodeRow, LoopState, initial_loop_state, train_steps
+from somtd.run.loop import EpisodeRow, LoopState, agents_done, initial_loop_state, train_steps
 from somtd.run.metrics import SUMMARY_METRICS, summarise
 from somtd.run.progress import Progress
-from somtd.run.rollout import greedy_rollout
+from somtd.run.rollout import evaluation_episodes, greedy_rollout
 from somtd.run.rundir import (
     CheckpointError,
     RunLock,
@@ -73,6 +73,8 @@ def checkpoint_payload(
             "rows": [list(r) for r in ls.rows],
             "td_abs_sum": ls.td_abs_sum,
             "failed": ls.failed,
+            "agent_steps": ls.agent_steps,
+            "row_steps": list(ls.row_steps),
             "elapsed": elapsed,
             "actions": ls.actions(),
             "board": board,
@@ -142,6 +144,8 @@ def restore(path: Path, pop: Population, template: LoopState) -> LoopState:
             rows=[EpisodeRow(*r) for r in lp["rows"]],
             td_abs_sum=lp["td_abs_sum"],
             failed=lp.get("failed"),
+            agent_steps=lp.get("agent_steps"),
+            row_steps=list(lp.get("row_steps") or []),
             elapsed=float(lp["elapsed"]),
             action_log=log,
         )
@@ -232,6 +236,7 @@ def _train(
     started: float,
 ) -> RunResult:
     """``run_training`` once the run directory is claimed and locked."""
+    cfg = resolve_map_size(cfg, device)  # agent.som auto -> the sizes config.yaml and the checkpoint record
     if pop is None:
         pop = build_population(solo_configs(cfg), device=device)
     ls = initial_loop_state(pop)
@@ -265,7 +270,10 @@ def _train(
         board = AgentBoard.for_agents(run_dir, pop.num_agents, ls.episodes_done.tolist())
     bar = None
     if progress:
-        bar = Progress(int(pop.episodes.sum()), len(ls.rows), run_dir.name)
+        total = int(pop.episodes.sum())
+        if not bool((pop.episodes > 0).all()) and pop.steps is not None:  # a step budget only: the most episodes
+            total = max(1, int(pop.steps.sum()) // 8)  # it allows (8-step episodes, as the memory estimate)
+        bar = Progress(total, len(ls.rows), run_dir.name)
     e = pop.env.num_envs
     t0 = time.perf_counter()
     step0 = ls.step
@@ -325,14 +333,22 @@ def _train(
 
         train_steps(pop, ls, on_episodes, should_stop, on_step_end)
         interrupted = sigint.hit
-        finished = not interrupted and not bool((ls.episodes_done < pop.episodes).any())
+        finished = not interrupted and bool(agents_done(pop, ls).all())
         checkpoint()
         if bar is not None:
             bar.close()
         summary: dict[str, Any] = {}
         if finished:
             greedy = greedy_rollout(pop) if pop.value is not None else None
-            summary = summarise(pop, ls.rows, greedy, ls.failed)
+            summary = summarise(
+                pop,
+                ls.rows,
+                greedy,
+                ls.failed,
+                row_steps=ls.row_steps,
+                total_steps=ls.agent_steps.tolist() if ls.agent_steps is not None else None,
+                evaluation=evaluation_episodes(pop),
+            )
             atomic_write(run_dir / "summary.json", json.dumps(summary, indent=2))
             if board is not None:
                 for k in range(pop.num_agents):

@@ -21,9 +21,9 @@ from tqdm import tqdm
 
 from somtd.config import Config
 from somtd.population import USER_ENV_MAX_STEPS, _own_max_steps, build_population, group_key
-from somtd.run.loop import EpisodeRow, initial_loop_state, train_steps
+from somtd.run.loop import EpisodeRow, agents_done, initial_loop_state, train_steps
 from somtd.run.metrics import SUMMARY_METRICS, summarise
-from somtd.run.rollout import greedy_rollout
+from somtd.run.rollout import evaluation_episodes, greedy_rollout
 from somtd.run.tblog import AgentBoard
 from somtd.sweep.space import member_config
 
@@ -36,6 +36,13 @@ def env_cap(cfg: Config) -> int:
     """
     if cfg.env.max_steps is not None:
         return cfg.env.max_steps
+    from somtd.envs import registry
+
+    if registry.is_known(cfg.env.name):
+        try:
+            return registry.default_max_steps(cfg.env.name) or USER_ENV_MAX_STEPS
+        except Exception:  # an unknown gym id: the member fails to build anyway
+            return USER_ENV_MAX_STEPS
     mod_name, _, cls_name = cfg.env.name.partition(":")
     try:
         cls = getattr(importlib.import_module(mod_name), cls_name)
@@ -67,9 +74,22 @@ OBJECTIVES: dict[str, Objective] = {
         Objective("greedy_return", "maximize", lambda c: -math.inf),
         Objective("collisions_last10", "minimize", lambda c: math.inf),
         Objective("distance_last10", "maximize", lambda c: -math.inf),
+        Objective("return_first10", "maximize", lambda c: -math.inf),
+        Objective("return_last100", "maximize", lambda c: -math.inf),
+        Objective("collisions_first10", "minimize", lambda c: math.inf),
+        Objective("greedy_collisions", "minimize", lambda c: math.inf),
+        Objective("eval_return100", "maximize", lambda c: -math.inf),
+        Objective("eval_collisions", "minimize", lambda c: math.inf),
+        Objective("eval_distance", "maximize", lambda c: -math.inf),
+        # never solved within the budget: one step more than the step budget (or than any run could take)
+        Objective("solved_step", "minimize", lambda c: float(c.steps + 1) if c.steps else math.inf),
+        Objective("total_steps", "minimize", lambda c: math.inf),
     )
 }
-"""The objectives ``--objective`` offers, by name."""
+"""The objectives ``--objective`` offers, by name: every numeric result field of summary.json with its
+direction (maximise returns and distance; minimise collisions, steps, episodes_to_optimal, greedy_length and
+solved_step). ``episodes``, ``seed``, ``agent``, ``shortest_path``, ``reward_threshold`` and ``eval_episodes``
+describe the run, not its result, and are not offered."""
 STATUSES = ("ok", "failed", "interrupted")
 """The status of a member: completed its budget, its values became NaN/inf, or stopped by Ctrl-C."""
 
@@ -220,7 +240,7 @@ def run_members(
         bar = None
         if progress:
             bar = tqdm(
-                total=int(pop.episodes.sum()),
+                total=int(pop.episodes.sum()) if bool((pop.episodes > 0).all()) else None,
                 unit="ep",
                 file=sys.stderr,
                 dynamic_ncols=True,
@@ -245,9 +265,12 @@ def run_members(
             bar.total = bar.n  # failed members stop early
             bar.close()
         failed = ls.failed.tolist() if ls.failed is not None else [False] * len(group)
-        done = (ls.episodes_done >= pop.episodes).tolist()  # [A]
+        done = agents_done(pop, ls).tolist()  # [A]
         greedy = greedy_rollout(pop) if pop.value is not None else None
-        summ = summarise(pop, ls.rows, greedy)["agents"]
+        total = ls.agent_steps.tolist() if ls.agent_steps is not None else None
+        summ = summarise(
+            pop, ls.rows, greedy, row_steps=ls.row_steps, total_steps=total, evaluation=evaluation_episodes(pop)
+        )["agents"]
         for k, m in enumerate(group):
             status = "failed" if failed[k] else ("ok" if done[k] else "interrupted")
             rows = [r._replace(agent=0) for r in ls.rows if r.agent == k]

@@ -19,7 +19,7 @@ import torch
 
 from somtd.values.qsom import QSomMap
 from somtd.values.som_value import SomValueMap
-from somtd.values.table import TableValue
+from somtd.values.table import TableQValue, TableValue
 from somtd.values.tiles import TileCoder, TileQ, TileValue
 
 
@@ -83,10 +83,16 @@ def build_som(ctx: ValueContext) -> SomValueMap | QSomMap:
     )
 
 
-def build_table(ctx: ValueContext) -> TableValue:
-    """The look-up table over the env's ``num_states`` states."""
+def build_table(ctx: ValueContext) -> TableValue | TableQValue:
+    """The look-up table over the env's ``num_states`` states: V [A, S], or Q [A, S, K] for action values."""
     if ctx.action_values:
-        raise ValueError("a look-up table holds state values, not action values")
+        return TableQValue(
+            ctx.num_states,
+            ctx.state_index,
+            value_init=ctx.per_agent("agent.value_init"),
+            alpha=ctx.per_agent("agent.table.alpha"),
+            num_actions=ctx.num_actions,
+        )
     return TableValue(
         ctx.num_states,
         ctx.state_index,

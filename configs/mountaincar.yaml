@@ -1,0 +1,37 @@
+# MountainCar (native, Gymnasium's MountainCar-v0) by SOM TD(0) with the env's exact model; map sized from the data.
+# Run: somtd-train --config mountaincar.yaml     (results and tuning status: docs/control.md)
+seed: 0
+episodes: 0            # no episode limit: the step budget ends training
+steps: 40000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
+agents: 1
+
+env:
+  name: mountaincar    # solved: mean return of 100 episodes >= -110 (summary.json: solved_step)
+  num_envs: 8          # E: parallel envs per agent
+
+agent:
+  learner: td0_model   # one-step look-ahead through env.model(): the successor of each action
+  value: som
+  gamma: 1.0
+  epsilon: 0.0
+  value_init: 0.0      # optimistic under -1 per step: systematic exploration
+  som:
+    rows: auto         # from the representative states: N ~ 5 sqrt(M), aspect from their spread
+    cols: auto
+    readout: soft
+
+pretrain:
+  sample: 2000         # half uniform over the state box, half random-policy states
+  epochs: 20
+  mode: batch
+  sigma_start: 3.0
+  sigma_end: 0.5
+
+online:
+  sigma: 0.5
+  eta: 0.05
+  eta2: 0.5
+  refine: true
+
+logging:
+  eval_episodes: 100   # greedy episodes on fresh seeds after training (summary.json: eval_return100)
