@@ -463,7 +463,8 @@ def test_old_layout_file_with_new_and_old_overrides():
 def test_v01_full_dump_normalises_to_the_new_dict(text, frozen, overrides, caplog):
     old = yaml.safe_load(text)
     before = yaml.safe_load(text)
-    new_cfg = load_config(ROOT / "configs" / frozen, overrides)
+    # the shipped configs log eval curves and images since 0.2; the 0.1 dumps do not
+    new_cfg = load_config(ROOT / "configs" / frozen, [*overrides, "logging.eval_every=0", "logging.image_every=0"])
     with caplog.at_level(logging.WARNING, logger="somtd.config"):
         got = normalise_config_dict(old)
     assert not caplog.records  # normalising a 0.1 run directory is silent
