@@ -52,7 +52,7 @@ def _as_v01(run: Path, frozen: str) -> None:
     old["episodes"] = 20
     old["agent"]["som"].update(rows=4, cols=4)
     old["pretrain"]["epochs"] = 5
-    old.setdefault("logging", {})["tensorboard"] = False
+    old.setdefault("logging", {}).update(tensorboard=False, eval_every=20, image_every=50)  # as the run trained
     (run / "config.yaml").write_text(yaml.safe_dump(old))
     ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
     solo = dict(old, agents=1)
