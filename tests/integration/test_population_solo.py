@@ -31,11 +31,20 @@ KINDS = {
     "planning": ("gridworld.yaml", (*GRID, "agent.planning.steps=2", "agent.planning.batch=4")),
     "consolidation": ("gridworld.yaml", (*GRID, "consolidation.enabled=true", "consolidation.every=2")),
     "khepera_som": ("khepera.yaml", KHEPERA),
+    "tiles_td0": ("gridworld.yaml", (*GRID, "agent.value=tiles", "agent.epsilon=0.1")),
+    "tiles_sarsa": ("gridworld.yaml", (*GRID, "agent.value=tiles", "agent.learner=sarsa", "agent.epsilon=0.1")),
+    "som_sarsa": ("gridworld.yaml", (*GRID, "agent.learner=sarsa", "env.max_steps=40")),
+    "table_sarsa": (
+        "gridworld_table.yaml",
+        ("env.gridworld.map=tiny5", "episodes=4", "env.num_envs=2", "agent.learner=sarsa", "agent.epsilon=0.1"),
+    ),
     "khepera_random": ("khepera.yaml", (*KHEPERA, "agent.learner=random")),
 }
 """name -> (shipped config, overrides) of each learner / value kind."""
 
-EXACT_VALUES = {"som_soft", "som_winner_refine", "table", "qsom", "khepera_som"}
+EXACT_VALUES = {
+    "som_soft", "som_winner_refine", "table", "qsom", "khepera_som", "tiles_td0", "tiles_sarsa", "table_sarsa"
+}
 """Kinds whose parameters match bit for bit. Planning's backups and consolidation's offline retraining are
 batched matrix products whose float sums may block differently for A = 3 and A = 1: equal to rounding there
 (every decision, i.e. every episode row, is still equal)."""
