@@ -382,6 +382,11 @@ TABLES = {
 """Raw JSON file -> (the table it generates, the function); ``beyond_raw_<tag>.json`` -> ``beyond_table_<tag>.md``."""
 
 
+def raw_files(results: Path) -> list[Path]:
+    """The raw JSON files of ``results`` that this module turns into tables (other files are left alone)."""
+    return sorted(p for p in results.glob("*.json") if p.name in TABLES or p.name.startswith("beyond_raw"))
+
+
 def table_for(raw_path: Path) -> tuple[Path, str]:
     """The markdown path and content generated from one raw JSON file of docs/results."""
     raw = load(raw_path)
@@ -399,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = sys.argv[1:] if argv is None else argv
     out = Path(args[0]) if args else Path(__file__).resolve().parents[1] / "docs" / "results"
-    for raw_path in sorted(out.glob("*raw*.json")):
+    for raw_path in raw_files(out):
         md, text = table_for(raw_path)
         md.write_text(text)
         print(f"{raw_path.name} -> {md.name}")
@@ -409,10 +414,6 @@ def main(argv: list[str] | None = None) -> int:
             doc.write_text(doc_with_claims(doc))
             print(f"claims -> {name}")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
 
 
 # ------------------------------------------------------------------------------------------------ claims blocks
@@ -577,3 +578,7 @@ def doc_with_claims(doc: Path) -> str:
     text = doc.read_text()
     a, b = text.index(CLAIMS_START), text.index(CLAIMS_END) + len(CLAIMS_END)
     return text[:a] + claims_block(doc) + text[b:]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -14,7 +14,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
-RAW = sorted(RESULTS.glob("*raw*.json"))
 
 
 def _tables():
@@ -24,11 +23,18 @@ def _tables():
     return mod
 
 
+RAW = _tables().raw_files(RESULTS)
+
+
 def test_every_results_table_has_raw_json():
     assert RAW, "no raw JSON in docs/results"
     tables = _tables()
     generated = {tables.table_for(p)[0].name for p in RAW}
-    committed = {p.name for p in RESULTS.glob("*table*.md")} | {p.name for p in RESULTS.glob("consolidation_*.md")}
+    committed = {
+        p.name
+        for p in [*RESULTS.glob("beyond_table*.md"), *(RESULTS / m for m, _ in tables.TABLES.values())]
+        if p.is_file()
+    }
     assert committed == generated, f"tables without raw JSON: {committed - generated}"
 
 
