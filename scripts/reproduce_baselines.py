@@ -170,9 +170,11 @@ def tables() -> str:
     else:
         lines += [
             "Not run yet: the table of value function (table, tiles, SOM) x learner (TD(0) with a model, "
-            "Q-learning, Sarsa(lambda)) over MountainCar, CartPole, Acrobot and the gridworld needs the control "
-            "tasks' base configs (configs/mountaincar.yaml, cartpole.yaml, acrobot.yaml), which did not exist "
-            "when this file was written. `scripts/reproduce_baselines.py --protocol grid` fills it in.",
+            "Q-learning, Sarsa(lambda)) over MountainCar, CartPole, Acrobot and the gridworld was not run: the "
+            "control tasks' base configs (configs/mountaincar.yaml, cartpole.yaml, acrobot.yaml) arrived at the "
+            "end of the session that wrote this file. `scripts/reproduce_baselines.py --protocol grid` fills it "
+            "in (20 held-out seeds from 1000 per cell, memory in floats per agent, wall time). So the issue's "
+            "goal (the SOM beats tiles under the same learner on at least two tasks) is not yet measured.",
             "",
         ]
     return "\n".join(lines)
