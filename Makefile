@@ -55,6 +55,8 @@ bench-quick: ## every benchmark in quick mode (CI smoke: checks they run, assert
 	$(BIN)/python scripts/bench_khepera_env.py --worlds 1 16 --steps 20 --ref-steps 5
 	$(BIN)/python scripts/bench_khepera.py --quick
 	$(BIN)/python scripts/bench_sweep.py --quick
+	$(BIN)/python scripts/bench_planning.py --quick
+	$(BIN)/python scripts/bench_classic.py --quick
 
 reproduce: ## reproduce the paper's figures (gridworld, Khepera) into docs/results/
 	$(BIN)/python scripts/reproduce_gridworld.py
