@@ -2,6 +2,7 @@
 
 Usage: .venv/bin/python scripts/bench_classic.py [--envs 16384] [--sync-envs 256] [--steps 200] [--repeats 7]
                                                    [--device cpu] [--quick]
+       .venv/bin/python scripts/bench_classic.py --loop [--agents 16] [--loop-envs 64] [--loop-steps 100]
 
 Candidates (each steps its envs with uniformly random actions drawn beforehand, auto-reset included):
   native          somtd.envs.classic.CartPole, A=1 x E=--envs, env.step (float64 state, scaled float32 obs,
@@ -15,6 +16,11 @@ Candidates (each steps its envs with uniformly random actions drawn beforehand, 
 The candidates run interleaved (each repeat times every candidate once, in turn), ratios are paired per repeat
 before the median, and times are CPU seconds of this process (robust on a shared machine; the wall-clock
 rates are printed too). ``--quick`` is a seconds-long smoke run for CI (small E, few steps).
+
+``--loop`` times the whole SOM-TD(0) training loop instead (``somtd.run.loop.train_steps`` on configs/cartpole.yaml
+with A = --agents x E = --loop-envs: env.model look-ahead, soft-readout values of the K successors, epsilon-greedy
+act, env.step, the TD(0) update with prototype refinement, episode bookkeeping) in agent-steps/s (A x E env steps
+per loop step), after a warm-up, CPU time of this process, median of --repeats.
 """
 
 from __future__ import annotations
@@ -38,6 +44,34 @@ def _timed(fn: Callable[[], None]) -> tuple[float, float]:
     return time.process_time() - c0, time.perf_counter() - w0
 
 
+def bench_loop(agents: int, envs: int, steps: int, repeats: int, device: str) -> None:
+    """Print the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``)."""
+    from somtd.config import load_config
+    from somtd.population import build_population, solo_configs
+    from somtd.run.loop import initial_loop_state, train_steps
+
+    sets = [f"agents={agents}", f"env.num_envs={envs}", "logging.tensorboard=false"]
+    cfg = load_config("cartpole.yaml", sets)
+    pop = build_population(solo_configs(cfg), device=device)
+    ls = initial_loop_state(pop)
+    som = pop.cfgs[0].agent.som
+    cpu: list[float] = []
+    wall: list[float] = []
+    for r in range(repeats + 1):  # the first is a warm-up
+        pop.steps = ls.agent_steps + steps * envs  # [A]: run exactly `steps` more loop steps
+        c, w = _timed(lambda: train_steps(pop, ls))
+        if r:
+            cpu.append(c)
+            wall.append(w)
+    n = agents * envs * steps
+    print(
+        f"SOM-TD(0) CartPole loop (configs/cartpole.yaml, {som.rows}x{som.cols} map, soft readout, refine), "
+        f"torch {torch.__version__} ({device}), {torch.get_num_threads()} thread(s), A={agents} x E={envs}, "
+        f"{steps} steps x {repeats} repeats"
+    )
+    print(f"agent-steps/s (cpu) {n / statistics.median(cpu):,.0f}   (wall) {n / statistics.median(wall):,.0f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--envs", type=int, default=16384, help="E of the native env and the NumPy vector env")
@@ -46,10 +80,19 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--device", default="cpu")
     p.add_argument("--quick", action="store_true", help="small and short: a smoke test for CI")
+    p.add_argument("--loop", action="store_true", help="time the whole SOM-TD(0) loop on CartPole instead")
+    p.add_argument("--agents", type=int, default=16, help="--loop: A")
+    p.add_argument("--loop-envs", type=int, default=64, help="--loop: E per agent")
+    p.add_argument("--loop-steps", type=int, default=100, help="--loop: loop steps per timing")
     args = p.parse_args(argv)
     if args.quick:
         args.envs, args.sync_envs, args.steps, args.repeats = 1024, 16, 20, 2
     torch.set_num_threads(1)
+    if args.loop:
+        if args.quick:
+            args.agents, args.loop_envs, args.loop_steps = 2, 8, 10
+        bench_loop(args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device)
+        return
     dev = torch.device(args.device)
     e, es, n = args.envs, args.sync_envs, args.steps
     gen = torch.Generator().manual_seed(0)

@@ -63,7 +63,7 @@ class ModelPrediction:
     """[A, E, K] bool: which actions are allowed in the current state (A(s) in the paper)."""
 
 
-KINDS: tuple[str, ...] = ("gridworld", "khepera", "custom")
+KINDS: tuple[str, ...] = ("gridworld", "khepera", "mountaincar", "cartpole", "acrobot", "gym", "custom")
 """Values of ``EnvBase.kind``: what the pictures and evaluations dispatch on."""
 
 REQUIRED_ATTRIBUTES: tuple[str, ...] = ("num_agents", "num_envs", "num_actions", "obs_dim", "max_steps")
@@ -103,7 +103,8 @@ class EnvBase(abc.ABC):
     """
 
     kind: ClassVar[str] = "custom"
-    """``gridworld``, ``khepera`` or ``custom``: which pictures and evaluation extras apply (``KINDS``)."""
+    """``gridworld``, ``khepera``, a classic-control name, ``gym`` or ``custom``: which pictures and evaluation
+    extras apply (``KINDS``)."""
     num_agents: int
     """A: independent agents."""
     num_envs: int

@@ -77,9 +77,9 @@ def test_mountaincar_som_td0_reaches_the_goal():
 
 @pytest.mark.slow
 def test_acrobot_som_td0_learns():
-    pop, ls = _train("acrobot.yaml", "steps=6000")
-    ev = evaluation_episodes(pop)
-    assert float(ev.ret.mean()) > -400  # random: about -480
+    pop, ls = _train("acrobot.yaml", "steps=4000")
+    rets = [r.ret for r in ls.rows]
+    assert len(rets) >= 6 and sum(rets) / len(rets) > -400  # random: about -480 (most episodes hit the cap)
 
 
 @pytest.mark.slow

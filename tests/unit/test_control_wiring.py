@@ -85,7 +85,8 @@ def test_step_budget_ends_training_at_exactly_n_steps():
     pop = build_population(cfgs)
     ls = train_steps(pop, initial_loop_state(pop))
     assert ls.agent_steps.tolist() == [96, 48, 96]
-    assert all(s <= 96 for s in ls.row_steps) and all(s <= 48 for r, s in zip(ls.rows, ls.row_steps) if r.agent == 1)
+    assert all(s <= 96 for s in ls.row_steps)
+    assert all(s <= 48 for r, s in zip(ls.rows, ls.row_steps, strict=True) if r.agent == 1)
     with pytest.raises(ConfigError, match="episodes"):
         config_from_dict({"episodes": 0})
 
