@@ -200,14 +200,17 @@ def postgres_url():
     """A throwaway PostgreSQL server on 127.0.0.1 (trust auth, temp data dir), stopped afterwards."""
     _need_pg_driver()
     bindir = _pg_bin()
-    if bindir is None:
-        pytest.skip("PostgreSQL server binaries not found (Debian: apt-get install -y postgresql)")
+    if bindir is None:  # the one case that may skip: the binaries could not be installed (issue 18)
+        why = os.environ.get("SOMTD_POSTGRES_UNAVAILABLE", "PostgreSQL server binaries not found")
+        if os.environ.get("SOMTD_REQUIRE_POSTGRES"):
+            pytest.fail(f"SOMTD_REQUIRE_POSTGRES is set but {why}")
+        pytest.skip(f"{why} (Debian: apt-get install -y postgresql)")
     root = Path(tempfile.mkdtemp(prefix="somtd-pg-"))
     data = root / "data"
     prefix: list[str] = []
     if os.geteuid() == 0:  # initdb refuses to run as root: run the server as the postgres user
         if shutil.which("runuser") is None:
-            pytest.skip("running as root without runuser: cannot start PostgreSQL as another user")
+            pytest.fail("running as root without runuser: cannot start PostgreSQL as another user")
         shutil.chown(root, "postgres")
         prefix = ["runuser", "-u", "postgres", "--"]
     port = _free_port()
@@ -218,12 +221,12 @@ def postgres_url():
     r = run(str(bindir / "initdb"), "-D", str(data), "-U", "postgres", "--auth=trust", "-E", "UTF8")
     if r.returncode != 0:
         shutil.rmtree(root, ignore_errors=True)
-        pytest.skip(f"initdb failed: {r.stderr.strip()[-300:]}")
+        pytest.fail(f"the PostgreSQL binaries are there but initdb failed: {r.stderr.strip()[-300:]}")
     opts = f"-h 127.0.0.1 -p {port} -k {root} -c fsync=off"
     r = run(str(bindir / "pg_ctl"), "-D", str(data), "-o", opts, "-l", str(root / "log"), "-w", "start")
     if r.returncode != 0:
         shutil.rmtree(root, ignore_errors=True)
-        pytest.skip(f"pg_ctl start failed: {r.stderr.strip()[-300:]}")
+        pytest.fail(f"the PostgreSQL binaries are there but the server did not start: {r.stderr.strip()[-300:]}")
     try:
         r = run(str(bindir / "createdb"), "-h", "127.0.0.1", "-p", str(port), "-U", "postgres", "somtd")
         assert r.returncode == 0, r.stderr
@@ -238,7 +241,10 @@ def _need_pg_driver() -> None:
     import importlib.util
 
     if importlib.util.find_spec("psycopg") is None and importlib.util.find_spec("psycopg2") is None:
-        pytest.skip("no PostgreSQL driver installed (pip install 'psycopg[binary]', the sweep extra)")
+        msg = "no PostgreSQL driver installed (pip install 'psycopg[binary]', the sweep extra)"
+        if os.environ.get("SOMTD_REQUIRE_POSTGRES"):
+            pytest.fail(msg)
+        pytest.skip(msg)
 
 
 def test_two_processes_share_a_postgresql_study(base_yaml: Path, tmp_path: Path, postgres_url: str):
