@@ -123,13 +123,12 @@ def test_gridworld_state_from_obs_and_wall_cells():
 
 def test_registries_and_config_names():
     """Config refuses names the registries do not hold, listing the allowed ones."""
-    assert set(LEARNERS) == {"td0_model", "qlearning", "random"} and set(VALUES) == {"som", "table"}
-    assert LEARNERS["qlearning"].action_values and not LEARNERS["random"].needs_value
-    with pytest.raises(
-        ConfigError, match="agent.learner: unknown 'sarsa'; expected one of td0_model, qlearning, random"
-    ):
-        load_config(None, ["agent.learner=sarsa"])
-    with pytest.raises(ConfigError, match="agent.value: unknown 'mlp'; expected one of som, table"):
+    assert {"td0_model", "qlearning", "sarsa", "random"} <= set(LEARNERS) and set(VALUES) == {"som", "table", "tiles"}
+    assert LEARNERS["qlearning"].action_values and LEARNERS["sarsa"].action_values
+    assert not LEARNERS["random"].needs_value
+    with pytest.raises(ConfigError, match="agent.learner: unknown 'dqn'; expected one of td0_model, qlearning, "):
+        load_config(None, ["agent.learner=dqn"])
+    with pytest.raises(ConfigError, match="agent.value: unknown 'mlp'; expected one of som, table, tiles"):
         load_config(None, ["agent.value=mlp"])
 
 

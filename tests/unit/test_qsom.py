@@ -137,7 +137,7 @@ def test_config_validation():
     with pytest.raises(ConfigError, match="agent.value"):
         load_config(CONFIGS / "gridworld_table.yaml", ["agent.learner=qlearning"])
     with pytest.raises(ConfigError, match="agent.learner"):
-        load_config(CONFIGS / "gridworld.yaml", ["agent.learner=sarsa"])
+        load_config(CONFIGS / "gridworld.yaml", ["agent.learner=dqn"])
 
 
 class _NoModel:
