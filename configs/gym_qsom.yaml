@@ -10,7 +10,6 @@ env:
   num_envs: 8
   gym:
     kwargs: {}
-    vectorization: sync
 
 agent:
   learner: qlearning   # no model: Q(s, a) per neuron and action

@@ -113,7 +113,7 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
     if registry.is_known(e.name):
         options: dict[str, Any] = {}
         if e.name.startswith(registry.GYM_PREFIX):
-            options = {"kwargs": dict(e.gym.kwargs), "vectorization": e.gym.vectorization}
+            options = {"kwargs": dict(e.gym.kwargs)}  # a SyncVectorEnv of E copies per agent
         try:
             env = registry.build(
                 e.name,

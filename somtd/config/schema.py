@@ -100,19 +100,11 @@ class GymConfig:
 
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments passed to ``gymnasium.make(ID, **kwargs)``."""
-    vectorization: str = "sync"
-    """``sync`` (a ``SyncVectorEnv`` of E copies per agent) or ``vector_entry_point`` (the env's own vector env,
-    only one that auto-resets in the same step)."""
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
         for k in self.kwargs:
             _check(isinstance(k, str) and k.isidentifier(), f"{path}.kwargs", f"bad keyword {k!r}")
-        _check(
-            self.vectorization in ("sync", "vector_entry_point"),
-            f"{path}.vectorization",
-            f"expected sync or vector_entry_point, got {self.vectorization!r}",
-        )
 
 
 @dataclass(frozen=True)

@@ -42,8 +42,6 @@ def test_classic_caps_match_the_registry():
 def test_env_names_are_checked_in_the_config():
     with pytest.raises(ConfigError, match="env.name: unknown env 'pendulum'"):
         config_from_dict({"env": {"name": "pendulum"}})
-    with pytest.raises(ConfigError, match="env.gym.vectorization"):
-        config_from_dict({"env": {"name": "gym:CartPole-v1", "gym": {"vectorization": "async"}}})
 
 
 def test_auto_round_trips_and_resolves_to_ints():
