@@ -134,8 +134,8 @@ def test_qsom_state_dict_roundtrip():
 def test_config_validation():
     cfg = load_config(CONFIGS / "gridworld.yaml", ["agent.learner=qlearning"])
     assert cfg.agent.learner == "qlearning"
-    with pytest.raises(ConfigError, match="agent.value"):
-        load_config(CONFIGS / "gridworld_table.yaml", ["agent.learner=qlearning"])
+    # Q-learning on a look-up table is allowed since issue 13 (a [S, K] table of action values)
+    assert load_config(CONFIGS / "gridworld_table.yaml", ["agent.learner=qlearning"]).agent.value == "table"
     with pytest.raises(ConfigError, match="agent.learner"):
         load_config(CONFIGS / "gridworld.yaml", ["agent.learner=dqn"])
 
