@@ -43,7 +43,14 @@ KINDS = {
 """name -> (shipped config, overrides) of each learner / value kind."""
 
 EXACT_VALUES = {
-    "som_soft", "som_winner_refine", "table", "qsom", "khepera_som", "tiles_td0", "tiles_sarsa", "table_sarsa"
+    "som_soft",
+    "som_winner_refine",
+    "table",
+    "qsom",
+    "khepera_som",
+    "tiles_td0",
+    "tiles_sarsa",
+    "table_sarsa",
 }
 """Kinds whose parameters match bit for bit. Planning's backups and consolidation's offline retraining are
 batched matrix products whose float sums may block differently for A = 3 and A = 1: equal to rounding there
