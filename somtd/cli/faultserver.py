@@ -30,6 +30,11 @@ def serve() -> None:
             else:
                 os.environ.pop(FAULT_ENV, None)
             reset_counts()
+            # the child's stdout must not reach the server's protocol pipe ("run directory: ..." is printed
+            # even with --quiet): send it to /dev/null
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)
+            sys.stdout = open(1, "w", closefd=False)  # noqa: SIM115 - the child exits with os._exit
             rc = 1
             try:
                 rc = train.main(job["argv"])
