@@ -245,7 +245,8 @@ def _can_resume_dir(plan: SweepPlan) -> bool:
         return meta.get("mode") == "search" and meta.get("study") == plan.study_name
     except (OSError, ValueError, IndexError):
         return False
-    return meta.get("mode") == "search" and meta.get("study") == plan.study_name and head[3:-7] == plan.keys
+    keys = head[3 : head.index("objective")] if "objective" in head else None  # the swept keys' columns
+    return meta.get("mode") == "search" and meta.get("study") == plan.study_name and keys == plan.keys
 
 
 def _start_dir(plan: SweepPlan, extra: dict[str, Any]) -> Any:
