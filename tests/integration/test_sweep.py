@@ -18,7 +18,7 @@ from somtd.config import config_from_dict, load_config
 from somtd.population import build_population
 from somtd.run.loop import initial_loop_state, train_steps
 from somtd.run.metrics import summarise
-from somtd.run.rollout import greedy_rollout
+from somtd.run.rollout import evaluation_episodes, greedy_rollout
 from somtd.sweep.members import OBJECTIVES, group_members, make_members, run_members
 from somtd.sweep.space import SweepError, expand_grid, parse_grid, parse_search
 
@@ -46,7 +46,16 @@ def solo(cfg):
     pop = build_population([cfg])
     ls = initial_loop_state(pop)
     train_steps(pop, ls)
-    return ls.rows, summarise(pop, ls.rows, greedy_rollout(pop))["agents"][0]
+    total = ls.agent_steps.tolist() if ls.agent_steps is not None else None
+    summary = summarise(
+        pop,
+        ls.rows,
+        greedy_rollout(pop),
+        row_steps=ls.row_steps,
+        total_steps=total,
+        evaluation=evaluation_episodes(pop),
+    )
+    return ls.rows, summary["agents"][0]
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:
