@@ -149,6 +149,9 @@ def error_boundary(
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`| head`, `| grep -q`): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (*expected, *anticipated_errors()) as exc:
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return 2
