@@ -43,6 +43,15 @@ def add_set_flag(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help)
 
 
+def add_allow_import_flag(p: argparse.ArgumentParser) -> None:
+    """``--allow-import``: load a run whose env is ``module:Class`` (somtd-eval, somtd-export)."""
+    p.add_argument(
+        "--allow-import",
+        action="store_true",
+        help="load a run whose env is module:Class (imports that module: only for run directories you trust)",
+    )
+
+
 def add_run_flags(p: argparse.ArgumentParser, what: str, default_name: str) -> None:
     """The flags ``somtd-train`` and ``somtd-sweep`` share: --set, --logdir, --run-name, --device, --threads."""
     add_set_flag(p, "override a config key, e.g. --set agent.epsilon=0.05 (repeatable)")

@@ -10,7 +10,7 @@ import sys
 
 import torch
 
-from somtd.cli.args import OneLineParser, add_set_flag, one_line_errors
+from somtd.cli.args import OneLineParser, add_allow_import_flag, add_set_flag, one_line_errors
 from somtd.run.agents import RunLoadError
 from somtd.run.evaluate import EVAL_SEED_OFFSET, EvalError, evaluate, format_table, setting
 
@@ -46,11 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"env seed of agent 0 (agent k: S + k; default the run's seed + {EVAL_SEED_OFFSET})",
     )
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
-    p.add_argument(
-        "--allow-import",
-        action="store_true",
-        help="load a run whose env is module:Class (imports that module: only for run directories you trust)",
-    )
+    add_allow_import_flag(p)
     return p
 
 

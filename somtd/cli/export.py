@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from somtd.cli.args import OneLineParser, one_line_errors
+from somtd.cli.args import OneLineParser, add_allow_import_flag, one_line_errors
 from somtd.run.agents import RunLoadError
 from somtd.run.export import ExportError, export
 
@@ -20,11 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--out", required=True, help="the .npz file to write")
     p.add_argument("--agent", type=int, default=0, help="which agent of the run (default 0)")
-    p.add_argument(
-        "--allow-import",
-        action="store_true",
-        help="load a run whose env is module:Class (imports that module: only for run directories you trust)",
-    )
+    add_allow_import_flag(p)
     return p
 
 

@@ -139,6 +139,14 @@ def _out_paths(out: Path, num_agents: int) -> list[Path]:
     return [out.with_name(f"{out.stem}_agent{k:03d}{out.suffix}") for k in range(num_agents)]
 
 
+def _write_animation(kind: str, frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    """Write ``frames`` [H, W, 3] uint8 as a GIF or an MP4 (``kind``); returns the path."""
+    if kind == "gif":
+        return viz.save_gif(frames, path, fps=fps)
+    _write_mp4(frames, path, fps=fps)
+    return path
+
+
 def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
     import imageio_ffmpeg
 
@@ -223,11 +231,7 @@ def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out
                 written.append(viz.save_png(img, paths[k]))
             else:
                 frames = viz.gridworld_path_frames(np.asarray(gm.walls), vals[k], path_rc)
-                if kind == "gif":
-                    written.append(viz.save_gif(frames, paths[k], fps=8))
-                else:
-                    _write_mp4(frames, paths[k], fps=8)
-                    written.append(paths[k])
+                written.append(_write_animation(kind, frames, paths[k], fps=8))
         return written
     if env.kind == "khepera":
         radius = env.params.body_radius
@@ -238,12 +242,7 @@ def render(loaded: LoadedRun, records: list[list[EpisodeRecord]], kind: str, out
                 img = viz.khepera_trajectory_image(env.arena, rec.poses, rec.collided, radius, title)
                 written.append(viz.save_png(img, paths[k]))
                 continue
-            frames = khepera_frames(env, rec, k)
-            if kind == "gif":
-                written.append(viz.save_gif(frames, paths[k], fps=10))
-            else:
-                _write_mp4(frames, paths[k], fps=10)
-                written.append(paths[k])
+            written.append(_write_animation(kind, khepera_frames(env, rec, k), paths[k], fps=10))
         return written
     raise EvalError(f"--render: no renderer for env {type(env).__name__} (use --render none)")
 

@@ -32,7 +32,15 @@ from somtd.config import (
     resolve_config_path,
 )
 from somtd.run.rundir import atomic_write, git_commit, versions
-from somtd.sweep.members import OBJECTIVES, MemberResult, Objective, group_members, make_members, run_members
+from somtd.sweep.members import (
+    OBJECTIVES,
+    Member,
+    MemberResult,
+    Objective,
+    group_members,
+    make_members,
+    run_members,
+)
 from somtd.sweep.report import config_stats, format_table, rank, write_best, write_outputs
 from somtd.sweep.space import SearchDim, SweepError, expand_grid, member_config, parse_grid, parse_search, section_space
 from somtd.sweep.study import (
@@ -296,6 +304,27 @@ def _command(plan: SweepPlan) -> str:
     return "somtd-sweep " + " ".join(plan.opts.argv)
 
 
+def _train(
+    plan: SweepPlan,
+    members: list[Member],
+    should_stop: Callable[[], bool],
+    inject: Any,
+    max_population: int | None = None,
+) -> list[MemberResult]:
+    """Train ``members`` as population(s) with the plan's objective, device, directory and logging."""
+    return run_members(
+        members,
+        plan.objective,
+        device=plan.opts.device,
+        sweep_dir=plan.sweep_dir,
+        tensorboard=plan.base_cfg.logging.tensorboard,
+        should_stop=should_stop,
+        max_population=max_population,
+        progress=not plan.opts.quiet,
+        inject=inject,
+    )
+
+
 def run_grid(plan: SweepPlan, should_stop: Callable[[], bool], inject: Any = None) -> None:
     """Run every grid configuration times the seeds; write the outputs, ``best.yaml`` and print the table.
 
@@ -315,17 +344,7 @@ def run_grid(plan: SweepPlan, should_stop: Callable[[], bool], inject: Any = Non
             f"in {npop} population(s)",
             file=sys.stderr,
         )
-    results = run_members(
-        members,
-        plan.objective,
-        device=opts.device,
-        sweep_dir=plan.sweep_dir,
-        tensorboard=plan.base_cfg.logging.tensorboard,
-        should_stop=should_stop,
-        max_population=opts.batch,
-        progress=not opts.quiet,
-        inject=inject,
-    )
+    results = _train(plan, members, should_stop, inject, max_population=opts.batch)
     _write_outputs(plan, results)
     ranked = rank(config_stats(results), plan.objective)
     best = next((s for s in ranked if s.mean is not None and s.interrupted == 0), None)
@@ -377,16 +396,7 @@ def run_search(plan: SweepPlan, should_stop: Callable[[], bool], inject: Any = N
                     f"{complete_trials(study)}/{opts.trials} complete",
                     file=sys.stderr,
                 )
-            batch_results = run_members(
-                members,
-                plan.objective,
-                device=opts.device,
-                sweep_dir=plan.sweep_dir,
-                tensorboard=plan.base_cfg.logging.tensorboard,
-                should_stop=should_stop,
-                progress=not opts.quiet,
-                inject=inject,
-            )
+            batch_results = _train(plan, members, should_stop, inject)
             results.extend(batch_results)
             tell_batch(study, trials, batch_results, told)
         _write_outputs(plan, results)

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import io
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,37 @@ def figure_to_array(fig: Figure) -> np.ndarray:
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()  # [H, W, 3]
+
+
+def labelled_colorbar(
+    fig: Figure,
+    mappable: Any,
+    cax: Any,
+    label: str,
+    tick_size: float = 7,
+    label_size: float | None = None,
+    title: str | None = None,
+    title_size: float = 9,
+) -> None:
+    """A colour bar for ``mappable`` in axes ``cax`` labelled ``label``; ``title`` (if any) above the figure."""
+    cb = fig.colorbar(mappable, cax=cax)
+    cb.set_label(label, fontsize=label_size)
+    cb.ax.tick_params(labelsize=tick_size)
+    if title:
+        fig.suptitle(title, fontsize=title_size)
+
+
+def rendered(figure_fn: Callable[..., Figure]) -> Callable[..., np.ndarray]:
+    """The image twin of a figure function: same arguments, returns the figure rendered [H, W, 3] uint8."""
+
+    @functools.wraps(figure_fn)
+    def image(*args: Any, **kwargs: Any) -> np.ndarray:
+        return figure_to_array(figure_fn(*args, **kwargs))  # [H, W, 3]
+
+    image.__name__ = figure_fn.__name__.replace("_figure", "_image")
+    image.__qualname__ = image.__name__
+    image.__doc__ = f"``{figure_fn.__name__}`` rendered: [H, W, 3] uint8."
+    return image
 
 
 def save_png(image: np.ndarray | Figure, path: str | Path, max_bytes: int | None = 100_000) -> Path:

@@ -16,8 +16,9 @@ from somtd.viz.common import (
     WALL_COLOUR,
     _hex_rgb,
     _numpy,
-    figure_to_array,
+    labelled_colorbar,
     new_figure,
+    rendered,
 )
 
 # -- gridworld ---------------------------------------------------------------------------------------------
@@ -111,25 +112,11 @@ def gridworld_value_figure(
     _draw_walls(ax, walls)
     _draw_path(ax, path, start, goal)
     _grid_axes(ax, h, w)
-    cb = fig.colorbar(im, cax=cax)
-    cb.set_label("V(s)")
-    cb.ax.tick_params(labelsize=7)
-    if title:
-        fig.suptitle(title, fontsize=9)
+    labelled_colorbar(fig, im, cax, "V(s)", title=title)
     return fig
 
 
-def gridworld_value_image(
-    walls: np.ndarray,
-    values: np.ndarray,
-    path: np.ndarray | None = None,
-    start: tuple[int, int] | None = None,
-    goal: tuple[int, int] | None = None,
-    title: str | None = None,
-    dpi: int = DPI,
-) -> np.ndarray:
-    """``gridworld_value_figure`` rendered: [H, W, 3] uint8."""
-    return figure_to_array(gridworld_value_figure(walls, values, path, start, goal, title, dpi))
+gridworld_value_image = rendered(gridworld_value_figure)
 
 
 def topology_segments(points: np.ndarray, rows: int, cols: int) -> np.ndarray:
@@ -178,9 +165,7 @@ def gridworld_neurons_figure(
     if neuron_values is not None:
         nv = np.asarray(_numpy(neuron_values), dtype=np.float64).reshape(-1)  # [N]
         sc = ax.scatter(xy[:, 0], xy[:, 1], c=nv, cmap=VALUE_CMAP, s=22, edgecolors="black", linewidths=0.5, zorder=5)
-        cb = fig.colorbar(sc, cax=cax)
-        cb.set_label("neuron value v")
-        cb.ax.tick_params(labelsize=7)
+        labelled_colorbar(fig, sc, cax, "neuron value v")
     else:
         ax.scatter(xy[:, 0], xy[:, 1], c="#1f77b4", s=22, edgecolors="black", linewidths=0.5, zorder=5)
     _draw_path(ax, None, start, goal)
@@ -190,21 +175,7 @@ def gridworld_neurons_figure(
     return fig
 
 
-def gridworld_neurons_image(
-    walls: np.ndarray,
-    prototypes: np.ndarray,
-    rows: int,
-    cols: int,
-    neuron_values: np.ndarray | None = None,
-    path: np.ndarray | None = None,
-    start: tuple[int, int] | None = None,
-    goal: tuple[int, int] | None = None,
-    title: str | None = None,
-    dpi: int = DPI,
-) -> np.ndarray:
-    """``gridworld_neurons_figure`` rendered: [H, W, 3] uint8."""
-    fig = gridworld_neurons_figure(walls, prototypes, rows, cols, neuron_values, path, start, goal, title, dpi)
-    return figure_to_array(fig)
+gridworld_neurons_image = rendered(gridworld_neurons_figure)
 
 
 def gridworld_path_frames(

@@ -18,8 +18,9 @@ from somtd.viz.common import (
     DPI,
     VALUE_CMAP,
     _numpy,
-    figure_to_array,
+    labelled_colorbar,
     new_figure,
+    rendered,
 )
 
 # -- Khepera -----------------------------------------------------------------------------------------------
@@ -88,16 +89,7 @@ def khepera_trajectory_figure(
     return fig
 
 
-def khepera_trajectory_image(
-    arena: Any,
-    poses: np.ndarray,
-    collisions: np.ndarray | None = None,
-    body_radius: float = _BODY_RADIUS,
-    title: str | None = None,
-    dpi: int = DPI,
-) -> np.ndarray:
-    """``khepera_trajectory_figure`` rendered: [H, W, 3] uint8."""
-    return figure_to_array(khepera_trajectory_figure(arena, poses, collisions, body_radius, title, dpi))
+khepera_trajectory_image = rendered(khepera_trajectory_figure)
 
 
 def _sensor_layout() -> tuple[np.ndarray, np.ndarray, float]:
@@ -197,25 +189,11 @@ def khepera_prototypes_figure(
     ax.set_aspect("equal")
     ax.axis("off")
     cax = fig.add_axes((1 - 1.2 / width, 0.15, 0.2 / width, 0.7))
-    cb = fig.colorbar(bodies, cax=cax)
-    cb.set_label("neuron value v", fontsize=10)
-    cb.ax.tick_params(labelsize=9)
-    if title:
-        fig.suptitle(title, fontsize=11)
+    labelled_colorbar(fig, bodies, cax, "neuron value v", 9, 10, title, 11)
     return fig
 
 
-def khepera_prototypes_image(
-    prototypes: np.ndarray,
-    neuron_values: np.ndarray,
-    rows: int,
-    cols: int,
-    title: str | None = None,
-    dpi: int = DPI,
-    cell_inches: float | None = None,
-) -> np.ndarray:
-    """``khepera_prototypes_figure`` rendered: [H, W, 3] uint8."""
-    return figure_to_array(khepera_prototypes_figure(prototypes, neuron_values, rows, cols, title, dpi, cell_inches))
+khepera_prototypes_image = rendered(khepera_prototypes_figure)
 
 
 def khepera_images(
