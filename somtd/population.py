@@ -35,6 +35,8 @@ PER_AGENT_KEYS = (
     "agent.value_init",
     "agent.som.soft_width",
     "agent.table.alpha",
+    "agent.tiles.alpha",
+    "agent.sarsa.trace_decay",
     "pretrain.sigma_start",
     "pretrain.sigma_end",
     "pretrain.eta_start",
@@ -103,7 +105,7 @@ def build_env(cfg: Config, num_agents: int, seeds: torch.Tensor, device: torch.d
         from somtd.envs.khepera.env import KheperaEnv
 
         try:
-            arena = load_arena(e.khepera.arena)
+            arena = load_arena(e.khepera.arena, e.khepera.random)
         except ArenaError as exc:
             raise ConfigError(f"env.khepera.arena: {exc}") from None
         env = KheperaEnv(arena, e.khepera.params(), num_agents, e.num_envs, e.max_steps, seeds, device=device)
@@ -318,6 +320,7 @@ def _build_value(
         state_index=env.state_index,
         prototypes=w,
         action_values=action_values,
+        obs_dim=env.obs_dim,
     )
     return entry.build(ctx), samples
 
