@@ -1,17 +1,24 @@
-"""Issue 15's kinds end to end: Sarsa(lambda) resumes exactly, and tiles + Sarsa(lambda) learns MountainCar."""
+"""Issue 15's kinds end to end: every new value and learner kind resumes exactly and agent k of a population is
+its solo run (also when agents differ in ``agent.tiles.alpha`` and ``agent.sarsa.trace_decay``), and tiles +
+Sarsa(lambda) learns MountainCar. The other kinds' population = solo cases are in test_population_solo.py."""
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 from pathlib import Path
 
 import pytest
+import torch
 
 from somtd.config import load_config
+from somtd.population import build_population, group_key, solo_configs
+from somtd.run.loop import initial_loop_state, train_steps
 from somtd.run.training import run_training
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID = str(ROOT / "configs" / "gridworld.yaml")
+TABLE = str(ROOT / "configs" / "gridworld_table.yaml")
 TINY = [
     "env.gridworld.map=tiny5",
     "agent.som.rows=4",
@@ -27,14 +34,19 @@ TINY = [
     "env.num_envs=2",
 ]
 KINDS = {
-    "tiles_sarsa": ["agent.value=tiles", "agent.learner=sarsa"],
-    "som_sarsa_accumulating": ["agent.learner=sarsa", "agent.sarsa.traces=accumulating", "online.eta2=0.3"],
+    "tiles_sarsa": (GRID, ["agent.value=tiles", "agent.learner=sarsa"]),
+    "tiles_qlearning": (GRID, ["agent.value=tiles", "agent.learner=qlearning"]),
+    "tiles_td0": (GRID, ["agent.value=tiles"]),
+    "som_sarsa_accumulating": (GRID, ["agent.learner=sarsa", "agent.sarsa.traces=accumulating", "online.eta2=0.3"]),
+    "table_sarsa": (TABLE, ["agent.learner=sarsa", "agent.table.alpha=0.5"]),
 }
+"""name -> (config, overrides): the value x learner kinds of issue 15 (the TINY overrides come first)."""
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
 def test_resume_equals_uninterrupted(tmp_path: Path, kind: str) -> None:
-    cfg = load_config(GRID, [*TINY, *KINDS[kind]])
+    config, extra = KINDS[kind]
+    cfg = load_config(config, [*TINY, *extra])
     full = run_training(cfg, tmp_path / "full", progress=False)
     part = run_training(cfg, tmp_path / "part", progress=False, stop_after_episodes=3)
     assert 3 <= len(part.rows) < len(full.rows)
@@ -42,11 +54,39 @@ def test_resume_equals_uninterrupted(tmp_path: Path, kind: str) -> None:
     assert (tmp_path / "part" / "episodes.csv").read_text() == (tmp_path / "full" / "episodes.csv").read_text()
 
 
+def _mixed(cfg, alphas: list[float], decays: list[float]) -> list:
+    """Solo configs of ``cfg`` whose agents differ in tiles.alpha and sarsa.trace_decay."""
+    out = []
+    for c, a, lam in zip(solo_configs(cfg), alphas, decays, strict=True):
+        agent = dataclasses.replace(
+            c.agent,
+            tiles=dataclasses.replace(c.agent.tiles, alpha=a),
+            sarsa=dataclasses.replace(c.agent.sarsa, trace_decay=lam),
+        )
+        out.append(dataclasses.replace(c, agent=agent))
+    return out
+
+
+def _run(cfgs: list):
+    pop = build_population(cfgs)
+    return pop, train_steps(pop, initial_loop_state(pop)).rows
+
+
+@pytest.mark.parametrize("learner", ["qlearning", "sarsa"])
+def test_agents_with_their_own_alpha_and_lambda_equal_their_solo_runs(learner: str) -> None:
+    cfg = load_config(GRID, [*TINY, "agent.value=tiles", f"agent.learner={learner}", "agents=3", "seed=11"])
+    cfgs = _mixed(cfg, [0.2, 0.5, 1.0], [0.0, 0.5, 0.95])
+    assert len({group_key(c) for c in cfgs}) == 1  # per-agent keys: one population, not three
+    pop, rows = _run(cfgs)
+    for k in (0, 2):
+        solo, solo_rows = _run([cfgs[k]])
+        assert [r._replace(agent=0) for r in rows if r.agent == k] == solo_rows
+        assert torch.equal(pop.value.w[k], solo.value.w[0])
+    assert not torch.equal(pop.value.w[0], pop.value.w[2])  # the settings did differ
+
+
 @pytest.mark.slow
 def test_tiles_sarsa_learns_mountaincar_as_the_book() -> None:
-    from somtd.population import build_population, solo_configs
-    from somtd.run.loop import initial_loop_state, train_steps
-
     cfg = load_config(
         ROOT / "configs" / "mountaincar_tiles.yaml",
         ["episodes=20", "agents=4", "seed=1000", "env.max_steps=100000", "logging.tensorboard=false"],
