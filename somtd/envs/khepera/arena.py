@@ -11,10 +11,17 @@ An arena file is YAML, units metres and degrees, origin at the desk's lower-left
 
 Built-in arenas live in ``somtd/envs/arenas/<name>.yaml`` (packaged); ``load_arena`` takes a built-in name or
 a path. Every problem is reported as one ``ArenaError`` naming the file and the entry (``obstacles[2].type``).
+
+``random`` is generated instead (``random_arena``): ``RandomArenaParams.layouts`` desks with random blocks,
+tiled side by side into one arena and walled off from each other by 2 cm block walls (``RANDOM_WALL``); a start
+pose drawn uniformly over the free space lands in one of them, so every episode sees a random layout. The
+layouts depend only on ``RandomArenaParams`` (its ``seed``), never on an agent's seed: a population and its solo
+runs see the same arena, and the env's own reset stream decides which layout each episode starts in.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -22,8 +29,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 import yaml
 
+from somtd.envs.khepera.params import RandomArenaParams
+from somtd.rng import uniform
+
+RANDOM = "random"
+"""The arena name that generates random layouts (``random_arena``)."""
+RANDOM_WALL = 0.02
+"""Thickness (metres) of the block walls between the tiled desks of ``random``: no ray or robot crosses them."""
+STREAM_ARENA = 9
+"""``somtd.rng`` stream of the random layouts (counter = layout index; unused by every other stream)."""
 ROBOT_RADIUS_DEFAULT = 0.0275
 """Khepera I body radius in metres (55 mm diameter), used by ``load_arena``'s free-space check."""
 
@@ -69,6 +86,30 @@ class Arena:
     start_region: tuple[tuple[float, float], tuple[float, float]] | None = None
     """((cx, cy), (w, h)) where episodes start, or None for the whole desk."""
     source: str = "<memory>"
+    tiles: tuple[tuple[float, float, float, float], ...] = ()
+    """``random``: (xmin, ymin, xmax, ymax) of each tiled desk; empty for a single desk."""
+
+    def tile_of(self, x: float, y: float) -> int:
+        """Index of the tiled desk that contains (x, y), or -1 (a single-desk arena: always -1)."""
+        for i, (x0, y0, x1, y1) in enumerate(self.tiles):
+            if x0 <= x <= x1 and y0 <= y <= y1:
+                return i
+        return -1
+
+    def tile_arena(self, i: int) -> tuple[Arena, tuple[float, float]]:
+        """Desk ``i`` of a tiled arena as an arena of its own (local coordinates) and its offset (x0, y0)."""
+        x0, y0, x1, y1 = self.tiles[i]
+        boxes = tuple(
+            Box((b.center[0] - x0, b.center[1] - y0), b.size, b.angle)
+            for b in self.boxes
+            if x0 < b.center[0] < x1 and y0 < b.center[1] < y1
+        )
+        circles = tuple(
+            Circle((c.center[0] - x0, c.center[1] - y0), c.radius)
+            for c in self.circles
+            if x0 < c.center[0] < x1 and y0 < c.center[1] < y1
+        )
+        return Arena(f"{self.name}[{i}]", (x1 - x0, y1 - y0), boxes, circles, source=self.source), (x0, y0)
 
     @property
     def start_bounds(self) -> tuple[float, float, float, float]:
@@ -80,16 +121,21 @@ class Arena:
 
 
 def builtin_arenas() -> list[str]:
-    """Names of the packaged arenas."""
+    """Names of the packaged arenas, ``random`` included."""
     root = resources.files("somtd.envs") / "arenas"
-    return sorted(p.name[: -len(".yaml")] for p in root.iterdir() if p.name.endswith(".yaml"))
+    return sorted([RANDOM, *(p.name[: -len(".yaml")] for p in root.iterdir() if p.name.endswith(".yaml"))])
 
 
-def load_arena(name_or_path: str | Path | Arena) -> Arena:
-    """Load a built-in arena by name (``empty``, ``office``, ``cluttered``, ...) or an arena file by path."""
+def load_arena(name_or_path: str | Path | Arena, random: RandomArenaParams | None = None) -> Arena:
+    """Load a built-in arena by name (``empty``, ``office``, ``cluttered``, ...) or an arena file by path.
+
+    ``random`` generates one (``random_arena`` with ``random``, default ``RandomArenaParams()``).
+    """
     if isinstance(name_or_path, Arena):
         return name_or_path
     text_name = str(name_or_path)
+    if text_name == RANDOM:
+        return random_arena(random if random is not None else RandomArenaParams())
     path = Path(text_name)
     if path.suffix in (".yaml", ".yml") or path.exists():
         if not path.is_file():
@@ -259,3 +305,54 @@ def free_fraction(arena: Arena, robot_radius: float, margin: float = 0.0, resolu
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)  # [M, 2]
     ok = clearance_np(arena, pts) >= robot_radius + margin  # [M]
     return float(ok.mean())
+
+
+@functools.lru_cache(maxsize=16)
+def random_arena(spec: RandomArenaParams) -> Arena:
+    """The ``random`` arena of ``spec``: ``spec.layouts`` desks with random blocks, tiled and walled off.
+
+    Desk l (row-major on a square-ish grid) has ``spec.obstacles`` blocks drawn from ``somtd.rng`` (seed
+    ``spec.seed``, stream ``STREAM_ARENA``, counter l): each a box (sides uniform in [min_size, max_size],
+    angle uniform in [0, 180) degrees) or a circle (diameter uniform in the same range) with probability one
+    half, centred uniformly where it fits inside the desk. Blocks may touch or overlap each other (a corner
+    or a dead end); a desk without room for the robot is an ``ArenaError``.
+    """
+    try:
+        spec.check()
+    except ValueError as exc:
+        raise ArenaError(f"random: {exc}") from None
+    w, h = (float(v) for v in spec.size)
+    t = RANDOM_WALL
+    cols = math.ceil(math.sqrt(spec.layouts))
+    rows = math.ceil(spec.layouts / cols)
+    width, height = cols * w + (cols - 1) * t, rows * h + (rows - 1) * t
+    boxes: list[Box] = []
+    circles: list[Circle] = []
+    for c in range(1, cols):  # walls between the desks, full height / width
+        boxes.append(Box((c * (w + t) - t / 2, height / 2), (t, height)))
+    for r in range(1, rows):
+        boxes.append(Box((width / 2, r * (h + t) - t / 2), (width, t)))
+    tiles = []
+    lo, hi = spec.min_size, spec.max_size
+    for layout in range(spec.layouts):
+        x0, y0 = (layout % cols) * (w + t), (layout // cols) * (h + t)
+        tiles.append((x0, y0, x0 + w, y0 + h))
+        seeds = torch.tensor([spec.seed], dtype=torch.int64)  # [1]
+        u = uniform(seeds, STREAM_ARENA, layout, (max(spec.obstacles, 1), 6))[0].double().numpy()  # [O, 6]
+        for k in range(spec.obstacles):
+            kind, ux, uy, us, ut, ua = (float(v) for v in u[k])
+            if kind < 0.5:
+                bw, bh = lo + (hi - lo) * us, lo + (hi - lo) * ut
+                reach = 0.5 * math.hypot(bw, bh)  # bounding circle: the box fits at any angle
+                cx, cy = x0 + reach + (w - 2 * reach) * ux, y0 + reach + (h - 2 * reach) * uy
+                boxes.append(Box((cx, cy), (bw, bh), 180.0 * ua))
+            else:
+                rad = 0.5 * (lo + (hi - lo) * us)
+                cx, cy = x0 + rad + (w - 2 * rad) * ux, y0 + rad + (h - 2 * rad) * uy
+                circles.append(Circle((cx, cy), rad))
+    source = f"random(seed={spec.seed}, layouts={spec.layouts}, obstacles={spec.obstacles})"
+    arena = Arena(RANDOM, (width, height), tuple(boxes), tuple(circles), None, source, tuple(tiles))
+    for i in range(len(tiles)):
+        if free_fraction(arena.tile_arena(i)[0], ROBOT_RADIUS_DEFAULT, margin=0.005) <= 0.0:
+            raise ArenaError(f"random: layout {i} leaves no free space for the robot; use fewer or smaller obstacles")
+    return arena

@@ -21,6 +21,7 @@ on seeds[a].
 
 from __future__ import annotations
 
+import functools
 import weakref
 from dataclasses import dataclass
 
@@ -42,6 +43,17 @@ from somtd.envs.khepera.robot import (
     response,
 )
 from somtd.rng import STREAM_NOISE, STREAM_RESET, STREAM_SAMPLE, normal, uniform
+
+
+@functools.lru_cache(maxsize=8)
+def _geometry(arena: Arena, params: KheperaParams) -> ArenaGeometry:
+    """The (read-only) ``ArenaGeometry`` of an arena and parameter set, built once per process.
+
+    Building it costs ~0.1 s for ``office`` and ~2 s for the 16 tiled desks of ``random``; an evaluation env
+    (``somtd.run.rollout.fresh_env``) and ``representative_states`` reuse the training env's.
+    """
+    return ArenaGeometry(arena, params)
+
 
 START_CANDIDATES = 32
 """Uniform candidate poses drawn per reset; the first collision-free one is used (else fresh draws)."""
@@ -107,7 +119,7 @@ class KheperaEnv(base.EnvBase):
             raise ValueError(f"seeds must have shape [{num_agents}], got {tuple(seeds.shape)}")
         self.seeds = seeds  # [A]
         self.device = torch.device(device)
-        self.geometry = ArenaGeometry(self.arena, self.params)
+        self.geometry = _geometry(self.arena, self.params)
         self.physics = PhysicsWorlds(self.arena, self.params, num_agents, num_envs)
         self._deltas = action_deltas(self.params)  # [K, 3] body-frame move of each action
         self._moving = np.flatnonzero(np.abs(self._deltas[:, :2]).max(axis=1) > 0.0)  # actions that translate
@@ -366,7 +378,7 @@ class KheperaEnv(base.EnvBase):
         """
         if count < 1:
             raise ValueError("count must be >= 1")
-        geoms = [self.geometry] if arenas is None else [ArenaGeometry(load_arena(a), self.params) for a in arenas]
+        geoms = [self.geometry] if arenas is None else [_geometry(load_arena(a), self.params) for a in arenas]
         a_n = self.num_agents
         chunks = np.array_split(np.arange(count), len(geoms))  # [m] per arena
         out = np.zeros((a_n, count, NUM_SENSORS))  # [A, M, 8]

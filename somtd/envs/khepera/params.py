@@ -150,3 +150,50 @@ class KheperaParams:
         v = 0.5 * (ws[:, 0] + ws[:, 1])  # [K]
         w = (ws[:, 1] - ws[:, 0]) / self.wheel_base  # [K]
         return v, w
+
+
+@dataclass(frozen=True)
+class RandomArenaParams:
+    """``env.khepera.random``: the generated layouts of ``env.khepera.arena: random`` (see ``arena.random_arena``).
+
+    ``layouts`` desks of ``size`` metres, each with ``obstacles`` blocks (boxes and round blocks, half each on
+    average) of ``min_size`` to ``max_size`` metres (box sides, circle diameters), placed at random from
+    ``seed``. The desks are tiled side by side, walled off from each other, into one arena; every episode's
+    start pose lands in one of them at random (the env's reset stream), so each episode sees a random layout.
+    """
+
+    obstacles: int = 6
+    """Blocks per layout."""
+    min_size: float = 0.03
+    """Smallest box side / circle diameter, metres."""
+    max_size: float = 0.10
+    """Largest box side / circle diameter, metres."""
+    size: tuple[float, float] = (0.6, 0.6)
+    """Width and height of one layout's desk, metres."""
+    layouts: int = 16
+    """Distinct random layouts (desks) in the arena."""
+    seed: int = 0
+    """Seed of the layouts (the same for every agent, so population = solo; change it for unseen layouts)."""
+
+    def check(self) -> None:
+        """Raise ``ValueError('<field>: <problem>')`` for the first bad field (one line)."""
+        w, h = self.size
+        if not (isinstance(self.obstacles, int) and 0 <= self.obstacles <= 64):
+            raise ValueError(f"obstacles: must be an integer in [0, 64], got {self.obstacles!r}")
+        if not (isinstance(self.layouts, int) and 1 <= self.layouts <= 256):
+            raise ValueError(f"layouts: must be an integer in [1, 256], got {self.layouts!r}")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**62):
+            raise ValueError(f"seed: must be a non-negative integer, got {self.seed!r}")
+        if not (0.2 <= w <= 10.0 and 0.2 <= h <= 10.0):
+            raise ValueError(f"size: each side must be in [0.2, 10] m, got {list(self.size)}")
+        if not 0.0 < self.min_size:
+            raise ValueError(f"min_size: must be positive, got {self.min_size}")
+        if not self.min_size <= self.max_size:
+            raise ValueError(f"max_size: must be at least min_size ({self.min_size}), got {self.max_size}")
+        if self.max_size * math.sqrt(2.0) > min(w, h) / 2:
+            raise ValueError(f"max_size: a block of {self.max_size} m does not fit a {w} x {h} m desk twice over")
+        if self.obstacles * self.max_size**2 > 0.3 * w * h:
+            raise ValueError(
+                f"obstacles: {self.obstacles} blocks of up to {self.max_size} m cover more than 30% of the "
+                f"{w} x {h} m desk; use fewer or smaller ones"
+            )
