@@ -12,7 +12,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from somtd.envs.khepera.params import KheperaParams
+from somtd.envs.khepera.params import KheperaParams, RandomArenaParams
 
 
 class ConfigError(ValueError):
@@ -80,7 +80,10 @@ class KheperaConfig(KheperaParams):
     """
 
     arena: str = "office"
-    """A built-in arena name (``empty``, ``office``, ``cluttered``) or a path to an arena YAML file."""
+    """A built-in arena name (``empty``, ``office``, ``cluttered``, ``corridor``, ``random``) or a path to an
+    arena YAML file."""
+    random: RandomArenaParams = field(default_factory=RandomArenaParams)
+    """``arena: random``: the generated layouts (``somtd.envs.khepera.params.RandomArenaParams``)."""
 
     def params(self) -> KheperaParams:
         """The env's parameters: this section without ``arena``."""
@@ -89,6 +92,10 @@ class KheperaConfig(KheperaParams):
     def validate(self, path: str) -> None:
         """Check the section (the physics are checked by ``KheperaParams`` itself)."""
         _check(bool(self.arena), f"{path}.arena", "must not be empty")
+        try:
+            self.random.check()
+        except ValueError as exc:
+            raise ConfigError(f"{path}.random.{exc}") from None
         _at_most(self.physics_substeps, 1 << 12, f"{path}.physics_substeps")
         _at_most(self.sensor_rays, 1 << 10, f"{path}.sensor_rays")
         _at_most(self.heading_bins, 1 << 12, f"{path}.heading_bins")
