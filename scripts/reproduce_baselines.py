@@ -6,15 +6,19 @@ episode over the first 50 episodes, averaged over 100 runs = 100 agents of one p
 The book's figure reads about 184 at alpha x 8 = 1.2 between its lambda = .92 (~181) and .84 (~194) curves.
 
 ``--protocol grid``: the table's cells, value function (table, tiles, som) x learner (td0_model, qlearning,
-sarsa) on each task with a base config, 20 held-out seeds from 1000: MountainCar/CartPole/Acrobot measure mean
-greedy evaluation return (``eval_return100``), the gridworld the greedy path length after training. Tasks
-whose base config (configs/<task>.yaml) does not exist yet are skipped and reported as not run.
+sarsa) x task (MountainCar, CartPole, Acrobot, the gridworld), each cell one population of 20 agents on the
+held-out seeds 1000-1019 trained by ``run_training``: the control tasks measure the greedy evaluation return
+(``eval_return100``, median [IQR], solved counts), the gridworld the paper's episodes to the optimal return and
+greedy paths (docs/results/gridworld.md). Base configs: ``cell_spec``. Each finished cell is merged into
+docs/results/baselines_raw_grid.json at once (the others kept), so ``--tasks/--values/--learners`` rerun a row.
 
 Every run writes docs/results/baselines_raw_<protocol>.json (a meta block, per-agent numbers, memory in floats
 per agent, wall time); ``--tables-only`` regenerates docs/results/baselines.md from the committed raw JSON.
+Tiles settings (configs/*_tiles.yaml) were tuned on seeds below 1000 only.
 
     .venv/bin/python scripts/reproduce_baselines.py --protocol book
-    .venv/bin/python scripts/reproduce_baselines.py --protocol grid --tasks mountaincar
+    .venv/bin/python scripts/reproduce_baselines.py --protocol grid
+    .venv/bin/python scripts/reproduce_baselines.py --protocol grid --tasks cartpole --values som
     .venv/bin/python scripts/reproduce_baselines.py --tables-only
 """
 
@@ -89,37 +93,286 @@ def run_book(agents: int) -> dict:
     }
 
 
-def run_grid(tasks: list[str], seeds: int) -> dict:
-    """Every (value, learner) cell on every task whose base config exists; a cell that cannot run says why."""
-    from somtd.config import ConfigError
+BUDGET_KEYS = ("steps", "episodes", "env.num_envs", "env.max_steps", "logging.eval_episodes")
+"""Keys a tiles cell copies from the task's SOM config, so both rows train and evaluate on the same budget."""
 
-    cells = []
+
+def _budget(cfg) -> list[str]:
+    """The ``BUDGET_KEYS`` of a loaded config as overrides."""
+    out = []
+    for key in BUDGET_KEYS:
+        obj = cfg
+        for part in key.split("."):
+            obj = getattr(obj, part)
+        out.append(f"{key}={obj}")
+    return out
+
+
+def cell_spec(task: str, value: str) -> tuple[Path, list[str]] | str:
+    """(config, overrides) of the (task, value) row's base, or why the value function does not fit the task.
+
+    The SOM rows read the task's own config (configs/<task>.yaml); the tiles rows of a control task read
+    configs/<task>_tiles.yaml with the SOM config's budget (``BUDGET_KEYS``); the gridworld's tiles row is
+    configs/gridworld.yaml with ``agent.value=tiles``; the table fits the gridworld only.
+    """
+    from somtd.config import load_config
+
+    base = ROOT / "configs" / f"{task}.yaml"
+    if value == "som":
+        return base, []
+    if task == "gridworld":
+        if value == "table":
+            return ROOT / "configs" / "gridworld_table.yaml", []
+        return base, ["agent.value=tiles", *GRID_TILES]
+    if value == "table":
+        return "n/a: a look-up table needs discrete states (the env has continuous observations)"
+    return ROOT / "configs" / f"{task}_tiles.yaml", _budget(load_config(str(base), []))
+
+
+GRID_TILES = ("agent.tiles.per_dim=17",)
+"""The gridworld's tiles: 8 tilings of 17 x 17 tiles over the 17 x 17 maze (a tile a cell wide; the
+offsets make neighbouring cells share tiles), alpha 0.5 (the default); no separate config."""
+
+
+def _per_agent_summary(a: dict) -> dict:
+    keys = ("seed", "episodes", "total_steps", "eval_return100", "solved_step", "failed")
+    keys += ("episodes_to_optimal", "greedy_length", "shortest_path")
+    return {k: a.get(k) for k in keys}
+
+
+def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | None) -> dict:
+    """One (task, value, learner) cell: ``seeds`` agents from seed 1000 as one population, via run_training."""
+    import tempfile
+
+    from somtd.config import ConfigError, load_config
+    from somtd.population import build_population, solo_configs
+    from somtd.run.training import run_training
+
+    cell: dict = {"task": task, "value": value, "learner": learner}
+    spec = cell_spec(task, value)
+    if isinstance(spec, str):
+        return {**cell, "status": spec}
+    config, extra = spec
+    ov = [*extra, f"agent.learner={learner}", f"agents={seeds}", f"seed={SEED0}"]
+    if num_envs is not None:
+        ov.append(f"env.num_envs={num_envs}")
+    cell.update(config=str(config.relative_to(ROOT)), overrides=ov)
+    try:
+        cfg = load_config(str(config), [*ov, "logging.tensorboard=false", "logging.image_every=0"])
+        t0 = time.perf_counter()
+        pop = build_population(solo_configs(cfg))
+        with tempfile.TemporaryDirectory() as tmp:
+            res = run_training(cfg, Path(tmp) / "run", progress=False, pop=pop)
+        wall = time.perf_counter() - t0
+    except (ConfigError, ValueError) as exc:
+        return {**cell, "status": f"n/a: {exc}"}
+    agents = [_per_agent_summary(a) for a in res.summary["agents"]]
+    cell.update(
+        status="ok",
+        meta=_meta(ov),
+        reward_threshold=getattr(pop.env, "reward_threshold", None),
+        num_envs=int(cfg.env.num_envs),
+        floats_per_agent=pop.value.num_parameters(),
+        wall_s=wall,
+        agents=agents,
+    )
+    return cell
+
+
+def _key(c: dict) -> tuple[str, str, str]:
+    return c["task"], c["value"], c["learner"]
+
+
+def run_grid(tasks: list[str], values: list[str], learners: list[str], seeds: int, num_envs: int | None) -> None:
+    """Run the cells and merge each into baselines_raw_grid.json as it finishes (other cells are kept)."""
+    path = RESULTS / "baselines_raw_grid.json"
     for task in tasks:
-        base = ROOT / "configs" / f"{task}.yaml"
-        if not base.exists():
-            cells.append({"task": task, "status": f"not run: configs/{task}.yaml does not exist yet"})
-            continue
-        for value in VALUES:
-            for learner in LEARNERS:
-                ov = [f"agent.value={value}", f"agent.learner={learner}", f"agents={seeds}", f"seed={SEED0}"]
-                cell = {"task": task, "value": value, "learner": learner, "overrides": ov}
-                try:
-                    pop, ls, wall = _train(str(base), ov)
-                except (ConfigError, ValueError) as exc:
-                    cell["status"] = f"not applicable: {exc}"
-                    cells.append(cell)
-                    continue
-                last = [statistics.mean([r.ret for r in ls.rows if r.agent == k][-100:]) for k in range(seeds)]
-                cell.update(
-                    status="ok",
-                    measure="mean return of the last 100 training episodes",
-                    per_agent=last,
-                    mean=statistics.mean(last),
-                    floats_per_agent=pop.value.num_parameters(),
-                    wall_s=wall,
-                )
-                cells.append(cell)
-    return {"meta": _meta([]), "seeds": list(range(SEED0, SEED0 + seeds)), "cells": cells}
+        for value in values:
+            for learner in learners:
+                cell = run_cell(task, value, learner, seeds, num_envs)
+                raw = json.loads(path.read_text()) if path.exists() else {"seeds": [], "cells": []}
+                raw["seeds"] = list(range(SEED0, SEED0 + seeds))
+                raw["cells"] = sorted([c for c in raw["cells"] if _key(c) != _key(cell)] + [cell], key=_order)
+                path.write_text(json.dumps(raw, indent=1) + "\n")
+                wall = f"{cell['wall_s']:.0f} s" if "wall_s" in cell else ""
+                print(f"{task} {value} {learner}: {cell['status'][:60]} {wall}", flush=True)
+
+
+def _order(c: dict) -> tuple[int, int, int]:
+    return TASKS.index(c["task"]), VALUES.index(c["value"]), LEARNERS.index(c["learner"])
+
+
+def quartiles(xs: list[float]) -> tuple[float, float, float]:
+    """Lower quartile, median, upper quartile (inclusive method, as scripts/results_tables.py)."""
+    if len(xs) == 1:
+        return xs[0], xs[0], xs[0]
+    q = statistics.quantiles(xs, n=4, method="inclusive")
+    return q[0], statistics.median(xs), q[2]
+
+
+def cell_figures(c: dict) -> dict:
+    """The figures of one ran cell: control tasks eval_return100 quartiles and solved counts; the gridworld
+    episodes to the optimal return (never: episodes + 1) and greedy paths that are shortest."""
+    agents = c["agents"]
+    out = {"n": len(agents), "failed": sum(bool(a["failed"]) for a in agents)}
+    if c["task"] == "gridworld":
+        never = max(a["episodes"] for a in agents) + 1
+        eto = [float(a["episodes_to_optimal"] or never) for a in agents]
+        out["q1"], out["median"], out["q3"] = quartiles(eto)
+        out["reached"] = sum(a["episodes_to_optimal"] is not None for a in agents)
+        out["greedy_optimal"] = sum(a["greedy_length"] == a["shortest_path"] for a in agents)
+        return out
+    ev = [a["eval_return100"] for a in agents]
+    out["q1"], out["median"], out["q3"] = quartiles(ev)
+    out["solved"] = sum(e >= c["reward_threshold"] for e in ev)
+    out["solved_training"] = sum(a["solved_step"] is not None for a in agents)
+    return out
+
+
+def _cell_text(c: dict | None) -> str:
+    if c is None:
+        return "not run"
+    if c["status"] != "ok":
+        return "n/a" if c["status"].startswith("n/a") else c["status"]
+    f = cell_figures(c)
+    n = f["n"]
+    fails = f", {f['failed']} failed" if f["failed"] else ""
+    if c["task"] == "gridworld":
+        core = (
+            f"{f['median']:g} [{f['q1']:g}-{f['q3']:g}] episodes, reached {f['reached']}/{n}, "
+            f"greedy optimal {f['greedy_optimal']}/{n}"
+        )
+    else:
+        core = f"{f['median']:.1f} [{f['q1']:.1f}, {f['q3']:.1f}], solved {f['solved']}/{n}"
+    return f"{core}{fails}<br>{c['floats_per_agent']} floats, {c['wall_s']:.0f} s"
+
+
+TASK_HEAD = {
+    "mountaincar": "MountainCar (40k steps)",
+    "cartpole": "CartPole (50k steps)",
+    "acrobot": "Acrobot (50k steps)",
+    "gridworld": "gridworld paper17 (100 episodes)",
+}
+LEARNER_NAME = {"td0_model": "TD(0) with a model", "qlearning": "Q-learning", "sarsa": "Sarsa(lambda)"}
+
+
+def _mwu(a: list[float], b: list[float]) -> float | None:
+    """Two-sided Mann-Whitney U p-value; None without scipy."""
+    try:
+        from scipy.stats import mannwhitneyu
+    except ImportError:
+        return None
+    if a == b or len(set(a + b)) == 1:
+        return 1.0
+    return float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+def _samples(c: dict) -> list[float]:
+    """Per-agent figure of a cell, oriented so that larger is better (returns; minus episodes to optimal)."""
+    if c["task"] == "gridworld":
+        never = max(a["episodes"] for a in c["agents"]) + 1
+        return [-float(a["episodes_to_optimal"] or never) for a in c["agents"]]
+    return [float(a["eval_return100"]) for a in c["agents"]]
+
+
+def som_vs_tiles(cells: list[dict]) -> list[dict]:
+    """Per (learner, task) with both a SOM and a tiles cell: which is better (median, Mann-Whitney p < 0.05)."""
+    ok = {_key(c): c for c in cells if c.get("status") == "ok"}
+    out = []
+    for le in LEARNERS:
+        for t in TASKS:
+            som, tiles = ok.get((t, "som", le)), ok.get((t, "tiles", le))
+            if som is None or tiles is None:
+                continue
+            a, b = _samples(som), _samples(tiles)
+            p = _mwu(a, b)
+            diff = statistics.median(a) - statistics.median(b)
+            winner = "som" if diff > 0 else "tiles" if diff < 0 else "tie"
+            significant = p is not None and p < 0.05 and winner != "tie"
+            out.append(
+                {
+                    "learner": le,
+                    "task": t,
+                    "winner": winner if significant else "no clear winner",
+                    "p": p,
+                    "som_floats": som["floats_per_agent"],
+                    "tiles_floats": tiles["floats_per_agent"],
+                }
+            )
+    return out
+
+
+def grid_section(g: dict) -> list[str]:
+    """The value x learner table, its reading and the cells that did not run, from the raw grid JSON."""
+    cells = g["cells"]
+    by = {_key(c): c for c in cells}
+    seeds = g["seeds"]
+    lines = [
+        f"Every cell is one population of {len(seeds)} agents, seeds {seeds[0]}-{seeds[-1]} (held out: the SOM "
+        "configs and the tiles settings were tuned on seeds below 1000; agent k uses seed 1000 + k), trained by "
+        "`run_training` as `somtd-train` does. Control tasks: the greedy evaluation return "
+        "(`eval_return100`, 100 greedy episodes on fresh seeds after training) as median [IQR] over the agents, "
+        "and *solved* = agents whose `eval_return100` reaches the env's `reward_threshold` (MountainCar -110, "
+        "CartPole 475, Acrobot -100), within the SOM config's step budget (E = 8 envs per agent). Gridworld: "
+        "the paper's measure as in [gridworld.md](gridworld.md), episodes to the first optimal return, median "
+        "[IQR] (never = 101), how many reached it, and how many greedy paths after training are shortest. "
+        "Under each cell: the value function's floats per agent and the cell's wall time (20 agents together, "
+        "one thread, this 2-core machine shared with other jobs).",
+        "",
+        "| value | learner | " + " | ".join(TASK_HEAD[t] for t in TASKS) + " |",
+        "| --- | --- |" + " --- |" * len(TASKS),
+    ]
+    for v in VALUES:
+        for le in LEARNERS:
+            row = [_cell_text(by.get((t, v, le))) for t in TASKS]
+            lines.append(f"| {v} | {LEARNER_NAME[le]} | " + " | ".join(row) + " |")
+    lines += ["", "### SOM against tiles under the same learner", ""]
+    cmp = som_vs_tiles(cells)
+    if cmp:
+        lines += ["| learner | task | better (median, Mann-Whitney p < 0.05) | p | SOM floats | tiles floats |"]
+        lines += ["| --- | --- | --- | --- | --- | --- |"]
+        for r in cmp:
+            p = "-" if r["p"] is None else f"{r['p']:.2g}"
+            lines.append(
+                f"| {LEARNER_NAME[r['learner']]} | {r['task']} | {r['winner']} | {p} | {r['som_floats']} "
+                f"| {r['tiles_floats']} |"
+            )
+        lines.append("")
+        for le in LEARNERS:
+            mine = [r for r in cmp if r["learner"] == le]
+            if not mine:
+                continue
+            wins = [r["task"] for r in mine if r["winner"] == "som"]
+            losses = [r["task"] for r in mine if r["winner"] == "tiles"]
+            smaller = [r["task"] for r in mine if r["winner"] == "som" and r["som_floats"] < r["tiles_floats"]]
+            verdict = "yes" if len(wins) >= 2 and len(smaller) == len(wins) else "no"
+            lines.append(
+                f"- {LEARNER_NAME[le]}: the SOM beats tiles on {len(wins)} of {len(mine)} tasks "
+                f"({', '.join(wins) or 'none'}), with fewer floats on {len(smaller)} of them; tiles beat the SOM "
+                f"on {', '.join(losses) or 'none'}. Goal (beats tiles on at least two tasks with less memory): "
+                f"**{verdict}**."
+            )
+        lines.append("")
+    else:
+        lines += ["No task has both a SOM and a tiles cell yet.", ""]
+    missing = [c for c in cells if c.get("status") != "ok" and not c["status"].startswith("n/a: a look-up")]
+    notes = [f"- {c['task']} {c['value']} {c['learner']}: {c['status']}" for c in missing]
+    notrun = [f"{t} {v} {le}" for t in TASKS for v in VALUES for le in LEARNERS if (t, v, le) not in by]
+    if notrun:
+        notes.append(f"- not run yet: {', '.join(notrun)}")
+    if notes:
+        lines += ["Cells that did not run:", "", *notes, ""]
+    lines += [
+        "*n/a*: a look-up table needs discrete states, which the control tasks do not have. Base configs: "
+        "SOM rows `configs/<task>.yaml` (MountainCar, CartPole, Acrobot, gridworld), tiles rows "
+        "`configs/<task>_tiles.yaml` with the SOM config's budget (`steps`, `episodes`, `env.num_envs`, "
+        "`env.max_steps`, `logging.eval_episodes`), the gridworld's tiles row `configs/gridworld.yaml` with "
+        "`agent.value=tiles agent.tiles.per_dim=17`, the table row `configs/gridworld_table.yaml`; each cell "
+        "sets only `agent.learner`. Every cell's config, overrides and commit are in "
+        "[`baselines_raw_grid.json`](baselines_raw_grid.json).",
+        "",
+    ]
+    return lines
 
 
 def tables() -> str:
@@ -150,33 +403,9 @@ def tables() -> str:
     grid = RESULTS / "baselines_raw_grid.json"
     lines += ["## Value function x learner", ""]
     if grid.exists():
-        g = json.loads(grid.read_text())
-        ran = [c for c in g["cells"] if c.get("status") == "ok"]
-        tasks = [t for t in TASKS if any(c["task"] == t for c in ran)]
-        lines += ["| value | learner | " + " | ".join(tasks) + " |", "| --- | --- |" + " --- |" * len(tasks)]
-        for v in VALUES:
-            for le in LEARNERS:
-                row = []
-                for t in tasks:
-                    c = next((c for c in ran if (c["task"], c["value"], c["learner"]) == (t, v, le)), None)
-                    row.append(f"{c['mean']:.1f} ({c['floats_per_agent']} floats, {c['wall_s']:.0f} s)" if c else "-")
-                lines.append(f"| {v} | {le} | " + " | ".join(row) + " |")
-        lines.append("")
-        for c in g["cells"]:
-            if c.get("status") != "ok":
-                who = f"{c.get('value', '')} {c.get('learner', '')}".strip()
-                lines.append(f"- {c['task']} {who}: {c['status']}")
-        lines.append("")
+        lines += grid_section(json.loads(grid.read_text()))
     else:
-        lines += [
-            "Not run yet: the table of value function (table, tiles, SOM) x learner (TD(0) with a model, "
-            "Q-learning, Sarsa(lambda)) over MountainCar, CartPole, Acrobot and the gridworld was not run: the "
-            "control tasks' base configs (configs/mountaincar.yaml, cartpole.yaml, acrobot.yaml) arrived at the "
-            "end of the session that wrote this file. `scripts/reproduce_baselines.py --protocol grid` fills it "
-            "in (20 held-out seeds from 1000 per cell, memory in floats per agent, wall time). So the issue's "
-            "goal (the SOM beats tiles under the same learner on at least two tasks) is not yet measured.",
-            "",
-        ]
+        lines += ["Not run yet: `scripts/reproduce_baselines.py --protocol grid` fills this section in.", ""]
     return "\n".join(lines)
 
 
@@ -187,12 +416,17 @@ def main() -> None:
     p.add_argument("--agents", type=int, default=100, help="runs of the book protocol (default 100)")
     p.add_argument("--seeds", type=int, default=20, help="held-out seeds per grid cell (default 20)")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
+    p.add_argument("--values", nargs="+", default=list(VALUES), choices=VALUES, help="grid rows to (re)run")
+    p.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=LEARNERS, help="grid rows to (re)run")
+    p.add_argument("--num-envs", type=int, default=None, help="override env.num_envs of every grid cell")
     p.add_argument("--tables-only", action="store_true", help="only regenerate baselines.md from the raw JSON")
     args = p.parse_args()
     torch.set_num_threads(1)
-    if not args.tables_only:
-        raw = run_book(args.agents) if args.protocol == "book" else run_grid(args.tasks, args.seeds)
-        (RESULTS / f"baselines_raw_{args.protocol}.json").write_text(json.dumps(raw, indent=1) + "\n")
+    if not args.tables_only and args.protocol == "book":
+        raw = run_book(args.agents)
+        (RESULTS / "baselines_raw_book.json").write_text(json.dumps(raw, indent=1) + "\n")
+    elif not args.tables_only:
+        run_grid(args.tasks, args.values, args.learners, args.seeds, args.num_envs)
     (RESULTS / "baselines.md").write_text(tables())
     print((RESULTS / "baselines.md").read_text())
 

@@ -5,6 +5,8 @@ Sarsa(lambda) learns MountainCar. The other kinds' population = solo cases are i
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+import json
 import statistics
 from pathlib import Path
 
@@ -96,3 +98,54 @@ def test_tiles_sarsa_learns_mountaincar_as_the_book() -> None:
     first = statistics.mean(r.length for r in ls.rows if r.episode == 1)
     last = statistics.mean(r.length for r in ls.rows if r.episode > 15)
     assert first > 400 and last < 250, (first, last)
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("reproduce_baselines", ROOT / "scripts" / "reproduce_baselines.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _cell(task: str, value: str, learner: str, figure: float, floats: int) -> dict:
+    agents = [
+        {"seed": 1000 + k, "episodes": 100, "eval_return100": figure + k, "solved_step": None, "failed": False}
+        for k in range(5)
+    ]
+    return {
+        "task": task,
+        "value": value,
+        "learner": learner,
+        "status": "ok",
+        "reward_threshold": figure + 3,
+        "floats_per_agent": floats,
+        "wall_s": 1.0,
+        "agents": agents,
+    }
+
+
+def test_grid_cells_merge_into_the_raw_json_and_the_verdict_reads_them(tmp_path: Path, monkeypatch) -> None:
+    pytest.importorskip("scipy")
+    mod = _script()
+    monkeypatch.setattr(mod, "RESULTS", tmp_path)
+    figures = {("cartpole", "som"): 200.0, ("cartpole", "tiles"): 100.0, ("acrobot", "som"): -90.0}
+    figures |= {("acrobot", "tiles"): -300.0, ("mountaincar", "som"): -200.0, ("mountaincar", "tiles"): -110.0}
+    floats = {"som": 500, "tiles": 8000}
+    monkeypatch.setattr(
+        mod, "run_cell", lambda t, v, le, s, e: _cell(t, v, le, figures.get((t, v), 0.0), floats.get(v, 1))
+    )
+    mod.run_grid(["cartpole", "acrobot", "mountaincar"], ["tiles", "som"], ["sarsa"], 5, None)
+    figures[("cartpole", "som")] = 50.0  # rerun one row: only its cells change
+    mod.run_grid(["cartpole"], ["som"], ["sarsa"], 5, None)
+    raw = json.loads((tmp_path / "baselines_raw_grid.json").read_text())
+    assert len(raw["cells"]) == 6
+    assert (
+        next(c for c in raw["cells"] if c["task"] == "cartpole" and c["value"] == "som")["agents"][0]["eval_return100"]
+        == 50.0
+    )
+    fig = mod.cell_figures(raw["cells"][0])  # sorted: mountaincar tiles first, eval -110 .. -106
+    assert (fig["q1"], fig["median"], fig["q3"], fig["solved"]) == (-109.0, -108.0, -107.0, 2)
+    cmp = {r["task"]: r["winner"] for r in mod.som_vs_tiles(raw["cells"])}
+    assert cmp == {"mountaincar": "tiles", "cartpole": "tiles", "acrobot": "som"}
+    text = "\n".join(mod.grid_section(raw))
+    assert "the SOM beats tiles on 1 of 3 tasks (acrobot)" in text and "**no**" in text
