@@ -14,11 +14,14 @@ callers keep their torch implementation (the batched ops are what a GPU is good 
   direct distance sum_k (x_k - w_k)^2 with ties to the lowest index; distances are summed in a different
   order from torch's ``bmm``, so results equal the torch loop to float rounding (~1e-7 relative per step), not
   bit for bit.
-- ``winner_search``: best-matching units for D <= ``SMALL_D``: the expanded score ||w||^2 - 2 x.w of one
-  sample against all N prototypes (D padded to 2, 4, 8 or 16, a compile-time constant, so every score
-  accumulates in a register) is built in a cache-resident row and reduced at once by a vectorised
-  integer min over packed (score bits, index) keys, so ties go to the lowest index and the [M, N] score
-  matrix is never written. NaN inputs are not supported (finite inputs only: a NaN score never wins).
+- ``winner_search``: best-matching units for D <= ``SMALL_D``, the generated kernels of ``_winner_kernels.py``
+  (see ``_winner_gen.py``): 4 samples in flight (2 at D > 8), each sample's D (padded to 2, 4, 8 or 16)
+  coordinates held as scalars, so every prototype coordinate loaded feeds 4 fused multiply-adds; per block of
+  64-128 neurons the scores ``||w||^2 - 2 x.w`` go to a cache-resident row and their minimum is reduced in
+  the same vectorised loop; the winner is the first index of the first block holding the lowest score (ties to
+  the lowest index). The [M, N] score matrix is never written. Scores are the same fma chain as a plain loop
+  over k (bit-identical values). NaN inputs are not supported (finite inputs only; the scan is bounded, so a
+  NaN cannot read out of range).
 
 Thread count: the online kernel runs on ``torch.get_num_threads()`` threads (capped by numba's pool), so
 ``--threads`` governs both; each map is computed by one thread, so results do not depend on the count. The
@@ -33,6 +36,8 @@ import numba
 import numpy as np
 import torch
 from numba import njit, prange
+
+from somtd.som._winner_kernels import KERNELS
 
 # Largest input dimension served by the fused winner search (the RL case); larger D goes to the matmul path.
 SMALL_D = 16
@@ -205,62 +210,8 @@ def online_rule(
         numba.set_num_threads(prev)
 
 
-@njit(inline="always")
-def _winner_impl(x, wt, wsq, idx, val, minus2, dp):
-    """Winner search with the prototype dimension padded to the compile-time constant ``dp``.
-
-    A constant trip count lets LLVM unroll the dimension loop, so each score accumulates in a register while the
-    neuron loop is vectorised (1.2-1.5x over a runtime D).
-    """
-    n_maps, m, d = x.shape
-    n = wt.shape[2]
-    row = np.empty(n, dtype=wt.dtype)  # [N]  one cache-resident score row
-    xm = np.zeros(dp, dtype=wt.dtype)  # [DP]  -2 x, zero-padded
-    for a in range(n_maps):
-        w = wt[a]  # [DP, N]
-        ws = wsq[a]  # [N]
-        for i in range(m):
-            for k in range(d):
-                xm[k] = minus2 * x[a, i, k]
-            for j in range(n):
-                s = ws[j]
-                for k in range(dp):
-                    s += xm[k] * w[k, j]
-                row[j] = s
-            c = _argmin_row(row)
-            idx[a, i] = c
-            val[a, i] = row[c]
-
-
-# One compiled variant per padded dimension (the constants below are compile-time globals for numba).
-_DP2, _DP4, _DP8, _DP16 = 2, 4, 8, 16
-
-
-@njit(cache=True, fastmath={"contract"}, nogil=True)
-def _winners_2(x, wt, wsq, idx, val, minus2):
-    """``_winner_impl`` for D <= 2."""
-    _winner_impl(x, wt, wsq, idx, val, minus2, _DP2)
-
-
-@njit(cache=True, fastmath={"contract"}, nogil=True)
-def _winners_4(x, wt, wsq, idx, val, minus2):
-    """``_winner_impl`` for 2 < D <= 4."""
-    _winner_impl(x, wt, wsq, idx, val, minus2, _DP4)
-
-
-@njit(cache=True, fastmath={"contract"}, nogil=True)
-def _winners_8(x, wt, wsq, idx, val, minus2):
-    """``_winner_impl`` for 4 < D <= 8."""
-    _winner_impl(x, wt, wsq, idx, val, minus2, _DP8)
-
-
-@njit(cache=True, fastmath={"contract"}, nogil=True)
-def _winners_16(x, wt, wsq, idx, val, minus2):
-    """``_winner_impl`` for 8 < D <= 16."""
-    _winner_impl(x, wt, wsq, idx, val, minus2, _DP16)
-
-
-_WINNERS = ((2, _winners_2), (4, _winners_4), (8, _winners_8), (16, _winners_16))
+# One kernel per padded dimension DP (2, 4, 8, 16), unrolled over DP and the samples in flight.
+_WINNERS = KERNELS
 
 
 def padded_dim(d: int) -> int:
@@ -282,5 +233,5 @@ def winner_search(x: np.ndarray, wt: np.ndarray, wsq: np.ndarray) -> tuple[np.nd
     idx = np.empty((a, m), dtype=np.int64)  # [A, M]
     val = np.empty((a, m), dtype=wt.dtype)  # [A, M]
     fn = dict(_WINNERS)[wt.shape[1]]
-    fn(x, wt, wsq, idx, val, wt.dtype.type(-2.0))
+    fn(x, wt, wsq, idx, val, wt.dtype.type(-2.0), wt.dtype.type(np.inf))
     return idx, val

@@ -162,6 +162,42 @@ def test_winner_kernel_negative_scores_and_large_d_fallback() -> None:
     assert torch.equal(winners(x, w)[0], torch.cdist(x.double(), w.double()).argmin(-1))
 
 
+def test_winner_kernels_file_is_generated() -> None:
+    """The committed unrolled kernels equal the generator's output (edit _winner_gen.py, then rerun it)."""
+    from somtd.som import _winner_gen
+
+    assert _winner_gen.TARGET.read_text() == _winner_gen.source()
+
+
+def _plain_winners(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """First index of the smallest squared distance, one sample and one neuron at a time (float64)."""
+    a, m, _ = x.shape
+    out = np.zeros((a, m), dtype=np.int64)  # [A, M]
+    for i in range(a):
+        for j in range(m):
+            best = np.inf
+            for k in range(w.shape[1]):
+                d2 = float(((x[i, j].astype(np.float64) - w[i, k]) ** 2).sum())
+                if d2 < best:
+                    best, out[i, j] = d2, k
+    return out
+
+
+@pytest.mark.parametrize("d", list(range(1, kernels.SMALL_D + 1)))
+def test_winner_kernel_random_ties_every_dimension(d: int) -> None:
+    """Integer-valued data (exact scores, many exact ties) at every D <= SMALL_D, N across the neuron-block
+    edges and M not a multiple of the samples in flight: the winner is the plain loop's lowest index."""
+    rng = np.random.default_rng(d)
+    for n, m in ((1, 3), (63, 5), (64, 6), (65, 7), (129, 9), (257, 2)):
+        x = rng.integers(0, 3, (2, m, d)).astype(np.float32)  # [A, M, D]
+        w = rng.integers(0, 3, (2, n, d)).astype(np.float32)  # [A, N, D]
+        idx, dist = winners(torch.from_numpy(x), torch.from_numpy(w))  # [A, M], [A, M]
+        ref = _plain_winners(x, w)  # [A, M]
+        np.testing.assert_array_equal(idx.numpy(), ref)
+        want = ((x - np.take_along_axis(w, ref[..., None], 1)) ** 2).sum(-1)  # [A, M]
+        np.testing.assert_array_equal(dist.numpy(), want)
+
+
 def test_kernel_thread_count_does_not_change_results() -> None:
     """Two threads (parallel over maps) give the same bits as one."""
     w, x, gd = _setup(4, 5, 5, 3, 140, seed=9)
