@@ -25,11 +25,13 @@ Tiles settings (configs/*_tiles.yaml) were tuned on seeds below 1000 only.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import math
 import platform
 import statistics
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -126,9 +128,13 @@ def cell_spec(task: str, value: str) -> tuple[Path, list[str]] | str:
         return base, ["agent.value=tiles", *GRID_TILES]
     if value == "table":
         return "n/a: a look-up table needs discrete states (the env has continuous observations)"
-    return ROOT / "configs" / f"{task}_tiles.yaml", _budget(load_config(str(base), []))
+    return ROOT / "configs" / f"{task}_tiles.yaml", [*_budget(load_config(str(base), [])), *TILES_GRID.get(task, ())]
 
 
+TILES_GRID = {"mountaincar": ("agent.tiles.alpha=0.6",)}
+"""Tiles overrides of the grid: mountaincar_tiles.yaml is the book's setting (E = 1, alpha 1.2); with the SOM
+config's E = 8 envs the eight envs' trace steps add up and alpha 1.2 diverges to the 200-step cap, so the grid
+uses alpha 0.6, the best of {0.3, 0.6, 1.2} on seeds 0-1 at E = 8 and 40k steps."""
 GRID_TILES = ("agent.tiles.per_dim=17",)
 """The gridworld's tiles: 8 tilings of 17 x 17 tiles over the 17 x 17 maze (a tile a cell wide; the
 offsets make neighbouring cells share tiles), alpha 0.5 (the default); no separate config."""
@@ -142,8 +148,6 @@ def _per_agent_summary(a: dict) -> dict:
 
 def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | None) -> dict:
     """One (task, value, learner) cell: ``seeds`` agents from seed 1000 as one population, via run_training."""
-    import tempfile
-
     from somtd.config import ConfigError, load_config
     from somtd.population import build_population, solo_configs
     from somtd.run.training import run_training
@@ -156,7 +160,8 @@ def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | No
     ov = [*extra, f"agent.learner={learner}", f"agents={seeds}", f"seed={SEED0}"]
     if num_envs is not None:
         ov.append(f"env.num_envs={num_envs}")
-    cell.update(config=str(config.relative_to(ROOT)), overrides=ov)
+    blob = subprocess.run(["git", "hash-object", str(config)], cwd=ROOT, capture_output=True, text=True).stdout
+    cell.update(config=str(config.relative_to(ROOT)), config_blob=blob.strip(), overrides=ov)
     try:
         cfg = load_config(str(config), [*ov, "logging.tensorboard=false", "logging.image_every=0"])
         t0 = time.perf_counter()
@@ -190,10 +195,14 @@ def run_grid(tasks: list[str], values: list[str], learners: list[str], seeds: in
         for value in values:
             for learner in learners:
                 cell = run_cell(task, value, learner, seeds, num_envs)
-                raw = json.loads(path.read_text()) if path.exists() else {"seeds": [], "cells": []}
-                raw["seeds"] = list(range(SEED0, SEED0 + seeds))
-                raw["cells"] = sorted([c for c in raw["cells"] if _key(c) != _key(cell)] + [cell], key=_order)
-                path.write_text(json.dumps(raw, indent=1) + "\n")
+                with open(Path(tempfile.gettempdir()) / "somtd_baselines_grid.lock", "w") as lock:  # rows in parallel
+                    fcntl.flock(lock, fcntl.LOCK_EX)
+                    raw = json.loads(path.read_text()) if path.exists() else {"seeds": [], "cells": []}
+                    raw["seeds"] = list(range(SEED0, SEED0 + seeds))
+                    raw["cells"] = sorted([c for c in raw["cells"] if _key(c) != _key(cell)] + [cell], key=_order)
+                    tmp = path.with_suffix(".tmp")
+                    tmp.write_text(json.dumps(raw, indent=1) + "\n")
+                    tmp.replace(path)
                 wall = f"{cell['wall_s']:.0f} s" if "wall_s" in cell else ""
                 print(f"{task} {value} {learner}: {cell['status'][:60]} {wall}", flush=True)
 
