@@ -333,7 +333,7 @@ def grid_section(g: dict) -> list[str]:
     ]
     for v in VALUES:
         for le in LEARNERS:
-            row = [_cell_text(by.get((t, v, le))) for t in TASKS]
+            row = ["n/a" if v == "table" and t != "gridworld" else _cell_text(by.get((t, v, le))) for t in TASKS]
             lines.append(f"| {v} | {LEARNER_NAME[le]} | " + " | ".join(row) + " |")
     lines += ["", "### SOM against tiles under the same learner", ""]
     cmp = som_vs_tiles(cells)
@@ -366,7 +366,8 @@ def grid_section(g: dict) -> list[str]:
         lines += ["No task has both a SOM and a tiles cell yet.", ""]
     missing = [c for c in cells if c.get("status") != "ok" and not c["status"].startswith("n/a: a look-up")]
     notes = [f"- {c['task']} {c['value']} {c['learner']}: {c['status']}" for c in missing]
-    notrun = [f"{t} {v} {le}" for t in TASKS for v in VALUES for le in LEARNERS if (t, v, le) not in by]
+    fits = [(t, v, le) for t in TASKS for v in VALUES for le in LEARNERS if v != "table" or t == "gridworld"]
+    notrun = [" ".join(k) for k in fits if k not in by]
     if notrun:
         notes.append(f"- not run yet: {', '.join(notrun)}")
     if notes:
@@ -378,7 +379,12 @@ def grid_section(g: dict) -> list[str]:
         "`env.max_steps`, `logging.eval_episodes`), the gridworld's tiles row `configs/gridworld.yaml` with "
         "`agent.value=tiles agent.tiles.per_dim=17`, the table row `configs/gridworld_table.yaml`; each cell "
         "sets only `agent.learner`. Every cell's config, overrides and commit are in "
-        "[`baselines_raw_grid.json`](baselines_raw_grid.json).",
+        "[`baselines_raw_grid.json`](baselines_raw_grid.json). The tiles settings (tilings, tiles per "
+        "dimension, hash size, alpha) were chosen for Sarsa(lambda) on seeds below 1000 (alpha: the best of "
+        "three values on two seeds) and are used unchanged under TD(0) and Q-learning; the SOM rows use the "
+        "SOM configs as committed when the cell ran (`config_blob` in the JSON). Wall times were measured "
+        "with several cells and other engineers' jobs sharing the 2 cores: compare them within a column only "
+        "roughly.",
         "",
     ]
     return lines
