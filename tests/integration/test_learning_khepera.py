@@ -12,6 +12,9 @@ from somtd.run.loop import initial_loop_state, train_steps
 
 ROOT = Path(__file__).resolve().parents[2]
 RAW = ROOT / "docs" / "results" / "khepera_raw.json"
+CONFIG = "khepera_fig6.yaml"
+"""The base config of khepera_raw.json's rows (``reproduce_khepera.py --part figure6``): figure 6's setting,
+the default khepera.yaml before issue 16 made it the driving robot."""
 SMALL = [
     "agent.som.rows=4",
     "agent.som.cols=4",
@@ -25,7 +28,7 @@ test alone, few enough to train in about 20 s on one core."""
 
 
 def _run(overrides):
-    cfg = load_config(ROOT / "configs" / "khepera.yaml", [*overrides, "logging.tensorboard=false"])
+    cfg = load_config(ROOT / "configs" / CONFIG, [*overrides, "logging.tensorboard=false"])
     pop = build_population(solo_configs(cfg))
     ls = initial_loop_state(pop)
     train_steps(pop, ls)
