@@ -454,7 +454,7 @@ def test_old_layout_file_with_new_and_old_overrides():
 @pytest.mark.parametrize(
     "text, frozen, overrides",
     [
-        (V01_KHEPERA, "khepera.yaml", ["env.khepera.forward_reward=5", "agents=2"]),
+        (V01_KHEPERA, "khepera_fig6.yaml", ["env.khepera.forward_reward=5", "agents=2"]),
         (V01_TABLE, "gridworld_table.yaml", ["agent.planning.steps=2", "agent.planning.buffer=99"]),
         (V01_GRID, "gridworld.yaml", ["consolidation.enabled=true"]),
     ],

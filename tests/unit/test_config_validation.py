@@ -109,7 +109,7 @@ def test_absurd_sizes_fail_in_milliseconds(override, key):
 def test_memory_estimate_grows_with_the_shapes_and_is_checked():
     small = load_config("gridworld.yaml", max_memory=0)
     assert 0 < estimate_memory_bytes(small) < 1 << 30
-    big = load_config("khepera.yaml", ["agents=4096", "env.num_envs=256"], max_memory=0)
+    big = load_config("khepera_fig6.yaml", ["agents=4096", "env.num_envs=256"], max_memory=0)
     need = estimate_memory_bytes(big)
     assert need > 100 * (1 << 30)  # 1M Khepera envs, 30x30 maps: far beyond a laptop
     with pytest.raises(ConfigError) as exc:
