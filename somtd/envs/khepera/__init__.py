@@ -35,9 +35,11 @@ _LAZY: dict[str, str] = {
     "KheperaModelPrediction": "somtd.envs.khepera.env",
     "KheperaParams": "somtd.envs.khepera.params",
     "KheperaState": "somtd.envs.khepera.env",
+    "RandomArenaParams": "somtd.envs.khepera.params",
     "builtin_arenas": "somtd.envs.khepera.arena",
     "load_arena": "somtd.envs.khepera.arena",
     "parse_arena": "somtd.envs.khepera.arena",
+    "random_arena": "somtd.envs.khepera.arena",
 }
 """Public name -> the module that defines it (imported on first access)."""
 
