@@ -30,6 +30,7 @@ from somtd.som import (
     grid_sq_dists,
     mean_neighbour_spacing,
     neighbourhood,
+    row_argmin,
     sq_distances,
     winners,
 )
@@ -104,6 +105,26 @@ class SomMapBase:
         z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
         return torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
 
+    def _soft_weights_(self, d2: torch.Tensor) -> torch.Tensor:
+        """Soft readout weights (softmax of ``_soft_logits``) [A, M, N], computed in place in ``d2`` [A, M, N].
+
+        The same floats as ``softmax(_soft_logits(d2))``, without the [A, M, N] temporary (``d2`` is consumed).
+        """
+        z = d2.mul_(-0.5 / self.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
+        z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
+        torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
+        return torch.softmax(z, dim=-1)  # [A, M, N]
+
+    def _h_rows(self, c: torch.Tensor) -> torch.Tensor:
+        """Neighbourhood rows h[a, m] = ``_h_tab[_h_idx[a], c[a, m]]`` [A, M, N] of winners ``c`` [A, M].
+
+        One ``index_select`` on the flattened table (a plain copy, the same floats as advanced indexing, which
+        costs several times more on CPU).
+        """
+        u, n, _ = self._h_tab.shape  # U, N
+        rows = (c if u == 1 else c + self._h_idx.view(-1, 1) * n).reshape(-1)  # [A*M]
+        return self._h_tab.view(u * n, n).index_select(0, rows).view(*c.shape, n)  # [A, M, N]
+
 
 class SomValueMap(SomMapBase):
     """A SOM value function for A agents: prototypes ``w`` [A, N, D] and output weights ``v`` [A, N]."""
@@ -128,8 +149,7 @@ class SomValueMap(SomMapBase):
         """
         if self.readout == "winner":
             return winners(obs, self.w)[0]  # [A, M]
-        d2 = sq_distances(obs, self.w)  # [A, M, N]
-        return torch.softmax(self._soft_logits(d2), dim=-1)  # [A, M, N]
+        return self._soft_weights_(sq_distances(obs, self.w))  # [A, M, N]
 
     def value_from(self, feat: torch.Tensor) -> torch.Tensor:
         """V [A, M] from ``features`` (with the current output weights)."""
@@ -145,7 +165,7 @@ class SomValueMap(SomMapBase):
         """
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         if self.readout == "winner":
-            h = self._h_tab[self._h_idx.view(-1, 1), feat] * m  # [A, M, N]
+            h = self._h_rows(feat).mul_(m)  # [A, M, N]
             before = torch.gather(self.v, 1, feat)  # [A, M]
             dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
         else:
@@ -167,14 +187,14 @@ class SomValueMap(SomMapBase):
             return self.update_from(self.features(obs), target, mask)  # [A, M]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         d2 = sq_distances(obs, self.w) if self.readout == "soft" else None  # [A, M, N]
-        c = winners(obs, self.w)[0] if d2 is None else d2.argmin(dim=-1)  # [A, M]
-        h = self._h_tab[self._h_idx.view(-1, 1), c] * m  # [A, M, N]
+        c = winners(obs, self.w)[0] if d2 is None else row_argmin(d2)  # [A, M]
+        h = self._h_rows(c).mul_(m)  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
             # eq. 7: each neuron moves toward the target by its neighbourhood weight
             dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
         else:
-            g = torch.softmax(self._soft_logits(d2), dim=-1) * m  # [A, M, N]
+            g = self._soft_weights_(d2).mul_(m)  # [A, M, N]
             before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
             # the readout's own weights share the TD error (semi-gradient of (y - V)^2): pulling every
             # neighbour toward y instead would drag the successor's neuron toward r + V(s') and drift down
