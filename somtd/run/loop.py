@@ -7,6 +7,9 @@ besides the value function and the env, so a checkpoint of it resumes a run.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
@@ -105,6 +108,41 @@ def initial_loop_state(pop: Population) -> LoopState:
     )
 
 
+_M_TRIM_THRESHOLD = -1  # glibc mallopt parameters (malloc.h)
+_M_MMAP_THRESHOLD = -3
+HEAP_KEEP_BYTES = 1 << 28
+"""Freed heap memory glibc keeps for reuse instead of returning it to the OS (see ``keep_freed_memory``)."""
+HEAP_MMAP_BYTES = 1 << 25
+"""Blocks up to this size come from the heap rather than their own mmap (glibc's largest allowed threshold)."""
+_heap_tuned = False
+
+
+def keep_freed_memory() -> bool:
+    """Let glibc keep freed memory for the next step instead of handing it back to the OS (once per process).
+
+    torch's CPU allocator frees every temporary at once, and glibc returns large freed blocks to the OS (each
+    block above its mmap threshold is unmapped; a freed heap top above the trim threshold is trimmed). Every
+    loop step then page-faults its [A, M, N] temporaries in again: ~300 minor faults per step at A x E = 1024
+    on CartPole, a third of the loop's CPU time. Raising both thresholds (``mallopt``) keeps the pages mapped;
+    it changes no result, only how much freed memory stays with the process (at most ``HEAP_KEEP_BYTES`` more).
+    A no-op (returns False) off Linux/glibc.
+    """
+    global _heap_tuned
+    if _heap_tuned:
+        return True
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    ok = bool(mallopt(_M_MMAP_THRESHOLD, HEAP_MMAP_BYTES)) and bool(mallopt(_M_TRIM_THRESHOLD, HEAP_KEEP_BYTES))
+    _heap_tuned = ok
+    return ok
+
+
 NO_LIMIT = 1 << 62
 """The budget of a limit that is off (``episodes: 0``, ``steps: 0``)."""
 
@@ -146,6 +184,7 @@ def train_steps(
     one consistent instant (a checkpoint is taken there).
     """
     env, learner = pop.env, pop.learner
+    keep_freed_memory()
     if ls.failed is None:
         ls.failed = torch.zeros(pop.num_agents, dtype=torch.bool)  # [A]
     if ls.agent_steps is None:
@@ -237,6 +276,7 @@ __all__ = [
     "agents_done",
     "budgets",
     "initial_loop_state",
+    "keep_freed_memory",
     "nonfinite_agents",
     "train_steps",
 ]
