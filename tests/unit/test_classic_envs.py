@@ -153,3 +153,27 @@ def test_registry_builds_and_refuses():
         build("acrobot", num_agents=1, num_envs=1, max_steps=None, seeds=torch.tensor([0]), options={"bogus": 1})
     with pytest.raises(ValueError, match="unknown env 'pendulum'"):
         build("pendulum", num_agents=1, num_envs=1, max_steps=None, seeds=torch.tensor([0]), options={})
+
+
+@pytest.mark.parametrize(("agents", "envs", "max_steps"), [(1, 257, None), (3, 7, 9)])
+def test_cartpole_fused_step_equals_torch_step(agents, envs, max_steps):
+    """The CPU fused step (kernels.cartpole_step) gives the torch path's floats bit for bit, resets included."""
+    from somtd.envs.classic.common import ClassicControlEnv
+
+    env = CartPole(agents, envs, max_steps, torch.arange(3, 3 + agents))
+    gen = torch.Generator().manual_seed(agents)
+    fast, slow = env.reset()[0], env.reset()[0]
+    resets = truncations = 0
+    for _ in range(120):
+        acts = torch.randint(0, 2, (agents, envs), generator=gen)  # [A, E]
+        rf, rs = env.step(fast, acts), ClassicControlEnv.step(env, slow, acts)
+        for name in ("obs", "next_obs", "reward", "terminated", "truncated"):
+            assert torch.equal(getattr(rf, name), getattr(rs, name)), name
+        assert torch.equal(rf.info["t"], rs.info["t"])
+        assert torch.equal(rf.state.s.view(torch.int64), rs.state.s.view(torch.int64))  # bits, -0.0 included
+        assert torch.equal(rf.state.t, rs.state.t) and torch.equal(rf.state.episode, rs.state.episode)
+        resets += int((rf.terminated | rf.truncated).sum())
+        truncations += int(rf.truncated.sum())
+        fast, slow = rf.state, rs.state
+    assert resets > envs  # every env restarted at least once on average
+    assert (truncations > 0) == (max_steps is not None)

@@ -22,9 +22,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
-from somtd.envs.classic.common import ClassicControlEnv
+from somtd.envs.base import StepResult
+from somtd.envs.classic import kernels
+from somtd.envs.classic.common import ENV_INDEX_BITS, ClassicControlEnv, ClassicState
+from somtd.rng import STREAM_RESET
 
 GRAVITY = 9.8
 MASSCART = 1.0
@@ -37,6 +41,11 @@ TAU = 0.02
 THETA_THRESHOLD = 12 * 2 * math.pi / 360
 """12 degrees in radians, as Gymnasium computes it."""
 X_THRESHOLD = 2.4
+_KERNEL_CONSTS = np.array(
+    [FORCE_MAG, POLEMASS_LENGTH, TOTAL_MASS, MASSPOLE, LENGTH, GRAVITY, TAU, X_THRESHOLD, THETA_THRESHOLD]
+)
+"""The constants of ``kernels.cartpole_step`` in its order (the same doubles as the torch expressions')."""
+_RESET_KEY = np.uint64(kernels.stream_key(STREAM_RESET))
 X_DOT_BOUND = 3.0
 """Clip bound of the scaled cart velocity (m/s)."""
 THETA_DOT_BOUND = 3.5
@@ -84,6 +93,58 @@ class CartPole(ClassicControlEnv):
             theta + TAU * theta_dot,  # [...]
             theta_dot + TAU * thetaacc,  # [...]
         )
+
+    def step(self, state: ClassicState, actions: torch.Tensor) -> StepResult:
+        """``ClassicControlEnv.step``; on CPU with integer actions one fused pass (``kernels.cartpole_step``).
+
+        The fused pass gives the same floats as the torch path (``cos``/``sin`` still come from torch, on the
+        same tensor); CUDA and other action dtypes take the torch path.
+        """
+        if self.device.type != "cpu" or actions.dtype not in (torch.int64, torch.int32) or self.state_dim != 4:
+            return super().step(state, actions)
+        theta = state.s.unbind(-1)[2]  # [A, E], the view the torch path takes cos/sin of
+        cos_t = torch.cos(theta).reshape(-1)  # [A*E]
+        sin_t = torch.sin(theta).reshape(-1)  # [A*E]
+        a_n, e_n = state.t.shape
+        s_cm = state.s.movedim(-1, 0).reshape(4, -1)  # [n, A*E] (a view when component-major)
+        f64 = {"dtype": torch.float64}
+        s_new = torch.empty((4, a_n, e_n), **f64)  # [n, A, E]
+        next_obs = torch.empty((a_n, e_n, 4), dtype=torch.float32)  # [A, E, D]
+        obs = torch.empty((a_n, e_n, 4), dtype=torch.float32)  # [A, E, D]
+        terminated = torch.empty((a_n, e_n), dtype=torch.bool)  # [A, E]
+        truncated = torch.empty((a_n, e_n), dtype=torch.bool)  # [A, E]
+        t_info = torch.empty((a_n, e_n), dtype=torch.int64)  # [A, E]
+        t_out = torch.empty((a_n, e_n), dtype=torch.int64)  # [A, E]
+        episode_out = torch.empty((a_n, e_n), dtype=torch.int64)  # [A, E]
+        kernels.cartpole_step(
+            s_cm.numpy(),
+            cos_t.numpy(),
+            sin_t.numpy(),
+            actions.to(torch.int64).reshape(-1).numpy(),
+            state.t.reshape(-1).numpy(),
+            state.episode.reshape(-1).numpy(),
+            self.seeds.numpy(),
+            e_n,
+            self.max_steps,
+            _RESET_KEY,
+            ENV_INDEX_BITS,
+            _KERNEL_CONSTS,
+            self._start_low.numpy(),
+            self._start_span.numpy(),
+            self._obs_low.numpy(),
+            self._obs_inv_span.numpy(),
+            s_new.view(4, -1).numpy(),
+            next_obs.view(-1, 4).numpy(),
+            obs.view(-1, 4).numpy(),
+            terminated.view(-1).numpy(),
+            truncated.view(-1).numpy(),
+            t_info.view(-1).numpy(),
+            t_out.view(-1).numpy(),
+            episode_out.view(-1).numpy(),
+        )
+        reward = torch.ones((a_n, e_n), dtype=torch.float32)  # [A, E]
+        new = ClassicState(s=s_new.movedim(0, -1), t=t_out, episode=episode_out)
+        return StepResult(new, obs, next_obs, reward, terminated, truncated, {"t": t_info})
 
     def _terminal(self, s: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """Cart off the track or pole past 12 degrees: [...] bool."""
