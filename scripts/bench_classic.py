@@ -1,12 +1,17 @@
 """Benchmark the native CartPole env against Gymnasium's own vector envs: env-steps/s, one thread, one process.
 
 Usage: .venv/bin/python scripts/bench_classic.py [--envs 16384] [--sync-envs 256] [--steps 200] [--repeats 7]
-                                                   [--device cpu] [--quick]
+                                                   [--device cpu] [--quick] [--json PATH]
        .venv/bin/python scripts/bench_classic.py --loop [--agents 16] [--loop-envs 64] [--loop-steps 100]
+       .venv/bin/python scripts/bench_classic.py --all [--loop-configs 1x1024,16x64] --json PATH
+       .venv/bin/python scripts/bench_classic.py --table PATH    (BENCHMARKS.md's tables from a JSON)
 
 Candidates (each steps its envs with uniformly random actions drawn beforehand, auto-reset included):
   native          somtd.envs.classic.CartPole, A=1 x E=--envs, env.step (float64 state, scaled float32 obs,
-                  next_obs and obs, auto-reset by mask, counter-based start states)
+                  next_obs and obs, auto-reset by mask, counter-based start states): on CPU the fused numba
+                  step (``somtd.envs.classic.kernels``)
+  native-torch    the same env through the generic torch step (``ClassicControlEnv.step``, what CUDA runs):
+                  the same floats bit for bit
   native+model    the same plus env.model(state) before every step (what TD(0) with a model pays per step)
   numpy-vector    gymnasium.make_vec("CartPole-v1", num_envs=--envs, vectorization_mode="vector_entry_point"):
                   Gymnasium's NumPy CartPoleVectorEnv
@@ -20,21 +25,33 @@ rates are printed too). ``--quick`` is a seconds-long smoke run for CI (small E,
 ``--loop`` times the whole SOM-TD(0) training loop instead (``somtd.run.loop.train_steps`` on configs/cartpole.yaml
 with A = --agents x E = --loop-envs: env.model look-ahead, soft-readout values of the K successors, epsilon-greedy
 act, env.step, the TD(0) update with prototype refinement, episode bookkeeping) in agent-steps/s (A x E env steps
-per loop step), after a warm-up, CPU time of this process, median of --repeats.
+per loop step), after a warm-up, CPU time of this process, median of --repeats. ``--all`` runs the env
+comparison and then the loop at each A x E of ``--loop-configs``. ``--json PATH`` writes the figures with the
+machine (CPU, torch, load average before and after) as raw JSON; ``--table PATH`` prints the markdown tables
+that BENCHMARKS.md quotes from such a JSON.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import gymnasium
 import numpy as np
 import torch
 
 from somtd.envs.classic import CartPole
+from somtd.envs.classic.common import ClassicControlEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench_util import fmt_rate, machine_info, markdown_table  # noqa: E402
 
 
 def _timed(fn: Callable[[], None]) -> tuple[float, float]:
@@ -44,8 +61,8 @@ def _timed(fn: Callable[[], None]) -> tuple[float, float]:
     return time.process_time() - c0, time.perf_counter() - w0
 
 
-def bench_loop(agents: int, envs: int, steps: int, repeats: int, device: str) -> None:
-    """Print the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``)."""
+def bench_loop(agents: int, envs: int, steps: int, repeats: int, device: str) -> dict[str, Any]:
+    """Print and return the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``)."""
     from somtd.config import load_config
     from somtd.population import build_population, solo_configs
     from somtd.run.loop import initial_loop_state, train_steps
@@ -70,6 +87,17 @@ def bench_loop(agents: int, envs: int, steps: int, repeats: int, device: str) ->
         f"{steps} steps x {repeats} repeats"
     )
     print(f"agent-steps/s (cpu) {n / statistics.median(cpu):,.0f}   (wall) {n / statistics.median(wall):,.0f}")
+    return {
+        "agents": agents,
+        "envs": envs,
+        "steps": steps,
+        "repeats": repeats,
+        "map": f"{som.rows}x{som.cols}",
+        "agent_steps_per_s_cpu": n / statistics.median(cpu),
+        "agent_steps_per_s_wall": n / statistics.median(wall),
+        "cpu_s": cpu,
+        "wall_s": wall,
+    }
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -84,15 +112,42 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--agents", type=int, default=16, help="--loop: A")
     p.add_argument("--loop-envs", type=int, default=64, help="--loop: E per agent")
     p.add_argument("--loop-steps", type=int, default=100, help="--loop: loop steps per timing")
+    p.add_argument("--all", action="store_true", help="the env comparison, then the loop at each --loop-configs")
+    p.add_argument("--loop-configs", default="1x1024,16x64", help="--all: A x E of the loop timings")
+    p.add_argument("--json", metavar="PATH", help="write the figures and the machine as raw JSON")
+    p.add_argument("--table", metavar="PATH", help="print BENCHMARKS.md's tables from a --json file and exit")
     args = p.parse_args(argv)
+    if args.table:
+        print(tables(json.loads(Path(args.table).read_text())))
+        return
+    configs = []
+    for item in args.loop_configs.split(","):
+        try:
+            a, e = (int(v) for v in item.lower().split("x"))
+        except ValueError:
+            p.exit(2, f"error: --loop-configs: expected AxE items such as 1x1024, got {item!r}\n")
+        configs.append((a, e))
     if args.quick:
         args.envs, args.sync_envs, args.steps, args.repeats = 1024, 16, 20, 2
+        args.agents, args.loop_envs, args.loop_steps = 2, 8, 10
+        configs = [(2, 8)]
     torch.set_num_threads(1)
+    out: dict[str, Any] = {"machine": machine_info(), "command": " ".join(sys.argv), "threads": 1}
     if args.loop:
-        if args.quick:
-            args.agents, args.loop_envs, args.loop_steps = 2, 8, 10
-        bench_loop(args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device)
-        return
+        out["loop"] = [bench_loop(args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device)]
+    else:
+        out["env"] = bench_env(args)
+        if args.all:
+            out["loop"] = [bench_loop(a, e, args.loop_steps, args.repeats, args.device) for a, e in configs]
+    out["loadavg_after"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+        print(f"wrote {args.json}")
+
+
+def bench_env(args: argparse.Namespace) -> dict[str, Any]:
+    """Print and return the env comparison (native, native-torch, native+model, numpy-vector, sync)."""
     dev = torch.device(args.device)
     e, es, n = args.envs, args.sync_envs, args.steps
     gen = torch.Generator().manual_seed(0)
@@ -101,13 +156,19 @@ def main(argv: list[str] | None = None) -> None:
     acts_sync = np.random.default_rng(1).integers(0, 2, (n, es))  # [T, E_sync]
 
     native = CartPole(1, e, None, torch.tensor([0]), device=dev)
-    box: dict[str, object] = {"native": native.reset()[0], "model": native.reset()[0]}
+    box: dict[str, object] = {"native": native.reset()[0], "torch": native.reset()[0], "model": native.reset()[0]}
 
     def run_native() -> None:
         st = box["native"]
         for i in range(n):
             st = native.step(st, acts[i]).state
         box["native"] = st
+
+    def run_native_torch() -> None:
+        st = box["torch"]
+        for i in range(n):
+            st = ClassicControlEnv.step(native, st, acts[i]).state
+        box["torch"] = st
 
     def run_native_model() -> None:
         st = box["model"]
@@ -136,6 +197,7 @@ def main(argv: list[str] | None = None) -> None:
 
     cands: dict[str, tuple[Callable[[], None], int]] = {
         "native": (run_native, e),
+        "native-torch": (run_native_torch, e),
         "native+model": (run_native_model, e),
         "numpy-vector": (run_vec, e),
         "sync": (run_sync, es),
@@ -155,12 +217,64 @@ def main(argv: list[str] | None = None) -> None:
         f"{n} steps x {args.repeats} interleaved repeats"
     )
     print(f"{'candidate':<14} {'E':>7} {'steps/s (cpu)':>15} {'steps/s (wall)':>15} {'native / it (cpu)':>18}")
+    res: dict[str, Any] = {
+        "gymnasium": gymnasium.__version__,
+        "device": str(dev),
+        "steps": n,
+        "repeats": args.repeats,
+        "candidates": {},
+    }
     for k, (_, envs) in cands.items():
         rate_c = envs * n / statistics.median(cpu[k])
         rate_w = envs * n / statistics.median(wall[k])
         # paired per repeat: native rate over this candidate's rate
         ratio = statistics.median((e / nc) / (envs / kc) for nc, kc in zip(cpu["native"], cpu[k], strict=True))
         print(f"{k:<14} {envs:>7} {rate_c:>15,.0f} {rate_w:>15,.0f} {ratio:>17.2f}x")
+        res["candidates"][k] = {
+            "envs": envs,
+            "steps_per_s_cpu": rate_c,
+            "steps_per_s_wall": rate_w,
+            "native_over_it_cpu": ratio,
+            "cpu_s": cpu[k],
+            "wall_s": wall[k],
+        }
+    return res
+
+
+LABELS = {
+    "native": "native `step` (fused CPU kernel)",
+    "native-torch": "native `step`, torch path (`ClassicControlEnv.step`, what CUDA runs)",
+    "native+model": "native `model` + `step`",
+    "numpy-vector": "Gymnasium NumPy `CartPoleVectorEnv` (`vector_entry_point`)",
+    "sync": "`SyncVectorEnv`",
+}
+
+
+def tables(data: dict[str, Any]) -> str:
+    """BENCHMARKS.md's markdown tables (env comparison, loop) from a ``--json`` file's contents."""
+    m = data["machine"]
+    parts = [
+        f"Machine: {m['cpu']}, {m['nproc']} cores, torch {m['torch']}, load average {m['loadavg']} before and "
+        f"{data.get('loadavg_after', 'n/a')} after; {data.get('threads', 1)} thread; command `{data['command']}`."
+    ]
+    if "env" in data:
+        env = data["env"]
+        rows = [
+            [LABELS.get(k, k), f"{c['envs']:,}", fmt_rate(c["steps_per_s_cpu"]), f"{c['native_over_it_cpu']:.2f}x"]
+            for k, c in env["candidates"].items()
+        ]
+        parts.append(
+            f"Env-steps/s, gymnasium {env['gymnasium']}, {env['steps']} steps x {env['repeats']} interleaved repeats:"
+            "\n\n" + markdown_table(["candidate", "E", "env-steps/s (cpu)", "native / it"], rows)
+        )
+    if "loop" in data:
+        rows = [[f"{r['agents']} x {r['envs']}", r["map"], fmt_rate(r["agent_steps_per_s_cpu"])] for r in data["loop"]]
+        steps = {r["steps"] for r in data["loop"]}
+        parts.append(
+            f"SOM-TD(0) CartPole loop, {'/'.join(map(str, sorted(steps)))} loop steps x {data['loop'][0]['repeats']} "
+            "repeats after a warm-up:\n\n" + markdown_table(["A x E", "map", "agent-steps/s (cpu)"], rows)
+        )
+    return "\n\n".join(parts)
 
 
 if __name__ == "__main__":

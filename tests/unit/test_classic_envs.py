@@ -157,7 +157,7 @@ def test_registry_builds_and_refuses():
 
 @pytest.mark.parametrize(("agents", "envs", "max_steps"), [(1, 257, None), (3, 7, 9)])
 def test_cartpole_fused_step_equals_torch_step(agents, envs, max_steps):
-    """The CPU fused step (kernels.cartpole_step) gives the torch path's floats bit for bit, resets included."""
+    """The CPU fused step and model (kernels) give the torch path's floats bit for bit, resets included."""
     from somtd.envs.classic.common import ClassicControlEnv
 
     env = CartPole(agents, envs, max_steps, torch.arange(3, 3 + agents))
@@ -166,6 +166,9 @@ def test_cartpole_fused_step_equals_torch_step(agents, envs, max_steps):
     resets = truncations = 0
     for _ in range(120):
         acts = torch.randint(0, 2, (agents, envs), generator=gen)  # [A, E]
+        mf, ms = env.model(fast), ClassicControlEnv.model(env, slow)
+        for name in ("next_obs", "reward", "terminated", "valid"):
+            assert torch.equal(getattr(mf, name), getattr(ms, name)), name
         rf, rs = env.step(fast, acts), ClassicControlEnv.step(env, slow, acts)
         for name in ("obs", "next_obs", "reward", "terminated", "truncated"):
             assert torch.equal(getattr(rf, name), getattr(rs, name)), name

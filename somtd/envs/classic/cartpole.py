@@ -25,7 +25,7 @@ import math
 import numpy as np
 import torch
 
-from somtd.envs.base import StepResult
+from somtd.envs.base import ModelPrediction, StepResult
 from somtd.envs.classic import kernels
 from somtd.envs.classic.common import ENV_INDEX_BITS, ClassicControlEnv, ClassicState
 from somtd.rng import STREAM_RESET
@@ -145,6 +145,33 @@ class CartPole(ClassicControlEnv):
         reward = torch.ones((a_n, e_n), dtype=torch.float32)  # [A, E]
         new = ClassicState(s=s_new.movedim(0, -1), t=t_out, episode=episode_out)
         return StepResult(new, obs, next_obs, reward, terminated, truncated, {"t": t_info})
+
+    def model(self, state: ClassicState) -> ModelPrediction:
+        """``ClassicControlEnv.model``; on CPU one fused pass (``kernels.cartpole_model``), the same floats."""
+        if self.device.type != "cpu" or self.num_actions != 2:
+            return super().model(state)
+        theta = state.s.unbind(-1)[2]  # [A, E]
+        cos_t = torch.cos(theta).reshape(-1)  # [A*E]
+        sin_t = torch.sin(theta).reshape(-1)  # [A*E]
+        a_n, e_n = state.s.shape[:-1]
+        next_obs = torch.empty((a_n, e_n, 2, 4), dtype=torch.float32)  # [A, E, K, D]
+        term = torch.empty((a_n, e_n, 2), dtype=torch.bool)  # [A, E, K]
+        kernels.cartpole_model(
+            state.s.movedim(-1, 0).reshape(4, -1).numpy(),
+            cos_t.numpy(),
+            sin_t.numpy(),
+            _KERNEL_CONSTS,
+            self._obs_low.numpy(),
+            self._obs_inv_span.numpy(),
+            next_obs.view(-1, 2, 4).numpy(),
+            term.view(-1, 2).numpy(),
+        )
+        return ModelPrediction(
+            next_obs=next_obs,  # [A, E, K, D]
+            reward=torch.ones((a_n, e_n, 2), dtype=torch.float32),  # [A, E, K]
+            terminated=term,  # [A, E, K]
+            valid=torch.ones((a_n, e_n, 2), dtype=torch.bool),  # [A, E, K]
+        )
 
     def _terminal(self, s: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """Cart off the track or pole past 12 degrees: [...] bool."""

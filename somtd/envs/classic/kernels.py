@@ -152,3 +152,48 @@ def cartpole_step(
                 obs[i, d] = next_obs[i, d]
             t_out[i] = ti
             episode_out[i] = episode[i]
+
+
+@njit(cache=True, nogil=True)
+def cartpole_model(s, cos_t, sin_t, consts, obs_low, obs_inv_span, next_obs, terminated):
+    """The successor of both actions of N envs: ``next_obs`` [N, 2, 4] float32, ``terminated`` [N, 2] bool.
+
+    The same arithmetic as ``cartpole_step`` (and as the torch model) for action 0 (push left) and 1 (right).
+    """
+    force_mag, pml, total_mass, masspole, length, gravity, tau, x_thr, th_thr = (
+        consts[0],
+        consts[1],
+        consts[2],
+        consts[3],
+        consts[4],
+        consts[5],
+        consts[6],
+        consts[7],
+        consts[8],
+    )
+    n = s.shape[1]
+    for i in range(n):
+        x = s[0, i]
+        x_dot = s[1, i]
+        theta = s[2, i]
+        theta_dot = s[3, i]
+        c = cos_t[i]
+        sn = sin_t[i]
+        denom = (-(((c * c) * masspole) / total_mass) + 4.0 / 3.0) * length
+        nxt0 = x + tau * x_dot
+        nxt2 = theta + tau * theta_dot
+        term = abs(nxt0) > x_thr or abs(nxt2) > th_thr
+        for k in range(2):
+            force = force_mag if k == 1 else -force_mag
+            temp = ((theta_dot * theta_dot) * pml * sn + force) / total_mass
+            thetaacc = (sn * gravity - c * temp) / denom
+            xacc = -(((thetaacc * pml) * c) / total_mass) + temp
+            nxt = (nxt0, x_dot + tau * xacc, nxt2, theta_dot + tau * thetaacc)
+            terminated[i, k] = term
+            for d in range(4):
+                y = (nxt[d] - obs_low[d]) * obs_inv_span[d]
+                if y < 0.0:
+                    y = 0.0
+                elif y > 1.0:
+                    y = 1.0
+                next_obs[i, k, d] = np.float32(y)
