@@ -225,24 +225,38 @@ class PlanningTD0(TD0Model):
             return
         p = self.planning_steps
         idx = self._draw_indices()  # [A, P*M]  every backup's slots, one draw
-        allb = self._gather(idx)  # obs [A, P*M, D], next_obs [A, P*M, K, D], ... [A, P*M, K]
-        a, _, k, d = allb["next_obs"].shape  # A, P*M, K, D
+        buf = self._buf
+        a, _, k, d = buf["next_obs"].shape  # A, B, K, D
+        # only what the backups read: the rewards, flags and features (not the remembered states themselves)
+        allb = {key: self._gather_feat(buf[key], idx) for key in ("reward", "terminated", "valid")}  # [A, P*M, K]
         if self._fbuf is not None:
             f_obs_all = self._gather_feat(self._fbuf["obs"], idx)  # [A, P*M(, N)]
             f_next_all = self._gather_feat(self._fbuf["next_obs"], idx)  # [A, P*M, K(, N)]
             f_next_all = f_next_all.reshape(a, -1, *f_next_all.shape[3:])  # [A, P*M*K(, N)]
         else:
-            states = torch.cat((allb["next_obs"].reshape(a, p * m * k, d), allb["obs"]), dim=1)  # [A, P*M*(K+1), D]
+            nxt = self._gather_feat(buf["next_obs"], idx).reshape(a, p * m * k, d)  # [A, P*M*K, D]
+            states = torch.cat((nxt, self._gather_feat(buf["obs"], idx)), dim=1)  # [A, P*M*(K+1), D]
             feats = value.features(states)  # [A, P*M*(K+1)(, N)]
             f_next_all, f_obs_all = feats[:, : p * m * k], feats[:, p * m * k :]  # [A, P*M*K(, N)], [A, P*M(, N)]
-        draws = [{key: t[:, j * m : (j + 1) * m] for key, t in allb.items()} for j in range(p)]
-        for j, b in enumerate(draws):
-            f_next = f_next_all[:, j * m * k : (j + 1) * m * k]  # [A, M*K(, N)]
-            f_obs = f_obs_all[:, j * m : (j + 1) * m]  # [A, M(, N)]
-            v_next = value.value_from(f_next).view(a, m, k)  # [A, M, K]
-            q = self._q_from(v_next, b["reward"], b["terminated"])  # [A, M, K]  as in ``score``
-            y, ok = self._backup(q, b["valid"], lambda f=f_obs: value.value_from(f), mask)  # [A, M], [A, M]
-            value.update_from(f_obs, y, ok)  # [A, M]
+        gamma = self.gamma.view(-1, 1, 1)  # [A, 1, 1]
+        # the parts of every backup that do not depend on the output weights, for all P backups at once
+        can = mask.repeat(1, p) & allb["valid"].any(dim=-1)  # [A, P*M]
+        for j in range(p):
+            rows, rows_k = slice(j * m, (j + 1) * m), slice(j * m * k, (j + 1) * m * k)
+            f_obs = f_obs_all[:, rows]  # [A, M(, N)]
+            v_next = value.value_from(f_next_all[:, rows_k]).view(a, m, k)  # [A, M, K]
+            # ``score``'s arithmetic (``_q_from``) and ``_backup``'s, with scalar fills (the same floats)
+            q = gamma * torch.where(allb["terminated"][:, rows], 0.0, v_next)  # [A, M, K]
+            if self.model_reward:
+                q = q + allb["reward"][:, rows]  # [A, M, K]
+            y = torch.where(allb["valid"][:, rows], q, -torch.inf).amax(dim=-1)  # [A, M]
+            ok = can[:, rows]  # [A, M]
+            v_obs = value.value_from(f_obs) if self.lower_only else None  # [A, M]
+            if v_obs is not None:
+                ok = ok & (y < v_obs)  # [A, M]
+            y = torch.where(ok, y, 0.0)  # [A, M]
+            # V(s) before the update is v_obs where the backup applies (see ``update_from``)
+            value.update_from(f_obs, y, ok, before=None if v_obs is None else torch.where(ok, v_obs, 0.0))
 
     @staticmethod
     def _gather_feat(f: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

@@ -157,20 +157,27 @@ class SomValueMap(SomMapBase):
             return torch.gather(self.v, 1, feat)  # [A, M]
         return torch.bmm(feat, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
 
-    def update_from(self, feat: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def update_from(
+        self, feat: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, before: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Eq. 7 for states given by their ``features``, toward ``target`` [A, M] where ``mask`` [A, M].
 
         Only without refinement (``static_features``): the prototypes do not move. Returns the TD error before
-        the update [A, M] (0 where masked out); the same arithmetic as ``update``.
+        the update [A, M] (0 where masked out); the same arithmetic as ``update``. ``before`` [A, M] may pass
+        ``value_from(feat)`` already evaluated with the current output weights (planning has it): the same
+        floats wherever ``mask`` holds (a row of ``feat * mask`` is the row of ``feat`` there, and each row of a
+        batched product depends on its own row only), and masked-out rows contribute exact zeros either way.
         """
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         if self.readout == "winner":
             h = self._h_rows(feat).mul_(m)  # [A, M, N]
-            before = torch.gather(self.v, 1, feat)  # [A, M]
+            if before is None:
+                before = torch.gather(self.v, 1, feat)  # [A, M]
             dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
         else:
             g = feat * m  # [A, M, N]
-            before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+            if before is None:
+                before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
             err = (target - before).unsqueeze(-1) * m  # [A, M, 1]
             den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
             dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]

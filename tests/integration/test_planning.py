@@ -80,6 +80,27 @@ def test_planning_is_deterministic_and_agents_match_solo_runs():
     assert [r[2:] for r in rows1] == [r[2:] for r in rows_solo]
 
 
+def test_static_feature_backups_equal_the_per_backup_path_winner_readout():
+    """Winner readout (exact features at any batch shape): the batched backups on remembered features give the
+    same output weights, bit for bit, as the per-backup path that evaluates every drawn state afresh; and they
+    do run (the feature buffer exists and the backups move the values)."""
+    over = ["agents=2", "episodes=2", "env.max_steps=60", "pretrain.epochs=5", "agent.som.readout=winner"]
+    over += ["agent.planning.steps=3", "agent.planning.batch=5", "agent.epsilon=0.2"]
+
+    def run(static: bool, steps: int):
+        pop = _pop("configs/gridworld.yaml", over)
+        if not static:
+            pop.value.static_features = lambda: False  # the per-backup path (and no feature buffer)
+        ls = initial_loop_state(pop)
+        train_steps(pop, ls, should_stop=lambda s: s.step >= steps)
+        return pop
+
+    fast, slow = run(True, 80), run(False, 80)
+    assert fast.learner._fbuf is not None and slow.learner._fbuf is None
+    assert torch.equal(fast.value.v, slow.value.v)
+    assert not torch.equal(fast.value.v, run(True, 40).value.v)
+
+
 @pytest.mark.slow
 def test_table_planning_reaches_the_optimum_within_10_episodes():
     """Tabular Dyna on paper17: 4 backups of 16 remembered states per step; every seed scores the optimal
