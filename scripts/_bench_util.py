@@ -7,13 +7,19 @@ drift that slows one repeat slows both sides of its ratio.
 
 from __future__ import annotations
 
+import argparse
+import io
+import json
 import os
 import platform
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 
@@ -105,3 +111,107 @@ def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+# -- raw output (issue 18): every figure a benchmark prints, as JSON next to the docs that quote it ----------
+
+BENCH_DIR = Path(__file__).resolve().parent.parent / "docs" / "benchmarks"
+
+
+def add_json_arg(ap: argparse.ArgumentParser, script: str) -> None:
+    """``--json PATH``: where the raw output goes (default docs/benchmarks/<script>.json in full mode; the quick
+    mode writes nothing unless asked)."""
+    ap.add_argument(
+        "--json",
+        default=None,
+        metavar="PATH",
+        help=f"write the raw output (every printed figure, machine info, load average) here "
+        f"(default: docs/benchmarks/{script}.json in full mode; --quick writes nothing unless given)",
+    )
+
+
+class _Tee(io.TextIOBase):
+    """Writes to the real stdout and keeps a copy (so the JSON holds every line the script printed)."""
+
+    def __init__(self, out: Any) -> None:
+        self.out, self.buf = out, io.StringIO()
+
+    def write(self, s: str) -> int:
+        self.buf.write(s)
+        return self.out.write(s)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+
+class Recorder:
+    """Collects a benchmark's figures (``add``) and its printed lines, and writes them as one JSON file.
+
+    ``path`` None records nothing to disk (quick mode without ``--json``). The file holds: script, command,
+    quick flag, machine info and load average at start and at the end, the structured ``results`` (the
+    figures the docs' tables are generated from) and ``stdout`` (every printed line, so no printed figure is
+    lost).
+    """
+
+    def __init__(self, script: str, path: str | None, quick: bool) -> None:
+        self.script = script
+        self.path = Path(path) if path else (None if quick else BENCH_DIR / f"{script}.json")
+        self.quick = quick
+        self.start = machine_info()
+        self.results: dict[str, Any] = {}
+        self._tee = _Tee(sys.stdout)
+        sys.stdout = self._tee
+
+    def add(self, key: str, value: Any) -> None:
+        """Record one figure (or a dict / list of them) under ``key``."""
+        self.results[key] = value
+
+    def write(self) -> Path | None:
+        """Write the JSON (if a path is set) and restore stdout; returns the path written."""
+        sys.stdout = self._tee.out
+        if self.path is None:
+            return None
+        doc = {
+            "script": f"scripts/{self.script}.py",
+            "command": " ".join([".venv/bin/python", f"scripts/{self.script}.py", *sys.argv[1:]]),
+            "quick": self.quick,
+            "machine": {**self.start, **_versions(), "threads_default": torch.get_num_threads()},
+            "loadavg_start": self.start["loadavg"],
+            "loadavg_end": machine_info()["loadavg"],
+            "date_end": machine_info()["date"],
+            "results": _plain(self.results),
+            "stdout": self._tee.buf.getvalue().splitlines(),
+        }
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path.write_text(json.dumps(doc, indent=1, allow_nan=True) + "\n")
+        print(f"raw output: {self.path}")
+        return self.path
+
+
+def _versions() -> dict[str, str]:
+    """numpy's and (when installed) numba's versions, for the raw output."""
+    out = {"numpy": np.__version__}
+    try:
+        import numba
+
+        out["numba"] = numba.__version__
+    except ImportError:
+        pass
+    return out
+
+
+def _plain(x: Any) -> Any:
+    """JSON-able copy: tensors / numpy scalars to floats or lists, tuple keys to strings."""
+    if isinstance(x, dict):
+        return {(k if isinstance(k, str) else str(k)): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    if isinstance(x, torch.Tensor):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, float | int | str | bool) or x is None:
+        return x
+    return str(x)

@@ -39,7 +39,7 @@ import cProfile
 import pstats
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -454,7 +454,9 @@ def main() -> None:
         help="override pretrain.epochs of the SOM (default: the config's; A=1024 takes ~30-60 s)",
     )
     ap.add_argument("--profile", default="soft:1:1024", help="kind:A:E of the profiled train case ('' = none)")
+    bu.add_json_arg(ap, "bench_core")
     args = ap.parse_args()
+    rec = bu.Recorder("bench_core", args.json, args.quick)
     sz = QUICK if args.quick else Sizes()
     if args.repeats is not None:
         sz.repeats = args.repeats
@@ -597,6 +599,10 @@ def main() -> None:
             )
     print(bu.markdown_table(["benchmark", "threads", "rate", "baseline", "ratio", "target", "note"], rows_md))
     print(f"\n(total {time.perf_counter() - t_start:.1f} s)")
+    rec.add("sizes", asdict(sz))
+    rec.add("sections", sorted(sections))
+    rec.add("by_threads", res)
+    rec.write()
 
 
 if __name__ == "__main__":

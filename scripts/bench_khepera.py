@@ -24,6 +24,8 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+import _bench_util as bu  # noqa: E402
 
 from somtd.config import load_config  # noqa: E402
 from somtd.population import build_population, solo_configs  # noqa: E402
@@ -93,7 +95,9 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--ref-steps", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="1 and 16 worlds, 10 steps (smoke run)")
+    bu.add_json_arg(ap, "bench_khepera")
     args = ap.parse_args()
+    rec = bu.Recorder("bench_khepera", args.json, args.quick)
     if args.quick:
         args.worlds, args.steps, args.ref_steps = [1, 16], 10, 2
     torch.set_num_threads(1)
@@ -103,13 +107,17 @@ def main() -> int:
     )
     print("| worlds | loop robot-steps/s (cpu / wall) | env share | reference (cpu / wall) | speed-up (cpu) |")
     print("|---|---|---|---|---|")
+    rows = {}
     for w in args.worlds:
-        r = bench(w, args.steps, args.ref_steps)
+        r = rows[w] = bench(w, args.steps, args.ref_steps)
         print(
             f"| {w} | {r['loop cpu']:,.0f} / {r['loop wall']:,.0f} | {r['env share']:.0%} "
             f"| {r['reference cpu']:,.0f} / {r['reference wall']:,.0f} | {r['loop cpu'] / r['reference cpu']:.1f}x |",
             flush=True,
         )
+    rec.add("config", {"file": "configs/khepera.yaml", "steps": args.steps, "ref_steps": args.ref_steps})
+    rec.add("by_worlds", rows)
+    rec.write()
     return 0
 
 

@@ -26,12 +26,17 @@ wall clock was up to 2x lower because other jobs shared the cores):
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from somtd.envs.khepera import KheperaEnv, KheperaParams
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _bench_util as bu  # noqa: E402
+
+from somtd.envs.khepera import KheperaEnv, KheperaParams  # noqa: E402
 
 
 def _policy(name: str, gen: torch.Generator):
@@ -93,7 +98,13 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--ref-steps", type=int, default=20, help="steps timed for the (slow) reference")
     ap.add_argument("--policy", choices=["random", "avoid"], default="random")
+    ap.add_argument("--quick", action="store_true", help="1 and 16 worlds, 20 steps (CI smoke)")
+    bu.add_json_arg(ap, "bench_khepera_env")
     args = ap.parse_args()
+    if args.quick:
+        args.worlds, args.steps, args.ref_steps = [1, 16], 20, 5
+    rec = bu.Recorder("bench_khepera_env", args.json, args.quick)
+    rows = {}
     torch.set_num_threads(1)
     print(
         f"arena={args.arena} policy={args.policy} threads=1 steps={args.steps}  "
@@ -101,10 +112,13 @@ def main() -> None:
     )
     print(f"{'worlds':>7} {'step':>17} {'model':>17} {'step+model':>17} {'reference':>15} {'speed-up':>9}")
     for w in args.worlds:
-        r = bench(args.arena, w, args.steps, args.ref_steps, args.policy)
+        r = rows[w] = bench(args.arena, w, args.steps, args.ref_steps, args.policy)
         cells = [f"{r[k + ' cpu']:>8.0f}|{r[k + ' wall']:<8.0f}" for k in ("step", "model", "step+model")]
         ref = f"{r['reference cpu']:>7.0f}|{r['reference wall']:<7.0f}"
         print(f"{w:>7} {cells[0]} {cells[1]} {cells[2]} {ref} {r['step+model cpu'] / r['reference cpu']:>8.1f}x")
+    rec.add("config", {"arena": args.arena, "policy": args.policy, "steps": args.steps, "ref_steps": args.ref_steps})
+    rec.add("by_worlds", rows)
+    rec.write()
 
 
 if __name__ == "__main__":

@@ -24,6 +24,8 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+import _bench_util as bu  # noqa: E402
 
 
 def _population(readout: str, agents: int, planning: tuple[int, int] | None, state: dict | None):
@@ -51,7 +53,9 @@ def main() -> None:
     ap.add_argument("--readout", default="soft", choices=("soft", "winner"))
     ap.add_argument("--steps", type=int, default=None, help="train steps per timing (default 400, quick 50)")
     ap.add_argument("--repeats", type=int, default=None, help="timed repeats (default 7, quick 2)")
+    bu.add_json_arg(ap, "bench_planning")
     args = ap.parse_args()
+    rec = bu.Recorder("bench_planning", args.json, args.quick)
     torch.set_num_threads(1)
     from somtd.run.loop import train_steps
 
@@ -92,6 +96,15 @@ def main() -> None:
         print(f"| {name} | {med:.3f} | {args.agents * steps / med:,.0f} |")
     verdict = "MET" if ratio <= 2 else "MISSED"
     print(f"\nplanning / none, paired median: {ratio:.2f}x ({verdict}: goal <= 2x)")
+    rec.add(
+        "config",
+        {"map": "paper17", "readout": args.readout, "agents": args.agents, "steps": steps, "repeats": repeats},
+    )
+    rec.add("seconds_per_timing", times)
+    rec.add("agent_steps_s", {k: args.agents * steps / statistics.median(v) for k, v in times.items()})
+    rec.add("ratio_planning_over_none", ratio)
+    rec.add("goal", "<= 2x")
+    rec.write()
 
 
 if __name__ == "__main__":

@@ -42,6 +42,13 @@ def _args() -> argparse.Namespace:
         default="workloads,winners,online,population",
         help="comma-separated subset of workloads (A and B), winners, online (issue 17's epoch), population",
     )
+    p.add_argument(
+        "--json",
+        default=None,
+        metavar="PATH",
+        help="write the raw output (every printed figure, machine info, load average) here "
+        "(default: docs/benchmarks/bench_som.json in full mode; --quick writes nothing unless given)",
+    )
     return p.parse_args()
 
 
@@ -54,6 +61,9 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _bench_util as bu  # noqa: E402
+
 from somtd import som as S  # noqa: E402
 
 torch.set_num_threads(ARGS.threads)
@@ -550,6 +560,7 @@ def main() -> None:
     def data_b(seed: int) -> np.ndarray:
         return cells.astype(np.float32)
 
+    rec = bu.Recorder("bench_som", ARGS.json, quick)
     print(f"# somtd.som benchmark ({'quick' if quick else 'full'})\n")
     print(f"command: {' '.join([os.path.basename(sys.executable)] + sys.argv)}")
     print(f"torch {torch.__version__}, numpy {np.__version__}, threads {ARGS.threads}, cpu: {_cpu_name()}")
@@ -563,6 +574,7 @@ def main() -> None:
 
     sections = set(ARGS.sections.split(","))
     res_a: dict = {}
+    res_b: dict = {}
     sp_a: dict = {}
     if "workloads" in sections:
         print(f"\n## Workload A: 30x30 map, 8-D uniform, {m_a} samples, {cfg_a.epochs} epochs, seeds {seeds}")
@@ -653,6 +665,29 @@ def main() -> None:
                 check(f"online rule, {label}, {k} >= {goal}x MiniSom (one epoch, measured)", r >= goal, f"{r:.1f}x")
     _memory_table()
     print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
+    rec.add("sections", sorted(sections))
+    rec.add("matmul_gflops", peak)
+    rec.add("workload_a", {"rows [samples/s, QE, TE] per seed": res_a, "median samples/s": sp_a})
+    rec.add("workload_b", {"rows [samples/s, QE, TE] per seed": res_b})
+    rec.add(
+        "winners",
+        [
+            {
+                "name": n,
+                "somtd_s": ts,
+                "fair_s": tf,
+                "flops": fl,
+                "ratio_vs_fair": r,
+                "gflops": fl / ts / 1e9,
+                "frac_of_matmul": fl / ts / 1e9 / peak,
+            }
+            for n, ts, tf, fl, r in ws
+        ],
+    )
+    rec.add("online_population_ratio_vs_minisom", pop_e)
+    rec.add("online_single_map_ratio_vs_minisom", solo_e)
+    rec.add("population_samples_s", sp_pop)
+    rec.write()
 
 
 def _memory_table() -> None:

@@ -25,6 +25,8 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _bench_util as bu  # noqa: E402
 
 from somtd.sweep.members import OBJECTIVES, make_members, run_members  # noqa: E402
 from somtd.sweep.space import SearchDim  # noqa: E402
@@ -41,7 +43,7 @@ BASE = {
 }
 
 
-def bench_population(args: argparse.Namespace) -> None:
+def bench_population(args: argparse.Namespace) -> dict:
     base = {**BASE, "episodes": args.episodes, "env": {**BASE["env"], "map": args.map}}
     # 4 x 4 configurations x 4 seeds = 64 members (quick: 2 x 2 x 4 = 16)
     n = 2 if args.quick else 4
@@ -70,6 +72,14 @@ def bench_population(args: argparse.Namespace) -> None:
     print(f"  speed-up               : {t_seq / t_pop:8.1f}x   (target >= 20x)   same episodes: {same}")
     if not same:
         raise SystemExit("bench_sweep: the batched and sequential episodes differ")
+    return {
+        "members": len(members),
+        "episodes": eps,
+        "population_s": t_pop,
+        "sequential_s": t_seq,
+        "speedup": t_seq / t_pop,
+        "same_episodes": same,
+    }
 
 
 def _tell_loop(study, dims, trials: int, via_sweep: bool) -> float:
@@ -85,7 +95,7 @@ def _tell_loop(study, dims, trials: int, via_sweep: bool) -> float:
     return (time.perf_counter() - t) / trials
 
 
-def bench_optuna(args: argparse.Namespace) -> None:
+def bench_optuna(args: argparse.Namespace) -> dict:
     import optuna
     from optuna.storages.journal import JournalFileBackend, JournalStorage
 
@@ -94,6 +104,7 @@ def bench_optuna(args: argparse.Namespace) -> None:
     dims = [SearchDim("online.sigma", "float", 0.1, 3.0, True), SearchDim("agent.som.rows", "int", 2, 12)]
     trials = 30 if args.quick else 200
     print(f"optuna {optuna.__version__}: ask + tell per trial (TPE, 2 parameters, {trials} trials)")
+    out = {"optuna": optuna.__version__, "trials": trials}
     with tempfile.TemporaryDirectory() as tmp:
         for label, make in (
             ("in memory", lambda i: optuna.storages.InMemoryStorage()),
@@ -104,6 +115,8 @@ def bench_optuna(args: argparse.Namespace) -> None:
                 per = _tell_loop(study, dims, trials, via)
                 how = "somtd ask_batch + tell" if via else "raw ask + tell        "
                 print(f"  {label:12s} {how}: {1000 * per:8.2f} ms/trial")
+                out[f"{label}, {how.strip()} ms/trial"] = 1000 * per
+    return out
 
 
 def main() -> None:
@@ -112,15 +125,18 @@ def main() -> None:
     p.add_argument("--map", default="tiny5", help="gridworld map (default tiny5)")
     p.add_argument("--episodes", type=int, default=None, help="episodes per member (default 30; quick 5)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    bu.add_json_arg(p, "bench_sweep")
     args = p.parse_args()
+    rec = bu.Recorder("bench_sweep", args.json, args.quick)
     args.episodes = args.episodes or (5 if args.quick else 30)
     torch.set_num_threads(args.threads)
     print(
         f"somtd bench_sweep: python {platform.python_version()}, torch {torch.__version__}, "
         f"{platform.processor() or platform.machine()}, {time.strftime('%Y-%m-%d %H:%M')}"
     )
-    bench_population(args)
-    bench_optuna(args)
+    rec.add("population", bench_population(args))
+    rec.add("optuna", bench_optuna(args))
+    rec.write()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,139 @@
+#!/usr/bin/env python
+"""The issue-17 table of BENCHMARKS.md, generated from the committed raw output in docs/benchmarks/*.json.
+
+Each row names the JSON file (and the command that wrote it, recorded inside); nothing here is typed by hand.
+Usage: .venv/bin/python scripts/bench_tables.py [--dir docs/benchmarks]   (prints Markdown)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(d: Path, name: str) -> dict | None:
+    p = d / f"{name}.json"
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def _src(doc: dict, name: str) -> str:
+    cmd = doc["command"].replace(".venv/bin/python ", "")
+    return f"`{cmd}` -> `docs/benchmarks/{name}.json` ({doc['machine']['date']}, load {doc['loadavg_start']})"
+
+
+def _verdict(ok: bool) -> str:
+    return "**met**" if ok else "**not met**"
+
+
+def issue17_rows(d: Path) -> list[list[str]]:
+    """Rows (workload, source, measured, goal, verdict) of every issue-17 figure whose JSON exists."""
+    rows: list[list[str]] = []
+    core = _load(d, "bench_core")
+    if core is not None:
+        w = core["results"]["by_threads"].get("1", {}).get("winners")
+        if w:
+            ok = w["ratio"] >= 2 and w["frac"] >= 0.4
+            rows.append(
+                [
+                    "winner search 900x8, batch 4096, 1 thread, vs addmm + numpy argmin",
+                    _src(core, "bench_core"),
+                    f"**{w['ratio']:.2f}x**; {w['frac']:.1%} of the sgemm rate of the same run "
+                    f"({w['sgemm']:.0f} GFLOP/s; fair baseline {w['frac_fair']:.1%}); {w['searches_s'] / 1e6:.2f}M "
+                    f"searches/s",
+                    ">= 2x and >= 40% of sgemm",
+                    _verdict(ok) + ("" if ok else f" ({'ratio met, ' if w['ratio'] >= 2 else ''}sgemm share not)"),
+                ]
+            )
+        v = core["results"]["by_threads"].get("1", {}).get("env")
+        if v:
+            rows.append(
+                [
+                    "gridworld env, E = 16384, vs SyncVectorEnv x lean env",
+                    _src(core, "bench_core"),
+                    f"**{v['ratio']:.0f}x** replayed actions, {v['ratio_choose']:.0f}x with the choice in the loop; "
+                    f"old baseline {v['ratio_old']:.0f}x / {v['ratio_choose_old']:.0f}x",
+                    ">= 50x",
+                    _verdict(v["ratio"] >= 50),
+                ]
+            )
+    som = _load(d, "bench_som")
+    if som is not None:
+        for w in som["results"].get("winners", []):
+            rows.append(
+                [
+                    f"winner search {w['name']}, 1 thread, vs addmm + numpy argmin",
+                    _src(som, "bench_som"),
+                    f"{w['ratio_vs_fair']:.2f}x, {w['frac_of_matmul']:.1%} of the matmul rate",
+                    ">= 2x, >= 40%" if "4096" in w["name"] else "(not a goal)",
+                    _verdict(w["ratio_vs_fair"] >= 2 and w["frac_of_matmul"] >= 0.4) if "4096" in w["name"] else "",
+                ]
+            )
+        for key, label, goal in (
+            ("online_population_ratio_vs_minisom", "64 maps x 30x30x8 online rule, one epoch, vs MiniSom x64", 30),
+            ("online_single_map_ratio_vs_minisom", "single 30x30 map online rule vs MiniSom", 20),
+        ):
+            r = {k: v for k, v in som["results"].get(key, {}).items() if k.startswith("somtd")}
+            if r:
+                one = r.get("somtd 1t")
+                rows.append(
+                    [
+                        label,
+                        _src(som, "bench_som"),
+                        ", ".join(f"{k.split()[1].replace('t', ' thread(s)')}: **{v:.1f}x**" for k, v in r.items()),
+                        f">= {goal}x on 1 core",
+                        _verdict(one is not None and one >= goal),
+                    ]
+                )
+    for name, label in (("bench_planning", "soft readout"), ("bench_planning_winner", "winner readout")):
+        doc = _load(d, name)
+        if doc is not None:
+            r = doc["results"]
+            c = r["config"]
+            rows.append(
+                [
+                    f"SOM TD(0) + planning 4x16 vs none, paper17, {label}, A = {c['agents']}",
+                    _src(doc, name),
+                    f"**{r['ratio_planning_over_none']:.2f}x** per step ({c['steps']} steps x {c['repeats']} "
+                    "interleaved repeats)",
+                    "<= 2x",
+                    _verdict(r["ratio_planning_over_none"] <= 2),
+                ]
+            )
+    kh = _load(d, "bench_khepera")
+    if kh is not None:
+        r = kh["results"]["by_worlds"].get("256")
+        if r:
+            rows.append(
+                [
+                    "Khepera full loop, 256 worlds (`configs/khepera.yaml`)",
+                    _src(kh, "bench_khepera"),
+                    f"**{r['loop cpu'] / 1e3:.1f}k robot-steps/s** by CPU time ({r['loop wall'] / 1e3:.1f}k wall), "
+                    f"env share {r['env share']:.0%}, {r['loop cpu'] / r['reference cpu']:.1f}x the reference",
+                    ">= 100k robot-steps/s",
+                    _verdict(r["loop cpu"] >= 100e3),
+                ]
+            )
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dir", default=str(ROOT / "docs" / "benchmarks"))
+    args = ap.parse_args()
+    rows = issue17_rows(Path(args.dir))
+    if not rows:
+        print(f"no raw output under {args.dir}", file=sys.stderr)
+        return 2
+    print("| workload (issue 17 goal) | command -> raw output | measured | goal | verdict |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
