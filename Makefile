@@ -52,7 +52,7 @@ bench: ## run every benchmark (figures for BENCHMARKS.md; ~15 min; installs the 
 bench-quick: ## every benchmark in quick mode (CI smoke: checks they run, asserts nothing about speed)
 	$(BIN)/python scripts/bench_core.py --quick
 	$(BIN)/python scripts/bench_som.py --quick
-	$(BIN)/python scripts/bench_khepera_env.py --worlds 1 16 --steps 20 --ref-steps 5
+	$(BIN)/python scripts/bench_khepera_env.py --quick
 	$(BIN)/python scripts/bench_khepera.py --quick
 	$(BIN)/python scripts/bench_sweep.py --quick
 	$(BIN)/python scripts/bench_planning.py --quick
