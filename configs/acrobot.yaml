@@ -1,5 +1,7 @@
 # Acrobot (native, Gymnasium's Acrobot-v1) by SOM TD(0) with the env's exact model; map sized from the data.
-# Run: somtd-train --config acrobot.yaml         (results and tuning status: docs/control.md)
+# Run: somtd-train --config acrobot.yaml         (results: docs/results/control.md; tuning: docs/control.md)
+# Tuned on seeds 0-1 (somtd-sweep --objective eval_return100): a fixed pre-classified map (online.refine:
+# false); eta2 0.3 and soft_width 0.6 were best of {0.3, 0.6, 1} x {0.6, 1}.
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
@@ -30,8 +32,8 @@ pretrain:
 online:
   sigma: 0.5
   eta: 0.05
-  eta2: 0.5
-  refine: true
+  eta2: 0.3
+  refine: false        # keep the pre-classified map
 
 logging:
   eval_episodes: 100   # greedy episodes on fresh seeds after training (summary.json: eval_return100)

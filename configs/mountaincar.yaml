@@ -1,5 +1,8 @@
 # MountainCar (native, Gymnasium's MountainCar-v0) by SOM TD(0) with the env's exact model; map sized from the data.
-# Run: somtd-train --config mountaincar.yaml     (results and tuning status: docs/control.md)
+# Run: somtd-train --config mountaincar.yaml     (results: docs/results/control.md; tuning: docs/control.md)
+# Tuned on seeds 0-3 (somtd-sweep --objective eval_return100): a fixed pre-classified map (online.refine:
+# false), eta2 0.6 and soft_width 0.8 were best of {0.1, 0.3, 0.6, 0.8, 1} x {0.4, 0.8, 1, 1.3}; the auto
+# 15x15 map beat 20x20 and 25x25 at this budget (eval -113 against -158 and -193, 4 seeds).
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 40000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
@@ -19,6 +22,7 @@ agent:
     rows: auto         # from the representative states: N ~ 5 sqrt(M), aspect from their spread
     cols: auto
     readout: soft
+    soft_width: 0.8    # in mean prototype spacings
 
 pretrain:
   sample: 2000         # half uniform over the state box, half random-policy states
@@ -30,8 +34,8 @@ pretrain:
 online:
   sigma: 0.5
   eta: 0.05
-  eta2: 0.5
-  refine: true
+  eta2: 0.6
+  refine: false        # keep the pre-classified map
 
 logging:
   eval_episodes: 100   # greedy episodes on fresh seeds after training (summary.json: eval_return100)
