@@ -1,0 +1,420 @@
+"""The control suite (issue 14): CartPole, MountainCar, Acrobot by SOM value functions against published DQN.
+
+Every task x method runs its 20 seeds (from 1000, held out: the configs were tuned on seeds below 1000) as one
+batched population with the method's ``steps`` budget, then the evaluation protocol of summary.json (100
+greedy episodes per agent on fresh seeds, ``eval_return100``). Methods:
+
+- ``som_td0``: SOM TD(0) with the env's exact model, ``configs/<task>.yaml`` (the paper's learner);
+- ``qsom``: model-free Q-learning on a Q-SOM, ``configs/gym_qsom.yaml`` on Gymnasium's own env (``gym:<ID>``),
+  100,000 steps;
+- ``table``: a look-up table needs discrete states; the three tasks' observations are continuous, so it does
+  not fit (reported as such, not run);
+- ``random``: the uniform random policy on the native env, the SOM TD(0) budget.
+
+Writes into ``docs/results/`` (``--out``):
+
+- ``control_raw.json``: a ``meta`` block, the published anchors, and per task and method the config, overrides,
+  wall times (training, evaluation) and every agent's summary plus its learning curve binned by env steps;
+- ``control.md``: generated from the raw JSON (``--tables-only`` regenerates it without training): the goals of
+  issue 14 with the published anchors, ours and met / not met, then the per-method table;
+- ``control_<task>.png``: return against env steps, median line and IQR band over the seeds, with the
+  published DQN figures as reference lines.
+
+``--quick`` (seconds; CI's ``make bench-quick``): 2 seeds, tiny budgets, into a temporary directory, checking
+only that everything runs.
+
+    .venv/bin/python scripts/reproduce_control.py                  # the real run, ~10 minutes on 2 cores
+    .venv/bin/python scripts/reproduce_control.py --tasks cartpole --methods som_td0
+    .venv/bin/python scripts/reproduce_control.py --tables-only
+    .venv/bin/python scripts/reproduce_control.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from results_tables import held_out_line, make_meta, quartiles  # noqa: E402
+
+RAW = "control_raw.json"
+BINS = 40
+"""Learning-curve bins per budget: each agent's mean return of the episodes that finish in each bin of env
+steps (the last bin's value is carried into empty bins)."""
+
+TASKS: dict[str, dict[str, Any]] = {
+    "cartpole": {
+        "gym": "CartPole-v1",
+        "goal": 475.0,
+        "goal_seeds": 16,
+        "steps": 50_000,
+        "zoo": (500.0, 50_000),
+        "cleanrl": 488.7,
+    },
+    "mountaincar": {
+        "gym": "MountainCar-v0",
+        "goal": -110.0,
+        "goal_seeds": 16,
+        "steps": 40_000,
+        "zoo": (-100.85, 120_000),
+        "cleanrl": -194.95,
+    },
+    "acrobot": {
+        "gym": "Acrobot-v1",
+        "goal": -90.0,
+        "goal_seeds": 16,
+        "steps": 50_000,
+        "zoo": (-76.6, 100_000),
+        "cleanrl": -91.5,
+    },
+}
+"""Issue 14's goals table. ``zoo``: RL Baselines3 Zoo's DQN (final evaluation, its step budget); ``cleanrl``:
+CleanRL's DQN after 500,000 steps (``dqn.py``'s benchmark, mean over its seeds). The anchors are the figures
+the issue quotes (published final evaluations); ``goal``: eval_return100 on at least ``goal_seeds`` of 20."""
+QSOM_STEPS = 100_000
+CLEANRL_STEPS = 500_000
+WALL_GOAL_S = 120.0
+METHODS = ("som_td0", "qsom", "table", "random")
+LABELS = {
+    "som_td0": "SOM TD(0) with the model",
+    "qsom": "Q-SOM (model-free, gym:)",
+    "table": "look-up table",
+    "random": "random policy",
+}
+TABLE_NA = "not applicable: continuous observations (agent.value: table needs discrete states)"
+
+
+def method_config(task: str, method: str, seeds: int, seed0: int, quick: bool) -> tuple[str, list[str]]:
+    """The config file and overrides of one population."""
+    spec = TASKS[task]
+    common = [f"seed={seed0}", f"agents={seeds}", "logging.tensorboard=false", "logging.checkpoint_every=0"]
+    if quick:
+        common += ["pretrain.sample=200", "pretrain.epochs=2", "logging.eval_episodes=1"]
+    if method == "qsom":
+        steps = 200 if quick else QSOM_STEPS
+        return "gym_qsom.yaml", [f"env.name=gym:{spec['gym']}", f"steps={steps}", *common]
+    steps = 200 if quick else spec["steps"]
+    extra = ["agent.learner=random"] if method == "random" else []
+    return f"{task}.yaml", [*extra, f"steps={steps}", *common]
+
+
+def binned_curve(rets: list[float], ends: list[int], budget: int) -> list[float | None]:
+    """Mean return of the episodes finishing in each of ``BINS`` bins of env steps up to ``budget``."""
+    sums, counts = [0.0] * BINS, [0] * BINS
+    for r, s in zip(rets, ends, strict=True):
+        b = min(BINS - 1, max(0, (s - 1) * BINS // budget))
+        sums[b] += r
+        counts[b] += 1
+    out: list[float | None] = []
+    last: float | None = None
+    for s, c in zip(sums, counts, strict=True):
+        last = s / c if c else last
+        out.append(last)
+    return out
+
+
+def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool) -> dict[str, Any]:
+    """Train one population, evaluate it, and return its raw block."""
+    if method == "table":
+        return {"label": LABELS[method], "status": TABLE_NA}
+    from somtd.config import load_config
+    from somtd.population import build_population, solo_configs
+    from somtd.run.loop import initial_loop_state, train_steps
+    from somtd.run.metrics import summarise
+    from somtd.run.rollout import evaluation_episodes
+
+    config, overrides = method_config(task, method, seeds, seed0, quick)
+    cfg = load_config(config, overrides)
+    t0 = time.perf_counter()
+    pop = build_population(solo_configs(cfg))
+    ls = train_steps(pop, initial_loop_state(pop))
+    t_train = time.perf_counter() - t0
+    evaluation = evaluation_episodes(pop)
+    t_eval = time.perf_counter() - t0 - t_train
+    summary = summarise(
+        pop,
+        ls.rows,
+        None,
+        ls.failed,
+        row_steps=ls.row_steps,
+        total_steps=ls.agent_steps.tolist(),
+        evaluation=evaluation,
+    )
+    close = getattr(pop.env, "close", None)
+    if callable(close):
+        close()
+    budget = cfg.steps
+    agents = []
+    for entry in summary["agents"]:
+        k = entry["agent"]
+        mine = [(r.ret, s) for r, s in zip(ls.rows, ls.row_steps, strict=True) if r.agent == k]
+        keep = ("seed", "episodes", "total_steps", "return_last100", "eval_return100", "solved_step", "failed")
+        agents.append(
+            {
+                **{key: entry[key] for key in keep},
+                "curve": binned_curve([r for r, _ in mine], [s for _, s in mine], budget),
+            }
+        )
+    som = pop.cfgs[0].agent.som
+    print(
+        f"{task:>11} {method:>8}: train {t_train:6.1f} s, eval {t_eval:5.1f} s, eval_return100 median "
+        f"{statistics.median(a['eval_return100'] for a in agents):8.2f}",
+        flush=True,
+    )
+    return {
+        "label": LABELS[method],
+        "status": "ok",
+        "config": f"configs/{config}",
+        "overrides": overrides,
+        "steps": budget,
+        "map": [som.rows, som.cols] if pop.cfgs[0].agent.value == "som" and method != "random" else None,
+        "params": pop.value.num_parameters() if pop.value is not None and method != "random" else 0,
+        "train_s": t_train,
+        "eval_s": t_eval,
+        "agents": agents,
+    }
+
+
+# ------------------------------------------------------------------------------------------------------ tables
+
+
+def _evals(block: dict[str, Any]) -> list[float]:
+    return [float(a["eval_return100"]) for a in block["agents"]]
+
+
+def _q(xs: list[float]) -> str:
+    lo, med, hi = quartiles(xs)
+    return f"{med:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
+def _yes(ok: bool) -> str:
+    return "**met**" if ok else "**not met**"
+
+
+def tables(raw: dict[str, Any]) -> str:
+    """control.md from the raw JSON."""
+    meta = raw["meta"]
+    n = int(meta["seeds"])
+    lines = [
+        "# The control suite: SOM value functions against published DQN (issue 14)",
+        "",
+        f"Generated from `{meta['raw']}` by `{meta['script']}` (`--tables-only` regenerates it). Command: "
+        f"`{meta['command']}` ({meta['date']}, torch {meta['torch']}, {meta['threads']} thread, "
+        f"{meta['seconds']:.0f} s in all). {held_out_line(meta)}",
+        "",
+        "Measure: `eval_return100`, the mean return of 100 greedy episodes per agent on fresh seeds after "
+        "training (the agent's seed + 1,000,000; summary.json's evaluation protocol). Anchors: RL Baselines3 "
+        "Zoo's DQN and CleanRL's DQN (`dqn.py`, 500,000 steps), the published final evaluations the issue "
+        "quotes; they are other people's runs, not rerun here.",
+        "",
+        "## Goals",
+        "",
+        "| goal | published anchor | ours | |",
+        "| --- | --- | --- | --- |",
+    ]
+    res = raw["results"]
+    for task, spec in TASKS.items():
+        block = res.get(task, {}).get("som_td0")
+        zoo, zoo_steps = spec["zoo"]
+        need = math.ceil(spec["goal_seeds"] * n / 20)
+        goal = f"{spec['gym']}: SOM TD(0) eval >= {spec['goal']:g} on >= {need}/{n} seeds after {spec['steps']:,} steps"
+        anchor = f"RL Zoo DQN {zoo:g} after {zoo_steps:,}; CleanRL DQN {spec['cleanrl']:g} after 500k"
+        if not block or block.get("status") != "ok":
+            lines.append(f"| {goal} | {anchor} | not run | **not measured** |")
+            continue
+        ev = _evals(block)
+        hit = sum(e >= spec["goal"] for e in ev)
+        lines.append(
+            f"| {goal} | {anchor} | {hit}/{len(ev)} seeds; median {_q(ev)}; mean {statistics.mean(ev):.1f} | "
+            f"{_yes(hit >= need)} |"
+        )
+    for task, spec in TASKS.items():
+        block = res.get(task, {}).get("qsom")
+        goal = f"{spec['gym']}: Q-SOM mean eval > CleanRL DQN after {QSOM_STEPS:,} steps"
+        anchor = f"CleanRL DQN {spec['cleanrl']:g} after 500k"
+        if not block or block.get("status") != "ok":
+            lines.append(f"| {goal} | {anchor} | not run | **not measured** |")
+            continue
+        ev = _evals(block)
+        m = statistics.mean(ev)
+        lines.append(f"| {goal} | {anchor} | mean {m:.1f}; median {_q(ev)} | {_yes(m > spec['cleanrl'])} |")
+    for task, spec in TASKS.items():
+        block = res.get(task, {}).get("som_td0")
+        goal = f"{spec['gym']}: all {n} seeds of SOM TD(0) as one population in < {WALL_GOAL_S:.0f} s"
+        if not block or block.get("status") != "ok":
+            lines.append(f"| {goal} | one DQN seed takes minutes | not run | **not measured** |")
+            continue
+        wall = block["train_s"] + block["eval_s"]
+        lines.append(
+            f"| {goal} | one DQN seed takes minutes | {wall:.0f} s (training {block['train_s']:.0f} s, "
+            f"evaluation {block['eval_s']:.0f} s) | {_yes(wall < WALL_GOAL_S)} |"
+        )
+    lines += [
+        "",
+        "Wall times are one process, one torch thread, on the shared 2-core machine the other engineers were "
+        "using at the same time (see `meta.load` in the raw JSON): an upper bound of the unloaded time.",
+        "",
+        "## Every method",
+        "",
+        "Median [IQR] over the seeds; `solved` counts agents whose training reached the spec's "
+        "`reward_threshold` over 100 consecutive episodes (summary.json's `solved_step`, median steps).",
+        "",
+        "| task | method | budget | map | eval_return100 | mean | return_last100 | solved | floats | train + eval |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for task, spec in TASKS.items():
+        for method in METHODS:
+            block = res.get(task, {}).get(method)
+            if block is None:
+                continue
+            if block.get("status") != "ok":
+                lines.append(f"| {spec['gym']} | {LABELS[method]} | - | - | {block['status']} | | | | | |")
+                continue
+            ev = _evals(block)
+            last = [float(a["return_last100"]) for a in block["agents"] if a["return_last100"] is not None]
+            solved = [a["solved_step"] for a in block["agents"] if a["solved_step"] is not None]
+            sol = f"{len(solved)}/{len(ev)}" + (f" ({statistics.median(solved):,.0f})" if solved else "")
+            size = f"{block['map'][0]}x{block['map'][1]}" if block.get("map") else "-"
+            lines.append(
+                f"| {spec['gym']} | {block['label']} | {block['steps']:,} | {size} | {_q(ev)} | "
+                f"{statistics.mean(ev):.1f} | {_q(last) if last else '-'} | {sol} | {block['params']} | "
+                f"{block['train_s']:.0f} + {block['eval_s']:.0f} s |"
+            )
+    lines += [
+        "",
+        "Learning curves: `control_<task>.png` (return against env steps, median and IQR over the seeds, "
+        "the DQN anchors as dashed lines; the x axis of the Q-SOM runs goes to its 100,000 steps).",
+        "",
+    ]
+    if raw.get("notes"):
+        lines += ["## Notes", "", *[f"- {x}" for x in raw["notes"]], ""]
+    return "\n".join(lines)
+
+
+def plot(raw: dict[str, Any], task: str, path: Path) -> None:
+    """control_<task>.png: median and IQR of the binned curves, the DQN anchors as reference lines."""
+    import numpy as np
+
+    from somtd.viz import new_figure, save_png
+
+    spec = TASKS[task]
+    fig = new_figure(6.0, 3.6, dpi=100)
+    ax = fig.add_subplot(1, 1, 1)
+    colours = {"som_td0": "tab:blue", "qsom": "tab:orange", "random": "tab:grey"}
+    for method, colour in colours.items():
+        block = raw["results"].get(task, {}).get(method)
+        if not block or block.get("status") != "ok":
+            continue
+        curves = np.array(
+            [[np.nan if v is None else v for v in a["curve"]] for a in block["agents"]], dtype=float
+        )  # [A, T]
+        x = (np.arange(BINS) + 1) * block["steps"] / BINS
+        with warnings.catch_warnings():  # bins before an agent's first finished episode are empty (NaN)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo, med, hi = np.nanpercentile(curves, [25, 50, 75], axis=0)
+        n = curves.shape[0]
+        ax.plot(x, med, color=colour, lw=1.4, label=f"{block['label']} ({n} seeds)")
+        ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
+    zoo, zoo_steps = spec["zoo"]
+    ax.axhline(zoo, color="tab:green", ls="--", lw=1, label=f"RL Zoo DQN {zoo:g} ({zoo_steps // 1000}k steps)")
+    ax.axhline(spec["cleanrl"], color="tab:red", ls="--", lw=1, label=f"CleanRL DQN {spec['cleanrl']:g} (500k)")
+    ax.axhline(spec["goal"], color="black", ls=":", lw=1, label=f"goal {spec['goal']:g}")
+    ax.set_xlabel("env steps per agent")
+    ax.set_ylabel("training episode return")
+    ax.set_title(f"{spec['gym']}: median and IQR over seeds", fontsize=9)
+    ax.legend(fontsize=6, loc="best")
+    save_png(fig, path, max_bytes=None)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse the arguments, run, write the raw JSON, the table and the figures."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--seed0", type=int, default=1000, help="first seed (held out: tuning used seeds < 1000)")
+    p.add_argument("--tasks", default=",".join(TASKS), help="comma-separated subset of " + ",".join(TASKS))
+    p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
+    p.add_argument("--out", default=str(ROOT / "docs" / "results"))
+    p.add_argument("--tables-only", action="store_true", help="only regenerate control.md and the PNGs")
+    p.add_argument("--quick", action="store_true", help="2 seeds, tiny budgets, into a temporary directory")
+    p.add_argument(
+        "--merge",
+        nargs="+",
+        metavar="DIR",
+        help="combine the raw JSON of runs written to other --out directories (tasks run as separate processes)",
+    )
+    argv = sys.argv[1:] if argv is None else argv
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    out = Path(tempfile.mkdtemp(prefix="control_quick_")) if args.quick else Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = [t for t in args.tasks.split(",") if t]
+    methods = [m for m in args.methods.split(",") if m]
+    bad = [t for t in tasks if t not in TASKS] + [m for m in methods if m not in METHODS]
+    if bad:
+        print(f"error: --tasks/--methods: unknown {', '.join(bad)}", file=sys.stderr)
+        return 2
+    if args.merge:
+        parts = [json.loads((Path(d) / RAW).read_text()) for d in args.merge]
+        raw = {"meta": dict(parts[0]["meta"]), "anchors": parts[0]["anchors"], "results": {}}
+        raw["meta"]["parts"] = [x["meta"] for x in parts]
+        raw["meta"]["command"] = " ; ".join(x["meta"]["command"] for x in parts)
+        raw["meta"]["seconds"] = sum(x["meta"]["seconds"] for x in parts)
+        for x in parts:
+            for task, block in x["results"].items():
+                raw["results"].setdefault(task, {}).update(block)
+        (out / RAW).write_text(json.dumps(raw, indent=1) + "\n")
+    elif args.tables_only:
+        raw = json.loads((out / RAW).read_text())
+    else:
+        seeds = 2 if args.quick else args.seeds
+        t0 = time.perf_counter()
+        meta = make_meta("reproduce_control.py", RAW, argv, args.seed0, seeds)
+        meta["load_before"] = _load()
+        old = out / RAW
+        raw = json.loads(old.read_text()) if old.exists() and not args.quick else {"results": {}}
+        raw["meta"] = meta
+        raw["anchors"] = {t: {"zoo": s["zoo"], "cleanrl": s["cleanrl"], "goal": s["goal"]} for t, s in TASKS.items()}
+        for task in tasks:
+            for method in methods:
+                raw["results"].setdefault(task, {})[method] = run_method(task, method, seeds, args.seed0, args.quick)
+        meta["seconds"] = time.perf_counter() - t0
+        meta["load"] = _load()
+        (out / RAW).write_text(json.dumps(raw, indent=1) + "\n")
+    (out / "control.md").write_text(tables(raw))
+    for task in TASKS:
+        if task in raw["results"]:
+            plot(raw, task, out / f"control_{task}.png")
+    print((out / "control.md").read_text())
+    if args.quick:
+        shutil.rmtree(out)
+    else:
+        print(f"wrote {out}")
+    return 0
+
+
+def _load() -> list[float]:
+    """The machine's 1/5/15-minute load averages (the runs share 2 cores with other work)."""
+    try:
+        import os
+
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return []
+
+
+if __name__ == "__main__":
+    sys.exit(main())
