@@ -57,6 +57,7 @@ bench-quick: ## every benchmark in quick mode (CI smoke: checks they run, assert
 	$(BIN)/python scripts/bench_sweep.py --quick
 	$(BIN)/python scripts/bench_planning.py --quick
 	$(BIN)/python scripts/bench_classic.py --quick
+	$(BIN)/python scripts/reproduce_control.py --quick
 
 reproduce: ## reproduce the paper's figures (gridworld, Khepera) into docs/results/
 	$(BIN)/python scripts/reproduce_gridworld.py
