@@ -79,7 +79,7 @@ def test_export_khepera(run: Path, tmp_path: Path) -> None:
     p = np.load(tmp_path / "k.npz")
     assert p["w"].shape == (16, 8) and str(p["readout"]) == "winner"
     assert "IR" in str(p["obs_meaning"]) and list(p["action_names"]) == ["turn left", "turn right", "forward"]
-    assert not bool(p["model_reward"])  # configs/khepera.yaml: the look-ahead compares values alone
+    assert bool(p["model_reward"])  # configs/khepera.yaml (the driving robot): the look-ahead adds r(s, a)
     a = load(run)[0]
     obs = np.random.default_rng(0).random((10, 8))
     d2 = ((obs[:, None] - p["w"][None]) ** 2).sum(-1)
