@@ -52,6 +52,9 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from results_tables import held_out_line, make_meta, quartiles  # noqa: E402
 
 RAW = "control_raw.json"
+TUNING = "control_tuning.json"
+"""The tuning sweeps (seeds below 1000), collected from somtd-sweep directories by ``--collect-tuning``."""
+SWEEP_FIXED = {"member", "trial", "seed", "objective", "status"}
 BINS = 40
 """Learning-curve bins per budget: each agent's mean return of the episodes that finish in each bin of env
 steps (the last bin's value is carried into empty bins)."""
@@ -205,8 +208,8 @@ def _yes(ok: bool) -> str:
     return "**met**" if ok else "**not met**"
 
 
-def tables(raw: dict[str, Any]) -> str:
-    """control.md from the raw JSON."""
+def tables(raw: dict[str, Any], tuning: dict[str, Any] | None = None) -> str:
+    """control.md from the raw JSON (and the tuning sweeps, when given)."""
     meta = raw["meta"]
     n = int(meta["seeds"])
     lines = [
@@ -302,7 +305,67 @@ def tables(raw: dict[str, Any]) -> str:
     ]
     if raw.get("notes"):
         lines += ["## Notes", "", *[f"- {x}" for x in raw["notes"]], ""]
+    if tuning:
+        lines += tuning_tables(tuning)
     return "\n".join(lines)
+
+
+def collect_tuning(dirs: list[str]) -> dict[str, Any]:
+    """control_tuning.json from somtd-sweep directories: each sweep's command, commit and rows of sweep.csv."""
+    import csv
+
+    sweeps = []
+    for d in dirs:
+        meta = json.loads((Path(d) / "meta.json").read_text())
+        with open(Path(d) / "sweep.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        argv = meta["argv"]
+        keys = [k for k in rows[0] if "." in k]  # the swept config keys (summary columns have no dot)
+        sweeps.append(
+            {
+                "name": Path(d).name,
+                "command": "somtd-sweep " + " ".join(argv),
+                "commit": meta.get("git_commit"),
+                "config": argv[argv.index("--config") + 1],
+                "keys": keys,
+                "rows": [
+                    {
+                        "seed": int(r["seed"]),
+                        **{k: r[k] for k in keys},
+                        "eval_return100": float(r["eval_return100"]),
+                        "return_last100": float(r["return_last100"]) if r["return_last100"] else None,
+                        "episodes": int(r["episodes"]),
+                    }
+                    for r in rows
+                ],
+            }
+        )
+    return {"note": "tuning sweeps on seeds below 1000 (eval_return100 over 20 greedy episodes)", "sweeps": sweeps}
+
+
+def tuning_tables(tuning: dict[str, Any]) -> list[str]:
+    """The tuning section of control.md: each sweep's points, best first, with their seeds' evaluations."""
+    lines = [
+        "## Tuning (seeds below 1000)",
+        "",
+        f"From `{TUNING}` (somtd-sweep directories collected by `reproduce_control.py --collect-tuning`). "
+        "Each sweep ran with `--set logging.eval_episodes=20 --objective eval_return100`; seeds from 0. "
+        "Points best first by the mean of their seeds' `eval_return100`.",
+        "",
+    ]
+    for sw in tuning["sweeps"]:
+        groups: dict[tuple[str, ...], list[float]] = {}
+        for r in sw["rows"]:
+            groups.setdefault(tuple(r[k] for k in sw["keys"]), []).append(r["eval_return100"])
+        sets = [a for a in sw["command"].split(" --set ")[1:] if not a.startswith("logging.")]
+        fixed = ", ".join(a.split(" ")[0] for a in sets) or "the config as committed then"
+        lines += [f"**{sw['name']}** ({sw['config']}; fixed: {fixed}):", ""]
+        lines += ["| " + " | ".join(sw["keys"]) + " | eval per seed | mean |", "|" + " --- |" * (len(sw["keys"]) + 2)]
+        for point, evs in sorted(groups.items(), key=lambda kv: -statistics.mean(kv[1])):
+            per = ", ".join(f"{e:.0f}" for e in evs)
+            lines.append("| " + " | ".join(point) + f" | {per} | {statistics.mean(evs):.1f} |")
+        lines.append("")
+    return lines
 
 
 def plot(raw: dict[str, Any], task: str, path: Path) -> None:
@@ -351,6 +414,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tables-only", action="store_true", help="only regenerate control.md and the PNGs")
     p.add_argument("--quick", action="store_true", help="2 seeds, tiny budgets, into a temporary directory")
     p.add_argument(
+        "--collect-tuning",
+        nargs="+",
+        metavar="DIR",
+        help=f"write {TUNING} from somtd-sweep directories (the tuning record), then the tables",
+    )
+    p.add_argument(
         "--merge",
         nargs="+",
         metavar="DIR",
@@ -367,7 +436,11 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"error: --tasks/--methods: unknown {', '.join(bad)}", file=sys.stderr)
         return 2
-    if args.merge:
+    if args.collect_tuning:
+        (out / TUNING).write_text(json.dumps(collect_tuning(args.collect_tuning), indent=1) + "\n")
+    if args.collect_tuning and not args.merge:
+        raw = json.loads((out / RAW).read_text()) if (out / RAW).exists() else {"meta": None, "results": {}}
+    elif args.merge:
         parts = [json.loads((Path(d) / RAW).read_text()) for d in args.merge]
         raw = {"meta": dict(parts[0]["meta"]), "anchors": parts[0]["anchors"], "results": {}}
         raw["meta"]["parts"] = [x["meta"] for x in parts]
@@ -394,7 +467,11 @@ def main(argv: list[str] | None = None) -> int:
         meta["seconds"] = time.perf_counter() - t0
         meta["load"] = _load()
         (out / RAW).write_text(json.dumps(raw, indent=1) + "\n")
-    (out / "control.md").write_text(tables(raw))
+    tuning = json.loads((out / TUNING).read_text()) if (out / TUNING).exists() and not args.quick else None
+    if raw["meta"] is None:
+        print(f"wrote {out / TUNING}")
+        return 0
+    (out / "control.md").write_text(tables(raw, tuning))
     for task in TASKS:
         if task in raw["results"]:
             plot(raw, task, out / f"control_{task}.png")
