@@ -182,6 +182,13 @@ def train_steps(
     sees the rows of each step that finished episodes; ``should_stop`` is asked before every step;
     ``on_step_end`` sees the state at the end of every step, after the env state and observations moved on:
     one consistent instant (a checkpoint is taken there).
+
+    Host syncs: none per step for the NaN check. The check (``nonfinite_agents``) runs on the device every step
+    and masks an agent out of learning from the next step on, as before; the host reads it only at steps where
+    an episode ended (before recording them) and when the loop ends, and then applies the failure as of the step
+    it happened (budget, ``failed``, ``agent_steps``), so the results are the same. The one sync left per step
+    is ``done.any()``: a failed agent that was the last one training may step its envs on until the next episode
+    end before the loop notices (no rows, values or counts change).
     """
     env, learner = pop.env, pop.learner
     keep_freed_memory()
@@ -193,23 +200,46 @@ def train_steps(
     e = int(ls.obs.shape[1])  # E
     # a failed agent's budget shrinks to the episodes it completed: it stops learning and logging
     budget = torch.where(ls.failed, ls.episodes_done, ep_budget)  # [A]
+    dev = ls.obs.device
+    # first step (index into `hist`) at which an agent's values or TD errors were nonfinite, -1: none so far
+    bad_step = torch.full((pop.num_agents,), -1, dtype=torch.int64, device=dev)  # [A]
+    hist: list[torch.Tensor] = []  # agent_steps [A] after each step since the last read of bad_step
+
+    def apply_failures() -> None:
+        """Read ``bad_step`` (a host sync) and fail its agents as of the step they went bad."""
+        nonlocal budget
+        if not hist:
+            return
+        first = bad_step.cpu()  # [A]
+        new = (first >= 0) & ~ls.failed  # [A]
+        if bool(new.any()):
+            for a in new.nonzero().flatten().tolist():
+                ls.agent_steps[a] = hist[int(first[a])][a]  # counted up to and including that step
+            ls.failed |= new  # [A]
+            budget = torch.where(ls.failed, torch.minimum(ls.episodes_done, budget), budget)  # [A]
+        bad_step.fill_(-1)
+        hist.clear()
+
+    running_dev: torch.Tensor | None = None
+    last_running: torch.Tensor | None = None
     while True:
         running = (ls.episodes_done < budget) & (ls.agent_steps < step_budget)  # [A]
         if not bool(running.any()):
             break
         if should_stop is not None and should_stop(ls):
             break
-        active = running.to(ls.obs.device)  # [A]
+        if last_running is None or not torch.equal(running, last_running):
+            running_dev, last_running = running.to(dev), running  # [A]: copied only when it changes
+        active = running_dev & (bad_step < 0)  # [A]
         actions = learner.act(env, ls.env_state, ls.obs, ls.step)  # [A, E]
         if ls.action_log is not None:
             ls.action_log.append(actions.to(device="cpu", dtype=torch.int8)[None])  # [1, A, E]
         res = env.step(ls.env_state, actions)
         td = learner.learn(ls.obs, res, active)  # [A, E]
-        bad = nonfinite_agents(pop.value, td).cpu()  # [A]
-        if bool(bad.any()):
-            ls.failed |= bad  # [A]
-            budget = torch.where(ls.failed, torch.minimum(ls.episodes_done, budget), budget)  # [A]
+        bad = nonfinite_agents(pop.value, td)  # [A] on the device
+        bad_step.masked_fill_(bad & (bad_step < 0), len(hist))  # [A]
         ls.agent_steps += running.long() * e  # [A]
+        hist.append(ls.agent_steps.clone())  # [A]
         ls.td_abs_sum += td.abs().sum(dim=1)  # [A]
         ls.ep_return += res.reward  # [A, E]
         ls.ep_length += 1  # [A, E]
@@ -220,6 +250,7 @@ def train_steps(
         done = res.terminated | res.truncated  # [A, E]
         ls.step += 1
         if bool(done.any()):
+            apply_failures()
             open_budget = torch.where(running, budget, ls.episodes_done)  # [A]: no rows for agents already done
             new_rows = _finish_episodes(ls, done, open_budget)
             if new_rows and on_episodes is not None:
@@ -228,6 +259,7 @@ def train_steps(
         fault_point("step")
         if on_step_end is not None:
             on_step_end(ls)
+    apply_failures()
     return ls
 
 
