@@ -1,7 +1,7 @@
 """Map quality with and without consolidation (issue 7): does the REM phase counter the loss of topology that
 online refinement causes (the paper's section 6)?
 
-For each arena, with and without consolidation, it trains ``configs/khepera.yaml`` (online refinement sigma
+For each arena, with and without consolidation, it trains ``configs/khepera_fig6.yaml`` (online refinement sigma
 0.1, eta 0.3) and measures the quantization and topographic error of the final map on the states visited in
 the last 10 episodes and on the pre-classification sample, and the collisions per episode over the last 10
 episodes. Seeds start at 1000 (``--seed0``): the defaults were tuned on seeds below 1000, so the reported
@@ -49,7 +49,7 @@ def measure(arena: str, consolidation: bool, seeds: int, seed0: int, episodes: i
         f"consolidation.enabled={str(consolidation).lower()}",
         "logging.tensorboard=false",
     ]
-    cfg = load_config("khepera.yaml", overrides)
+    cfg = load_config("khepera_fig6.yaml", overrides)
     t0 = time.perf_counter()
     pop = build_population(solo_configs(cfg))
     ls = initial_loop_state(pop)

@@ -137,7 +137,7 @@ def khepera_part(seeds: int, seed0: int, episodes: int, methods: list[str], aren
                 f"agents={seeds}",
                 f"episodes={episodes}",
             ]
-            pop, ls, secs = _run("khepera.yaml", overrides)
+            pop, ls, secs = _run("khepera_fig6.yaml", overrides)
             col, dist, col_first = [], [], []
             for k in range(pop.num_agents):
                 mine = [r for r in ls.rows if r.agent == k]
