@@ -7,6 +7,8 @@ TORCH_VERSION ?= 2.13.0
 # Optional: the CPU wheel index, for machines whose pip reaches the public index (there plain torch==X may
 # pull a CUDA build of several GB): make install TORCH_INDEX=https://download.pytorch.org/whl/cpu
 TORCH_INDEX ?=
+# Test workers (pytest-xdist): one per core; each runs one torch thread (tests/conftest.py). TEST_JOBS=0: serial.
+TEST_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 
 .DEFAULT_GOAL := help
 .PHONY: help install test test-fast lint train sweep tensorboard bench bench-quick reproduce clean
@@ -21,11 +23,11 @@ install: ## create .venv, install torch (pinned; TORCH_INDEX=<url> for a CPU whe
 	$(BIN)/pip install -q -e '.[dev,sweep]'
 	@$(BIN)/python -c "import torch; print('make install: torch', torch.__version__, '(CUDA ' + torch.version.cuda + ' build)' if torch.version.cuda else '(CPU build)')"
 
-test: ## the whole test suite, slow learning tests included (what CI runs)
-	$(BIN)/pytest
+test: ## the whole test suite, slow learning tests included (what CI runs), one worker per core
+	$(BIN)/pytest -n $(TEST_JOBS) --dist worksteal
 
 test-fast: ## the suite without the slow learning tests
-	$(BIN)/pytest -m 'not slow'
+	$(BIN)/pytest -n $(TEST_JOBS) --dist worksteal -m 'not slow'
 
 lint: ## ruff check and format check
 	$(BIN)/ruff check .
