@@ -26,7 +26,9 @@ rates are printed too). ``--quick`` is a seconds-long smoke run for CI (small E,
 with A = --agents x E = --loop-envs: env.model look-ahead, soft-readout values of the K successors, epsilon-greedy
 act, env.step, the TD(0) update with prototype refinement, episode bookkeeping) in agent-steps/s (A x E env steps
 per loop step), after a warm-up, CPU time of this process, median of --repeats. ``--all`` runs the env
-comparison and then the loop at each A x E of ``--loop-configs``. ``--json PATH`` writes the figures with the
+comparison and then the loop at each A x E of ``--loop-configs``, with the shipped config and with
+``online.refine=true`` (the prototype refinement the config had before issue 14); ``--loop-set KEY=VALUE``
+overrides a key of the ``--loop`` run. ``--json PATH`` writes the figures with the
 machine (CPU, torch, load average before and after) as raw JSON; ``--table PATH`` prints the markdown tables
 that BENCHMARKS.md quotes from such a JSON.
 """
@@ -61,17 +63,18 @@ def _timed(fn: Callable[[], None]) -> tuple[float, float]:
     return time.process_time() - c0, time.perf_counter() - w0
 
 
-def bench_loop(agents: int, envs: int, steps: int, repeats: int, device: str) -> dict[str, Any]:
+def bench_loop(
+    agents: int, envs: int, steps: int, repeats: int, device: str, sets: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Print and return the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``)."""
     from somtd.config import load_config
     from somtd.population import build_population, solo_configs
     from somtd.run.loop import initial_loop_state, train_steps
 
-    sets = [f"agents={agents}", f"env.num_envs={envs}", "logging.tensorboard=false"]
-    cfg = load_config("cartpole.yaml", sets)
+    cfg = load_config("cartpole.yaml", [*sets, f"agents={agents}", f"env.num_envs={envs}", "logging.tensorboard=false"])
     pop = build_population(solo_configs(cfg), device=device)
     ls = initial_loop_state(pop)
-    som = pop.cfgs[0].agent.som
+    som, refine = pop.cfgs[0].agent.som, pop.cfgs[0].online.refine
     cpu: list[float] = []
     wall: list[float] = []
     for r in range(repeats + 1):  # the first is a warm-up
@@ -82,7 +85,8 @@ def bench_loop(agents: int, envs: int, steps: int, repeats: int, device: str) ->
             wall.append(w)
     n = agents * envs * steps
     print(
-        f"SOM-TD(0) CartPole loop (configs/cartpole.yaml, {som.rows}x{som.cols} map, soft readout, refine), "
+        f"SOM-TD(0) CartPole loop (configs/cartpole.yaml {' '.join(sets)}, {som.rows}x{som.cols} map, "
+        f"{som.readout} readout, refine {refine}), "
         f"torch {torch.__version__} ({device}), {torch.get_num_threads()} thread(s), A={agents} x E={envs}, "
         f"{steps} steps x {repeats} repeats"
     )
@@ -93,6 +97,9 @@ def bench_loop(agents: int, envs: int, steps: int, repeats: int, device: str) ->
         "steps": steps,
         "repeats": repeats,
         "map": f"{som.rows}x{som.cols}",
+        "readout": som.readout,
+        "refine": bool(refine),
+        "sets": list(sets),
         "agent_steps_per_s_cpu": n / statistics.median(cpu),
         "agent_steps_per_s_wall": n / statistics.median(wall),
         "cpu_s": cpu,
@@ -114,6 +121,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--loop-steps", type=int, default=100, help="--loop: loop steps per timing")
     p.add_argument("--all", action="store_true", help="the env comparison, then the loop at each --loop-configs")
     p.add_argument("--loop-configs", default="1x1024,16x64", help="--all: A x E of the loop timings")
+    p.add_argument("--loop-set", action="append", default=[], metavar="KEY=VALUE", help="a config override")
     p.add_argument("--json", metavar="PATH", help="write the figures and the machine as raw JSON")
     p.add_argument("--table", metavar="PATH", help="print BENCHMARKS.md's tables from a --json file and exit")
     args = p.parse_args(argv)
@@ -134,11 +142,16 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     out: dict[str, Any] = {"machine": machine_info(), "command": " ".join(sys.argv), "threads": 1}
     if args.loop:
-        out["loop"] = [bench_loop(args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device)]
+        sets = tuple(args.loop_set)
+        out["loop"] = [bench_loop(args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device, sets)]
     else:
         out["env"] = bench_env(args)
         if args.all:
-            out["loop"] = [bench_loop(a, e, args.loop_steps, args.repeats, args.device) for a, e in configs]
+            out["loop"] = [
+                bench_loop(a, e, args.loop_steps, args.repeats, args.device, sets)
+                for sets in ((), ("online.refine=true",))
+                for a, e in configs
+            ]
     out["loadavg_after"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -268,7 +281,14 @@ def tables(data: dict[str, Any]) -> str:
             "\n\n" + markdown_table(["candidate", "E", "env-steps/s (cpu)", "native / it"], rows)
         )
     if "loop" in data:
-        rows = [[f"{r['agents']} x {r['envs']}", r["map"], fmt_rate(r["agent_steps_per_s_cpu"])] for r in data["loop"]]
+        rows = [
+            [
+                f"{r['agents']} x {r['envs']}",
+                f"{r['map']}, {r['readout']}, refine {str(r['refine']).lower()}",
+                fmt_rate(r["agent_steps_per_s_cpu"]),
+            ]
+            for r in data["loop"]
+        ]
         steps = {r["steps"] for r in data["loop"]}
         parts.append(
             f"SOM-TD(0) CartPole loop, {'/'.join(map(str, sorted(steps)))} loop steps x {data['loop'][0]['repeats']} "
