@@ -24,7 +24,7 @@ CURRENT="benchmarks, quick mode"
 step "$CURRENT"
 timeout 90 "$PY" scripts/bench_core.py --quick
 timeout 90 "$PY" scripts/bench_som.py --quick
-timeout 60 "$PY" scripts/bench_khepera_env.py --worlds 1 16 --steps 20 --ref-steps 5
+timeout 60 "$PY" scripts/bench_khepera_env.py --quick
 timeout 60 "$PY" scripts/bench_khepera.py --quick
 timeout 60 "$PY" scripts/bench_sweep.py --quick
 timeout 60 "$PY" scripts/bench_planning.py --quick
