@@ -5,6 +5,9 @@ Usage:
     .venv/bin/python scripts/bench_core.py --threads 1     # one thread count
     .venv/bin/python scripts/bench_core.py --quick         # CI smoke: small sizes, a few seconds, no asserts
 
+Raw output: full runs write docs/benchmarks/bench_core.json (every printed line, the figures, machine info, load
+average); ``--json PATH`` elsewhere; quick runs write nothing unless given ``--json``.
+
 Sections (every figure is the median of ``--repeats`` timings after warm-up; baselines and candidates run
 interleaved, repeat by repeat, and ratios are the median of the per-repeat ratios, so load drift on a shared
 machine hits both sides of a ratio alike):

@@ -4,6 +4,9 @@ queries one ray at a time, in the same process.
 
 Usage: .venv/bin/python scripts/bench_khepera.py [--worlds 1 16 256] [--steps 100] [--ref-steps 10] [--quick]
 
+Raw output: full runs write docs/benchmarks/bench_khepera.json (every printed line, the figures, machine info, load
+average); ``--json PATH`` elsewhere; quick runs write nothing unless given ``--json``.
+
 The loop is ``somtd.run.loop.train_steps`` on ``configs/khepera.yaml`` (30x30 SOM, winner readout, online
 refinement) with A = 1 agent and E = W worlds. The reference runs the same learner, and replaces the env's
 batched work by the straightforward version: the pymunk physics step plus the successor's and the 3

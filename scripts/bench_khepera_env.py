@@ -3,6 +3,9 @@
 Usage: .venv/bin/python scripts/bench_khepera_env.py [--arena office] [--worlds 1 16 256] [--steps 200]
                                                       [--policy random|avoid] [--ref-steps 20]
 
+Raw output: full runs write docs/benchmarks/bench_khepera_env.json (every printed line, the figures, machine info, load
+average); ``--json PATH`` elsewhere; quick runs write nothing unless given ``--json``.
+
 For each world count W (A=1 agent x E=W worlds), in one process with one torch thread, it times
   step        env.step (physics + contacts + sensors + auto-reset)
   model       env.model on the same states (kinematics + contacts + sensors for all 3 actions)

@@ -9,6 +9,9 @@ what is learned, hence episode lengths; the per-step cost is the like-for-like f
 <= 2x.) ``--readout winner`` measures the paper's readout.
 
 Usage: .venv/bin/python scripts/bench_planning.py [--quick] [--agents 20] [--readout soft|winner]
+
+Raw output: full runs write docs/benchmarks/bench_planning.json (every printed line, the figures, machine info, load
+average); ``--json PATH`` elsewhere; quick runs write nothing unless given ``--json``.
 """
 
 from __future__ import annotations

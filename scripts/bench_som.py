@@ -19,6 +19,9 @@ Workloads
   against 64 sequential runs of each peer (extrapolated from the workload-A runs, and said so).
 
 Usage: .venv/bin/python scripts/bench_som.py [--quick] [--threads N] [--seeds K] [--no-population]
+
+Raw output: full runs write docs/benchmarks/bench_som.json (every printed line, the figures, machine info, load
+average); ``--json PATH`` elsewhere; quick runs write nothing unless given ``--json``.
 """
 
 from __future__ import annotations

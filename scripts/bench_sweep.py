@@ -8,6 +8,9 @@ also counts the study's live trials before and after asking).
 
     .venv/bin/python scripts/bench_sweep.py            # tiny5, 64 members x 30 episodes (about a minute)
     .venv/bin/python scripts/bench_sweep.py --quick    # smoke run: 16 members x 5 episodes
+
+Raw output: full runs write docs/benchmarks/bench_sweep.json (every printed line, the figures, machine info, load
+average); ``--json PATH`` elsewhere; quick runs write nothing unless given ``--json``.
 """
 
 from __future__ import annotations
