@@ -253,7 +253,18 @@ def _cell_text(c: dict | None) -> str:
         )
     else:
         core = f"{f['median']:.1f} [{f['q1']:.1f}, {f['q3']:.1f}], solved {f['solved']}/{n}"
-    return f"{core}{fails}<br>{c['floats_per_agent']} floats, {c['wall_s']:.0f} s"
+    stale = " (stale config)" if _stale(c) else ""
+    return f"{core}{fails}<br>{c['floats_per_agent']} floats, {c['wall_s']:.0f} s{stale}"
+
+
+def _blob(config: str) -> str:
+    """The git blob hash of a config file as it is now."""
+    return subprocess.run(["git", "hash-object", config], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
+
+def _stale(c: dict) -> bool:
+    """Whether a cell ran on a config that has changed since (cells from before blobs were recorded: no)."""
+    return bool(c.get("config_blob")) and c["config_blob"] != _blob(c["config"])
 
 
 TASK_HEAD = {
@@ -382,7 +393,8 @@ def grid_section(g: dict) -> list[str]:
         "[`baselines_raw_grid.json`](baselines_raw_grid.json). The tiles settings (tilings, tiles per "
         "dimension, hash size, alpha) were chosen for Sarsa(lambda) on seeds below 1000 (alpha: the best of "
         "three values on two seeds) and are used unchanged under TD(0) and Q-learning; the SOM rows use the "
-        "SOM configs as committed when the cell ran (`config_blob` in the JSON). Wall times were measured "
+        "SOM configs as they were when the cell ran (`config_blob` in the JSON; *stale config* marks a "
+        "cell whose config has changed since). Wall times were measured "
         "with several cells and other engineers' jobs sharing the 2 cores: compare them within a column only "
         "roughly.",
         "",
