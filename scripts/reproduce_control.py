@@ -410,6 +410,7 @@ def plot(raw: dict[str, Any], task: str, path: Path) -> None:
     ax.set_ylabel("training episode return")
     ax.set_title(f"{spec['gym']}: median and IQR over seeds", fontsize=9)
     ax.legend(fontsize=6, loc="best")
+    fig.subplots_adjust(bottom=0.14)
     save_png(fig, path, max_bytes=None)
 
 
@@ -423,6 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=str(ROOT / "docs" / "results"))
     p.add_argument("--tables-only", action="store_true", help="only regenerate control.md and the PNGs")
     p.add_argument("--quick", action="store_true", help="2 seeds, tiny budgets, into a temporary directory")
+    p.add_argument("--note", action="append", default=[], help="a note for control.md's notes (with --merge)")
     p.add_argument(
         "--collect-tuning",
         nargs="+",
@@ -459,6 +461,7 @@ def main(argv: list[str] | None = None) -> int:
         for x in parts:
             for task, block in x["results"].items():
                 raw["results"].setdefault(task, {}).update(block)
+        raw["notes"] = list(args.note)
         (out / RAW).write_text(json.dumps(raw, indent=1) + "\n")
     elif args.tables_only:
         raw = json.loads((out / RAW).read_text())
