@@ -268,10 +268,10 @@ class BraitenbergConfig:
     ``somtd.learners.braitenberg`` (Khepera only; it learns nothing).
     """
 
-    threshold: float = 0.3
+    threshold: float = 0.4
     """Drive forward while every front and side sensor (0-5) reads at most this fraction of its range, else
-    turn away from the side that reads more. 0.3 was tuned on the training arenas (office, cluttered):
-    docs/results/khepera_driving.md."""
+    turn away from the side that reads more. 0.4 was tuned on the training arenas (office, cluttered; seeds
+    below 1000): the most distance without collisions (docs/results/khepera.md, ``--part threshold``)."""
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
