@@ -1,8 +1,9 @@
 #!/usr/bin/env python
-"""The issue-17 table of BENCHMARKS.md, generated from the committed raw output in docs/benchmarks/*.json.
+"""The issue-17, Khepera-env and sweep tables of BENCHMARKS.md, from the committed raw output (docs/benchmarks).
 
 Each row names the JSON file (and the command that wrote it, recorded inside); nothing here is typed by hand.
-Usage: .venv/bin/python scripts/bench_tables.py [--dir docs/benchmarks]   (prints Markdown)
+Usage: .venv/bin/python scripts/bench_tables.py [--table issue17|khepera_env|sweep] [--dir docs/benchmarks]
+(prints Markdown)
 """
 
 from __future__ import annotations
@@ -120,10 +121,62 @@ def issue17_rows(d: Path) -> list[list[str]]:
     return rows
 
 
+def khepera_env_table(d: Path) -> list[str] | None:
+    """The env-alone table (issue 3) from bench_khepera_env.json, or None."""
+    doc = _load(d, "bench_khepera_env")
+    if doc is None:
+        return None
+    c = doc["results"]["config"]
+    out = [
+        f"{_src(doc, 'bench_khepera_env')}; arena {c['arena']}, policy {c['policy']}, {c['steps']} steps "
+        f"({c['ref_steps']} for the reference), robot-steps/s by CPU time / wall clock:",
+        "",
+        "| worlds | step | model | step+model | reference (segment queries) | speed-up (cpu) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for w, r in doc["results"]["by_worlds"].items():
+        cells = [f"{r[k + ' cpu']:,.0f} / {r[k + ' wall']:,.0f}" for k in ("step", "model", "step+model", "reference")]
+        out.append(f"| {w} | " + " | ".join(cells) + f" | {r['step+model cpu'] / r['reference cpu']:.1f}x |")
+    return out
+
+
+def sweep_table(d: Path) -> list[str] | None:
+    """The population-vs-sequential sweep table (issue 4) from bench_sweep.json, or None."""
+    doc = _load(d, "bench_sweep")
+    if doc is None:
+        return None
+    p, o = doc["results"]["population"], doc["results"]["optuna"]
+    out = [
+        f"{_src(doc, 'bench_sweep')}; {p['members']} members, {p['episodes']} episodes in all, the same members "
+        f"both ways (identical episodes: {p['same_episodes']}):",
+        "",
+        "| | wall time | episodes/s |",
+        "|---|---|---|",
+        f"| one population of {p['members']} members | {p['population_s']:.2f} s | "
+        f"{p['episodes'] / p['population_s']:,.0f} |",
+        f"| the members one after another, same process | {p['sequential_s']:.2f} s | "
+        f"{p['episodes'] / p['sequential_s']:,.0f} |",
+        f"| speed-up | **{p['speedup']:.1f}x** (target >= 20x) | |",
+        "",
+        f"Optuna {o['optuna']} per trial (TPE, 2 parameters, {o['trials']} trials): "
+        + "; ".join(f"{k.replace(' ms/trial', '')} {v:.1f} ms" for k, v in o.items() if k.endswith("ms/trial"))
+        + ".",
+    ]
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", default=str(ROOT / "docs" / "benchmarks"))
+    ap.add_argument("--table", default="issue17", choices=("issue17", "khepera_env", "sweep"))
     args = ap.parse_args()
+    if args.table != "issue17":
+        lines = {"khepera_env": khepera_env_table, "sweep": sweep_table}[args.table](Path(args.dir))
+        if lines is None:
+            print(f"no raw output for {args.table} under {args.dir}", file=sys.stderr)
+            return 2
+        print("\n".join(lines))
+        return 0
     rows = issue17_rows(Path(args.dir))
     if not rows:
         print(f"no raw output under {args.dir}", file=sys.stderr)
