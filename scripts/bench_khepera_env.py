@@ -17,13 +17,7 @@ machine) and by wall-clock time. ``--policy random`` (uniform actions: robots so
 costly case) or ``avoid`` (a hand-made wall avoider: turn when the front sensors see something, like a
 trained agent).
 
-Measured 2026-12-13 (2-core shared Xeon VM, torch 2.13 CPU, pymunk 7.1, office arena, robot-steps/s by CPU time;
-wall clock was up to 2x lower because other jobs shared the cores):
-
-    worlds   step+model random   step+model avoid   reference   speed-up
-         1               2,255              2,956       ~1,500     1.7x
-        16              17,437             29,941       ~2,200     8-13x
-       256             100,140            165,788       ~2,200     47-73x
+Figures: docs/benchmarks/bench_khepera_env.json (the raw output of the last full run) and BENCHMARKS.md.
 """
 
 from __future__ import annotations
