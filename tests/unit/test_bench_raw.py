@@ -37,3 +37,12 @@ def test_issue17_table_is_generated_from_the_committed_json() -> None:
     text = (ROOT / "BENCHMARKS.md").read_text()
     for r in rows:
         assert "| " + " | ".join(r) + " |" in text, f"BENCHMARKS.md lacks the generated row for {r[0]!r}"
+
+
+@pytest.mark.parametrize("name", ["khepera_env", "sweep"])
+def test_section_tables_are_generated_from_the_committed_json(name: str) -> None:
+    fn = {"khepera_env": bench_tables.khepera_env_table, "sweep": bench_tables.sweep_table}[name]
+    lines = fn(ROOT / "docs" / "benchmarks")
+    assert lines, f"no raw output for {name} committed under docs/benchmarks"
+    text = (ROOT / "BENCHMARKS.md").read_text()
+    assert "\n".join(lines) in text, f"BENCHMARKS.md lacks the generated {name} table"
