@@ -206,10 +206,10 @@ def test_qsom_khepera_collides_less_than_random():
         "agent.som.cols=15",
         "logging.tensorboard=false",
     ]
-    cfg_r = load_config(CONFIGS / "khepera.yaml", ["agent.learner=random", *common])
+    cfg_r = load_config(CONFIGS / "khepera_fig6.yaml", ["agent.learner=random", *common])
     rand = build_population(solo_configs(cfg_r))
     ls_r = train_steps(rand, initial_loop_state(rand))
-    _, pop = _qpop(CONFIGS / "khepera.yaml", common)
+    _, pop = _qpop(CONFIGS / "khepera_fig6.yaml", common)
     ls_q = train_steps(pop, initial_loop_state(pop))
 
     def last(rows):
