@@ -296,8 +296,11 @@ def _samples(c: dict) -> list[float]:
 
 
 def som_vs_tiles(cells: list[dict]) -> list[dict]:
-    """Per (learner, task) with both a SOM and a tiles cell: which is better (median, Mann-Whitney p < 0.05)."""
-    ok = {_key(c): c for c in cells if c.get("status") == "ok"}
+    """Per (learner, task) with both a SOM and a tiles cell: which is better (median, Mann-Whitney p < 0.05).
+
+    Cells on a stale config (``_stale``) are left out: they no longer say what the shipped config does.
+    """
+    ok = {_key(c): c for c in cells if c.get("status") == "ok" and not _stale(c)}
     out = []
     for le in LEARNERS:
         for t in TASKS:
@@ -347,6 +350,7 @@ def grid_section(g: dict) -> list[str]:
             row = ["n/a" if v == "table" and t != "gridworld" else _cell_text(by.get((t, v, le))) for t in TASKS]
             lines.append(f"| {v} | {LEARNER_NAME[le]} | " + " | ".join(row) + " |")
     lines += ["", "### SOM against tiles under the same learner", ""]
+    lines += ["Cells on a stale config are not compared.", ""]
     cmp = som_vs_tiles(cells)
     if cmp:
         lines += ["| learner | task | better (median, Mann-Whitney p < 0.05) | p | SOM floats | tiles floats |"]
@@ -374,7 +378,7 @@ def grid_section(g: dict) -> list[str]:
             )
         lines.append("")
     else:
-        lines += ["No task has both a SOM and a tiles cell yet.", ""]
+        lines += ["No task has both a SOM and a tiles cell on current configs yet.", ""]
     missing = [c for c in cells if c.get("status") != "ok" and not c["status"].startswith("n/a: a look-up")]
     notes = [f"- {c['task']} {c['value']} {c['learner']}: {c['status']}" for c in missing]
     fits = [(t, v, le) for t in TASKS for v in VALUES for le in LEARNERS if v != "table" or t == "gridworld"]
