@@ -1,7 +1,8 @@
 # Acrobot (native, Gymnasium's Acrobot-v1) by SOM TD(0) with the env's exact model; map sized from the data.
 # Run: somtd-train --config acrobot.yaml         (results: docs/results/control.md; tuning: docs/control.md)
 # Tuned on seeds 0-1 (somtd-sweep --objective eval_return100): a fixed pre-classified map (online.refine:
-# false); eta2 0.3 and soft_width 0.6 were best of {0.3, 0.6, 1} x {0.6, 1}.
+# false); eta2 0.3 and soft_width 0.6 were best of {0.3, 0.6, 1} x {0.6, 1}; soft_width 0.3 or 0.45 and gamma 1
+# were worse. Seeds 0-1 were lucky: the held-out seeds score far lower (docs/results/control.md).
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)

@@ -1,8 +1,10 @@
 # CartPole (native, Gymnasium's CartPole-v1) by SOM TD(0) with the env's exact model; map sized from the data.
 # Run: somtd-train --config cartpole.yaml      (results: docs/results/control.md; tuning: docs/control.md)
 # Tuned on seeds 0-3 (somtd-sweep --objective eval_return100, 2 seeds per point): a fixed pre-classified map
-# (online.refine: false) is the big step (eval ~440 against ~130 with refinement); eta2 0.3 and soft_width 0.6
-# were best of {0.1, 0.3, 0.5, 1} x {0.4, 0.6, 1}; gamma 0.99-0.999, epsilon 0-0.01 and 2000-5000 samples tie.
+# (online.refine: false) is the big step (eval 437, 450 against 102, 128 with refinement); eta2 0.3 was best of
+# {0.1, 0.3, 1} and soft_width 0.6 of {0.4, 0.6, 1}; gamma 0.99-0.999, epsilon 0-0.01 and 2000-5000 samples tie;
+# value_init 100 (optimistic) scored 500, 450 on the same 2 seeds: not adopted for lack of time to confirm it.
+# Sweeps: docs/results/control_tuning.json.
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
