@@ -15,10 +15,11 @@ from somtd.run.rollout import evaluation_episodes
 from somtd.run.training import run_training
 
 QUICK = ["logging.tensorboard=false", "logging.checkpoint_every=0", "pretrain.sample=500", "logging.eval_episodes=8"]
+LEARN = ("logging.tensorboard=false", "logging.checkpoint_every=0", "seed=0")
 
 
-def _train(config: str, *sets: str):
-    cfg = load_config(config, [*QUICK, *sets])
+def _train(config: str, *sets: str, base: tuple[str, ...] = tuple(QUICK)):
+    cfg = load_config(config, [*base, *sets])
     pop = build_population(solo_configs(cfg))
     ls = train_steps(pop, initial_loop_state(pop))
     return pop, ls
@@ -62,31 +63,70 @@ def test_gym_population_equals_solo_runs():
         assert torch.equal(pop.value.q[k], solo.value.q[0]) and torch.equal(pop.value.w[k], solo.value.w[0])
 
 
-@pytest.mark.slow
-def test_cartpole_som_td0_learns():
-    pop, ls = _train("cartpole.yaml", "steps=4000")
+def _eval_means(pop) -> list[float]:
+    """Mean evaluation return per agent (the evaluation protocol, ``logging.eval_episodes`` episodes each)."""
     ev = evaluation_episodes(pop)
-    assert float(ev.ret.mean()) > 100  # random: about 22
+    return [float(x) for x in ev.ret.mean(axis=-1)]
+
+
+# The learning tests run the shipped configs at a fraction of their budget on seeds 0-2 (tuning seeds; the
+# reported ones are 1000-1019) and check each against the figure measured with that exact setting (written in
+# each docstring), with a margin for platform rounding. Full-budget results: docs/results/control.md
+# (scripts/reproduce_control.py).
 
 
 @pytest.mark.slow
-def test_mountaincar_som_td0_reaches_the_goal():
-    pop, ls = _train("mountaincar.yaml", "steps=9600")
-    assert max(r.ret for r in ls.rows) > -200  # random never reaches the goal within 200 steps
+def test_cartpole_som_td0_balances():
+    """configs/cartpole.yaml, 10,000 steps (a fifth of its budget), 3 agents, 10 greedy episodes each.
+
+    Measured (2026-12-15, this test's setting): greedy means 431, 413, 234 (mean 359). Random policy: about 22;
+    the untuned config (refine on, eta2 0.5) reached about 130 after the full 50,000 steps (docs/control.md).
+    """
+    pop, _ = _train("cartpole.yaml", "steps=10000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    means = _eval_means(pop)
+    assert sum(means) / 3 > 300 and min(means) > 150
 
 
 @pytest.mark.slow
-def test_acrobot_som_td0_learns():
-    pop, ls = _train("acrobot.yaml", "steps=4000")
-    rets = [r.ret for r in ls.rows]
-    assert len(rets) >= 6 and sum(rets) / len(rets) > -400  # random: about -480 (most episodes hit the cap)
+def test_mountaincar_som_td0_climbs():
+    """configs/mountaincar.yaml, 24,000 steps (60 % of its budget), 3 agents, 10 greedy episodes each.
+
+    Measured (2026-12-15, this test's setting): greedy means -137.0, -149.4, -143.9 (mean -143.4). A random
+    policy never reaches the goal in 200 steps (-200); after the full 40,000 steps the held-out seeds reach a
+    median of about -115 (docs/results/control.md).
+    """
+    pop, _ = _train("mountaincar.yaml", "steps=24000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    means = _eval_means(pop)
+    assert sum(means) / 3 > -155 and min(means) > -170
 
 
 @pytest.mark.slow
-def test_gym_cartpole_qsom_learns_something():
-    pop, ls = _train("gym_qsom.yaml", "steps=8000")
-    rets = [r.ret for r in ls.rows]
-    assert sum(rets[-20:]) / 20 > sum(rets[:20]) / 20
+def test_acrobot_som_td0_swings_up():
+    """configs/acrobot.yaml, 10,000 steps (a fifth of its budget), 3 agents, 10 greedy episodes each.
+
+    Measured (2026-12-15, this test's setting): greedy means -300.9, -262.5, -448.7 (mean -337.4). A random
+    policy scores about -480 (Gymnasium's figure; most of its episodes hit the 500-step cap).
+    """
+    pop, _ = _train("acrobot.yaml", "steps=10000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    means = _eval_means(pop)
+    assert sum(means) / 3 > -380 and max(means) > -300
+
+
+@pytest.mark.slow
+def test_gym_cartpole_qsom_improves():
+    """configs/gym_qsom.yaml (gym:CartPole-v1), 20,000 steps, 2 agents: training returns, first vs last 100.
+
+    Measured (2026-12-15, this test's setting): first 100 episodes 9.96 and 9.86, last 100 77.6 and 28.0. Its
+    greedy policy is not yet better than random at this budget (greedy means 31 and 22 after 30,000 steps), so
+    the test checks the training returns, which carry its epsilon of 0.1.
+    """
+    _, ls = _train("gym_qsom.yaml", "steps=20000", "agents=2", "logging.eval_episodes=0", base=LEARN)
+    first, last = [], []
+    for k in range(2):
+        rets = [r.ret for r in ls.rows if r.agent == k]
+        first.append(sum(rets[:100]) / 100)
+        last.append(sum(rets[-100:]) / 100)
+    assert all(b > 2 * a for a, b in zip(first, last, strict=True)) and sum(last) / 2 > 35
 
 
 def test_step_budget_with_a_partial_last_step():
