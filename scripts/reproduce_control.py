@@ -214,12 +214,14 @@ def tables(raw: dict[str, Any], tuning: dict[str, Any] | None = None) -> str:
     """control.md from the raw JSON (and the tuning sweeps, when given)."""
     meta = raw["meta"]
     n = int(meta["seeds"])
+    parts = len(meta.get("parts", []))
+    spent = f"of wall time summed over {parts} processes, some run side by side" if parts else "in all"
     lines = [
         "# The control suite: SOM value functions against published DQN (issue 14)",
         "",
         f"Generated from `{meta['raw']}` by `{meta['script']}` (`--tables-only` regenerates it). Command: "
         f"`{meta['command']}` ({meta['date']}, torch {meta['torch']}, {meta['threads']} thread, "
-        f"{meta['seconds']:.0f} s in all). {held_out_line(meta)}",
+        f"{meta['seconds']:.0f} s {spent}). {held_out_line(meta)}",
         "",
         "Measure: `eval_return100`, the mean return of 100 greedy episodes per agent on fresh seeds after "
         "training (the agent's seed + 1,000,000; summary.json's evaluation protocol). Anchors: RL Baselines3 "
