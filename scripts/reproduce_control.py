@@ -5,8 +5,9 @@ batched population with the method's ``steps`` budget, then the evaluation proto
 greedy episodes per agent on fresh seeds, ``eval_return100``). Methods:
 
 - ``som_td0``: SOM TD(0) with the env's exact model, ``configs/<task>.yaml`` (the paper's learner);
-- ``qsom``: model-free Q-learning on a Q-SOM, ``configs/gym_qsom.yaml`` on Gymnasium's own env (``gym:<ID>``),
-  100,000 steps;
+- ``qsom``: model-free Q-learning on a Q-SOM, ``configs/gym_qsom.yaml``, 100,000 steps, on the native env
+  (``env.name: <task>``, Gymnasium's dynamics, parity-tested; it never calls the model) or with ``--qsom-env gym``
+  on Gymnasium's own env (``gym:<ID>``, one Python vector env per agent: several times the CPU per step);
 - ``table``: a look-up table needs discrete states; the three tasks' observations are continuous, so it does
   not fit (reported as such, not run);
 - ``random``: the uniform random policy on the native env, the SOM TD(0) budget.
@@ -94,22 +95,25 @@ WALL_GOAL_S = 120.0
 METHODS = ("som_td0", "qsom", "table", "random")
 LABELS = {
     "som_td0": "SOM TD(0) with the model",
-    "qsom": "Q-SOM (model-free, gym:)",
+    "qsom": "Q-SOM (model-free)",
     "table": "look-up table",
     "random": "random policy",
 }
 TABLE_NA = "not applicable: continuous observations (agent.value: table needs discrete states)"
 
 
-def method_config(task: str, method: str, seeds: int, seed0: int, quick: bool) -> tuple[str, list[str]]:
-    """The config file and overrides of one population."""
+def method_config(
+    task: str, method: str, seeds: int, seed0: int, quick: bool, qsom_env: str = "native"
+) -> tuple[str, list[str]]:
+    """The config file and overrides of one population (``qsom_env``: the Q-SOM's env, native or gym)."""
     spec = TASKS[task]
     common = [f"seed={seed0}", f"agents={seeds}", "logging.tensorboard=false", "logging.checkpoint_every=0"]
     if quick:
         common += ["pretrain.sample=200", "pretrain.epochs=2", "logging.eval_episodes=1"]
     if method == "qsom":
         steps = 200 if quick else QSOM_STEPS
-        return "gym_qsom.yaml", [f"env.name=gym:{spec['gym']}", f"steps={steps}", *common]
+        env = f"gym:{spec['gym']}" if qsom_env == "gym" else task
+        return "gym_qsom.yaml", [f"env.name={env}", f"steps={steps}", *common]
     steps = 200 if quick else spec["steps"]
     extra = ["agent.learner=random"] if method == "random" else []
     return f"{task}.yaml", [*extra, f"steps={steps}", *common]
@@ -130,7 +134,7 @@ def binned_curve(rets: list[float], ends: list[int], budget: int) -> list[float 
     return out
 
 
-def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool) -> dict[str, Any]:
+def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool, qsom_env: str = "native") -> dict[str, Any]:
     """Train one population, evaluate it, and return its raw block."""
     if method == "table":
         return {"label": LABELS[method], "status": TABLE_NA}
@@ -140,7 +144,7 @@ def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool) -> d
     from somtd.run.metrics import summarise
     from somtd.run.rollout import evaluation_episodes
 
-    config, overrides = method_config(task, method, seeds, seed0, quick)
+    config, overrides = method_config(task, method, seeds, seed0, quick, qsom_env)
     cfg = load_config(config, overrides)
     t0, c0 = time.perf_counter(), time.process_time()
     pop = build_population(solo_configs(cfg))
@@ -426,6 +430,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=str(ROOT / "docs" / "results"))
     p.add_argument("--tables-only", action="store_true", help="only regenerate control.md and the PNGs")
     p.add_argument("--quick", action="store_true", help="2 seeds, tiny budgets, into a temporary directory")
+    p.add_argument(
+        "--qsom-env",
+        choices=("native", "gym"),
+        default="native",
+        help="the Q-SOM's env: the native batched env (default) or Gymnasium's own through gym:<ID> (one "
+        "Python vector env per agent, several times the CPU per step)",
+    )
     p.add_argument("--note", action="append", default=[], help="a note for control.md's notes (with --merge)")
     p.add_argument(
         "--collect-tuning",
@@ -478,7 +489,8 @@ def main(argv: list[str] | None = None) -> int:
         raw["anchors"] = {t: {"zoo": s["zoo"], "cleanrl": s["cleanrl"], "goal": s["goal"]} for t, s in TASKS.items()}
         for task in tasks:
             for method in methods:
-                raw["results"].setdefault(task, {})[method] = run_method(task, method, seeds, args.seed0, args.quick)
+                block = run_method(task, method, seeds, args.seed0, args.quick, args.qsom_env)
+                raw["results"].setdefault(task, {})[method] = block
         meta["seconds"] = time.perf_counter() - t0
         meta["load"] = _load()
         (out / RAW).write_text(json.dumps(raw, indent=1) + "\n")
