@@ -262,9 +262,26 @@ def _blob(config: str) -> str:
     return subprocess.run(["git", "hash-object", config], cwd=ROOT, capture_output=True, text=True).stdout.strip()
 
 
+def _settings(text: str) -> dict:
+    """The loaded settings of a config file's text (comments and layout do not count)."""
+    from somtd.config import config_to_dict, load_config
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "config.yaml"
+        path.write_text(text)
+        return config_to_dict(load_config(str(path), []))
+
+
 def _stale(c: dict) -> bool:
-    """Whether a cell ran on a config that has changed since (cells from before blobs were recorded: no)."""
-    return bool(c.get("config_blob")) and c["config_blob"] != _blob(c["config"])
+    """Whether a cell ran on a config whose settings have changed since (comment edits do not count; cells
+    from before blobs were recorded: no). A blob git no longer has counts as changed unless it is the same."""
+    blob = c.get("config_blob")
+    if not blob or blob == _blob(c["config"]):
+        return False
+    old = subprocess.run(["git", "cat-file", "blob", blob], cwd=ROOT, capture_output=True, text=True)
+    if old.returncode != 0:
+        return True
+    return _settings(old.stdout) != _settings((ROOT / c["config"]).read_text())
 
 
 TASK_HEAD = {
@@ -398,7 +415,7 @@ def grid_section(g: dict) -> list[str]:
         "dimension, hash size, alpha) were chosen for Sarsa(lambda) on seeds below 1000 (alpha: the best of "
         "three values on two seeds) and are used unchanged under TD(0) and Q-learning; the SOM rows use the "
         "SOM configs as they were when the cell ran (`config_blob` in the JSON; *stale config* marks a "
-        "cell whose config has changed since). Wall times were measured "
+        "cell whose config's settings have changed since). Wall times were measured "
         "with several cells and other engineers' jobs sharing the 2 cores: compare them within a column only "
         "roughly.",
         "",
