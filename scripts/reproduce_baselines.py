@@ -342,6 +342,47 @@ def som_vs_tiles(cells: list[dict]) -> list[dict]:
     return out
 
 
+def best_lines(cells: list[dict]) -> list[str]:
+    """Per task the best SOM cell against the best tiles cell, each over its learners (median figure)."""
+    ok = [c for c in cells if c.get("status") == "ok" and not _stale(c)]
+    out = []
+    for t in TASKS:
+        best = {}
+        for v in ("som", "tiles"):
+            mine = [c for c in ok if c["task"] == t and c["value"] == v]
+            if mine:
+                best[v] = max(mine, key=lambda c: statistics.median(_samples(c)))
+        if len(best) < 2:
+            continue
+        som, tiles = best["som"], best["tiles"]
+        a, b = _samples(som), _samples(tiles)
+        p = _mwu(a, b)
+        diff = statistics.median(a) - statistics.median(b)
+        who = "the SOM" if diff > 0 else "tiles" if diff < 0 else "neither"
+        clear = p is not None and p < 0.05 and diff != 0
+        verdict = f"{who} is better" if clear else f"{who} has the better median, not significantly"
+        sig = "" if p is None else f" (Mann-Whitney p = {p:.2g})"
+
+        def fig(x: list[float], task: str = t) -> str:
+            m = statistics.median(x)
+            return f"{-m:g} episodes" if task == "gridworld" else f"{m:.1f}"
+
+        out.append(
+            f"- {t}: SOM + {LEARNER_NAME[som['learner']]} ({fig(a)}) against tiles + "
+            f"{LEARNER_NAME[tiles['learner']]} ({fig(b)}): {verdict}{sig}; {som['floats_per_agent']} against "
+            f"{tiles['floats_per_agent']} floats."
+        )
+    if out:
+        out = [
+            "Each value function with its own best learner (the tiles settings were tuned for Sarsa(lambda), "
+            "the SOM configs for TD(0) with a model; medians as in the table, the gridworld's in episodes):",
+            "",
+            *out,
+            "",
+        ]
+    return out
+
+
 def grid_section(g: dict) -> list[str]:
     """The value x learner table, its reading and the cells that did not run, from the raw grid JSON."""
     cells = g["cells"]
@@ -394,6 +435,7 @@ def grid_section(g: dict) -> list[str]:
                 f"**{verdict}**."
             )
         lines.append("")
+        lines += best_lines(cells)
     else:
         lines += ["No task has both a SOM and a tiles cell on current configs yet.", ""]
     missing = [c for c in cells if c.get("status") != "ok" and not c["status"].startswith("n/a: a look-up")]

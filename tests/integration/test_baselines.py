@@ -149,3 +149,4 @@ def test_grid_cells_merge_into_the_raw_json_and_the_verdict_reads_them(tmp_path:
     assert cmp == {"mountaincar": "tiles", "cartpole": "tiles", "acrobot": "som"}
     text = "\n".join(mod.grid_section(raw))
     assert "the SOM beats tiles on 1 of 3 tasks (acrobot)" in text and "**no**" in text
+    assert "- acrobot: SOM + Sarsa(lambda) (-88.0) against tiles + Sarsa(lambda) (-298.0): the SOM is better" in text
