@@ -136,3 +136,18 @@ def test_step_budget_with_a_partial_last_step():
     pop = build_population(solo_configs(cfg))
     ls = train_steps(pop, initial_loop_state(pop))
     assert ls.agent_steps.tolist() == [12]
+
+
+def test_control_md_is_generated_from_the_committed_raw_json():
+    """docs/results/control.md is what scripts/reproduce_control.py makes of the committed raw JSON."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("reproduce_control", root / "scripts" / "reproduce_control.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    results = root / "docs" / "results"
+    raw = json.loads((results / "control_raw.json").read_text())
+    tuning = json.loads((results / "control_tuning.json").read_text())
+    assert mod.tables(raw, tuning) == (results / "control.md").read_text()
