@@ -355,7 +355,8 @@ def consolidation_table(raw: dict[str, Any]) -> str:
     meta = raw["meta"]
     lines = [
         *header("Map quality with and without consolidation (Khepera)", meta),
-        f"`configs/khepera_fig6.yaml` (online refinement sigma 0.1, eta 0.3), {meta['episodes']} episodes. Quantization "
+        f"`configs/khepera_fig6.yaml` (online refinement sigma 0.1, eta 0.3), {meta['episodes']} episodes. "
+        "Quantization "
         "(QE) and topographic error (TE) of the final map, mean over seeds, on the states visited in the last "
         f"{meta['last']} episodes and on the pre-classification sample; collisions per episode over the last "
         f"{meta['last']} episodes. *Failed*: agents whose values became NaN/inf.",
