@@ -206,7 +206,8 @@ def test_resume_with_each_option_equals_uninterrupted_run(tmp_path, option):
     from somtd.run.training import run_training
 
     extra = ["consolidation.every=2"] if option.startswith("consolidation") else []
-    overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["episodes=8", option, *extra]
+    # env.max_steps=150: the 3x3 map rarely finds tiny5's goal, so episodes would run to the 1000-step cap
+    overrides = [TINY[i + 1] for i in range(0, len(TINY) - 1, 2)] + ["episodes=8", "env.max_steps=150", option, *extra]
     cfg = load_config(GRID, overrides)
     run_training(cfg, tmp_path / "full", progress=False)
     run_training(cfg, tmp_path / "part", progress=False, stop_after_episodes=3)
