@@ -7,9 +7,9 @@ Usage: .venv/bin/python scripts/bench_khepera.py [--worlds 1 16 256] [--steps 10
 Raw output: full runs write docs/benchmarks/bench_khepera.json (every printed line, the figures, machine info, load
 average); ``--json PATH`` elsewhere; quick runs write nothing unless given ``--json``.
 
-The loop is ``somtd.run.loop.train_steps`` on ``configs/khepera.yaml`` (30x30 SOM, winner readout, online
-refinement) with A = 1 agent and E = W worlds. The reference runs the same learner, and replaces the env's
-batched work by the straightforward version: the pymunk physics step plus the successor's and the 3
+The loop is ``somtd.run.loop.train_steps`` on ``configs/khepera_fig6.yaml`` (``--config``; 30x30 SOM, winner
+readout, online refinement) with A = 1 agent and E = W worlds. The reference runs the same learner, and replaces
+the env's batched work by the straightforward version: the pymunk physics step plus the successor's and the 3
 look-ahead poses' readings, each ray a ``segment_query_first``. Its rate is W / (learner time per step +
 reference env time per step), both measured here; the learner time is the loop's time outside env.step and
 env.model. Rates are by CPU time of this process (robust on a shared machine), and wall clock.
@@ -59,9 +59,9 @@ class _Timed:
         return out
 
 
-def bench(worlds: int, steps: int, ref_steps: int) -> dict[str, float]:
+def bench(worlds: int, steps: int, ref_steps: int, config: str = "khepera_fig6.yaml") -> dict[str, float]:
     cfg = load_config(
-        "khepera.yaml", [f"env.num_envs={worlds}", "pretrain.sample=2000", "pretrain.epochs=10", "episodes=1000000"]
+        config, [f"env.num_envs={worlds}", "pretrain.sample=2000", "pretrain.epochs=10", "episodes=1000000"]
     )
     pop = build_population(solo_configs(cfg))
     ls = initial_loop_state(pop)
@@ -98,27 +98,34 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--ref-steps", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="1 and 16 worlds, 10 steps (smoke run)")
+    ap.add_argument(
+        "--config",
+        default="khepera_fig6.yaml",
+        help="the config timed (default khepera_fig6.yaml, issue 17's 30x30 case; khepera.yaml: the driving robot)",
+    )
     bu.add_json_arg(ap, "bench_khepera")
     args = ap.parse_args()
     rec = bu.Recorder("bench_khepera", args.json, args.quick)
     if args.quick:
         args.worlds, args.steps, args.ref_steps = [1, 16], 10, 2
     torch.set_num_threads(1)
+    som = load_config(args.config).agent.som
     print(
-        f"# Khepera agent loop (SOM TD(0), 30x30, office arena), torch {torch.__version__}, 1 thread, "
+        f"# Khepera agent loop ({args.config}: SOM TD(0), {som.rows}x{som.cols}, office arena), "
+        f"torch {torch.__version__}, 1 thread, "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
     )
     print("| worlds | loop robot-steps/s (cpu / wall) | env share | reference (cpu / wall) | speed-up (cpu) |")
     print("|---|---|---|---|---|")
     rows = {}
     for w in args.worlds:
-        r = rows[w] = bench(w, args.steps, args.ref_steps)
+        r = rows[w] = bench(w, args.steps, args.ref_steps, args.config)
         print(
             f"| {w} | {r['loop cpu']:,.0f} / {r['loop wall']:,.0f} | {r['env share']:.0%} "
             f"| {r['reference cpu']:,.0f} / {r['reference wall']:,.0f} | {r['loop cpu'] / r['reference cpu']:.1f}x |",
             flush=True,
         )
-    rec.add("config", {"file": "configs/khepera.yaml", "steps": args.steps, "ref_steps": args.ref_steps})
+    rec.add("config", {"file": f"configs/{args.config}", "steps": args.steps, "ref_steps": args.ref_steps})
     rec.add("by_worlds", rows)
     rec.write()
     return 0

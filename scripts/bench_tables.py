@@ -107,10 +107,11 @@ def issue17_rows(d: Path) -> list[list[str]]:
     kh = _load(d, "bench_khepera")
     if kh is not None:
         r = kh["results"]["by_worlds"].get("256")
+        kh_config = kh["results"].get("config", {}).get("file", "configs/khepera.yaml")
         if r:
             rows.append(
                 [
-                    "Khepera full loop, 256 worlds (`configs/khepera.yaml`)",
+                    f"Khepera full loop, 256 worlds (`{kh_config}`)",
                     _src(kh, "bench_khepera"),
                     f"**{r['loop cpu'] / 1e3:.1f}k robot-steps/s** by CPU time ({r['loop wall'] / 1e3:.1f}k wall), "
                     f"env share {r['env share']:.0%}, {r['loop cpu'] / r['reference cpu']:.1f}x the reference",
