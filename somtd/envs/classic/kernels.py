@@ -48,6 +48,23 @@ def _uniform64(h, j):
     return np.float64(np.int64(hi * uint64(1 << 26) + lo)) * (1.0 / (1 << 53))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _unpack9(c):
+    """The 9 CartPole constants of ``c`` [9] as a tuple (the order of ``cartpole_step``'s docstring)."""
+    return c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _scaled(v, low, inv_span):
+    """One state coordinate scaled by its bounds to [0, 1], clipped, as float32 (the torch path's arithmetic)."""
+    y = (v - low) * inv_span
+    if y < 0.0:
+        y = 0.0
+    elif y > 1.0:
+        y = 1.0
+    return np.float32(y)
+
+
 @njit(cache=True, nogil=True)
 def cartpole_step(
     s,
@@ -83,17 +100,7 @@ def cartpole_step(
     theta_threshold), bounds [4]. Out: ``s_out`` [4, N], ``next_obs``/``obs`` [N, 4] float32, ``terminated``/
     ``truncated`` [N] bool, ``t_info`` (steps after this one), ``t_out``, ``episode_out`` [N] int64.
     """
-    force_mag, pml, total_mass, masspole, length, gravity, tau, x_thr, th_thr = (
-        consts[0],
-        consts[1],
-        consts[2],
-        consts[3],
-        consts[4],
-        consts[5],
-        consts[6],
-        consts[7],
-        consts[8],
-    )
+    force_mag, pml, total_mass, masspole, length, gravity, tau, x_thr, th_thr = _unpack9(consts)
     g = uint64(_GOLDEN)
     n = s.shape[1]
     for i in range(n):
@@ -120,12 +127,7 @@ def cartpole_step(
         t_info[i] = ti
         nxt = (nxt0, nxt1, nxt2, nxt3)
         for d in range(4):
-            y = (nxt[d] - obs_low[d]) * obs_inv_span[d]
-            if y < 0.0:
-                y = 0.0
-            elif y > 1.0:
-                y = 1.0
-            next_obs[i, d] = np.float32(y)
+            next_obs[i, d] = _scaled(nxt[d], obs_low[d], obs_inv_span[d])
         if term or trunc:
             ep = episode[i] + 1
             e = i % num_envs
@@ -135,12 +137,7 @@ def cartpole_step(
             for d in range(4):
                 v = start_low[d] + start_span[d] * _uniform64(h, d)
                 s_out[d, i] = v
-                y = (v - obs_low[d]) * obs_inv_span[d]
-                if y < 0.0:
-                    y = 0.0
-                elif y > 1.0:
-                    y = 1.0
-                obs[i, d] = np.float32(y)
+                obs[i, d] = _scaled(v, obs_low[d], obs_inv_span[d])
             t_out[i] = 0
             episode_out[i] = ep
         else:
@@ -160,17 +157,7 @@ def cartpole_model(s, cos_t, sin_t, consts, obs_low, obs_inv_span, next_obs, ter
 
     The same arithmetic as ``cartpole_step`` (and as the torch model) for action 0 (push left) and 1 (right).
     """
-    force_mag, pml, total_mass, masspole, length, gravity, tau, x_thr, th_thr = (
-        consts[0],
-        consts[1],
-        consts[2],
-        consts[3],
-        consts[4],
-        consts[5],
-        consts[6],
-        consts[7],
-        consts[8],
-    )
+    force_mag, pml, total_mass, masspole, length, gravity, tau, x_thr, th_thr = _unpack9(consts)
     n = s.shape[1]
     for i in range(n):
         x = s[0, i]
@@ -191,9 +178,4 @@ def cartpole_model(s, cos_t, sin_t, consts, obs_low, obs_inv_span, next_obs, ter
             nxt = (nxt0, x_dot + tau * xacc, nxt2, theta_dot + tau * thetaacc)
             terminated[i, k] = term
             for d in range(4):
-                y = (nxt[d] - obs_low[d]) * obs_inv_span[d]
-                if y < 0.0:
-                    y = 0.0
-                elif y > 1.0:
-                    y = 1.0
-                next_obs[i, k, d] = np.float32(y)
+                next_obs[i, k, d] = _scaled(nxt[d], obs_low[d], obs_inv_span[d])
