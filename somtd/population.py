@@ -377,7 +377,9 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
         value, samples = _build_value(cfgs, env, seeds, per_agent, action_values=learner_entry.action_values)
 
     def build_learner(v: Any) -> Any:
-        return learner_entry.build(LearnerContext(agent=c0.agent, per_agent=per_agent, seeds=seeds, env=env, value=v))
+        built = learner_entry.build(LearnerContext(agent=c0.agent, per_agent=per_agent, seeds=seeds, env=env, value=v))
+        built.eval_ties = c0.logging.eval_ties  # how its greedy acts break ties
+        return built
 
     if c0.consolidation.enabled:
         value, learner = with_consolidation(c0.consolidation, seeds, value, build_learner)

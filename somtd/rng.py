@@ -38,6 +38,9 @@ STREAM_SAMPLE = 8
 """Khepera representative states."""
 STREAM_PLANNING = 101
 """Which remembered look-aheads a Dyna backup replays (``learners.planning``)."""
+STREAM_EVAL_TIES = 102
+"""Greedy evaluation's tie-break among equally good actions with ``logging.eval_ties: random``
+(``learners.td0.epsilon_greedy``; counter: the evaluation step)."""
 
 STREAMS: dict[str, int] = {
     "explore": STREAM_EXPLORE,
@@ -48,6 +51,7 @@ STREAMS: dict[str, int] = {
     "som_order": STREAM_SOM_ORDER,
     "sample": STREAM_SAMPLE,
     "planning": STREAM_PLANNING,
+    "eval_ties": STREAM_EVAL_TIES,
 }
 """The stream registry: consumer name -> stream id (ids are distinct)."""
 assert len(set(STREAMS.values())) == len(STREAMS), "two consumers share a random stream"

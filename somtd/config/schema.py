@@ -479,9 +479,18 @@ class LoggingConfig:
     eval_episodes: int = 100
     """Greedy episodes after training, on fresh seeds (the agent's seed + 1,000,000, as somtd-eval), summarised
     in summary.json (``eval_return100``, ...); a deterministic env (the gridworld) runs one; 0 turns it off."""
+    eval_ties: str = "first"
+    """How greedy evaluation (the protocol after training, ``eval_every``, somtd-eval) breaks exact ties among
+    the best valid actions: ``first`` (the lowest action index) or ``random`` (uniformly among the tied ones,
+    seeded by the agent's seed and the evaluation step, so still reproducible; untied choices are unchanged)."""
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
+        _check(
+            self.eval_ties in ("first", "random"),
+            f"{path}.eval_ties",
+            f"expected first or random, got {self.eval_ties!r}",
+        )
         _at_most(self.eval_episodes, MAX_NUM_ENVS, f"{path}.eval_episodes")
         for name in ("checkpoint_every", "image_every", "eval_every", "eval_episodes"):
             _check(getattr(self, name) >= 0, f"{path}.{name}", f"must be >= 0, got {getattr(self, name)}")

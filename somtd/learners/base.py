@@ -16,11 +16,17 @@ class LearnerBase:
     own; the value function is checkpointed separately).
     """
 
+    eval_ties: str = "first"
+    """How greedy acts (``act(..., greedy=True)``) break exact ties: ``first`` (lowest action index) or
+    ``random`` (``STREAM_EVAL_TIES``); the population sets it from ``logging.eval_ties``. Learners that do not
+    tie-break (random, Braitenberg) ignore it."""
+
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         """Actions [A, E] long for the current ``state``/``obs`` [A, E, D].
 
         ``step`` is the global step counter (keys the random streams). ``greedy``: epsilon 0 and ties broken by
-        the lowest action index, for reproducible evaluation.
+        ``eval_ties`` (the lowest action index by default; ``random``: seeded by the agent and ``step``), for
+        reproducible evaluation.
         """
         raise NotImplementedError
 

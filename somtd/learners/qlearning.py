@@ -62,7 +62,7 @@ class QLearning(LearnerBase):
             obs = env.observe(state)  # [A, E, D]
         q = self.value.q_values(obs)  # [A, E, K]
         valid = env.valid_actions(state)  # [A, E, K]
-        actions = epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
+        actions = epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
         if not greedy:
             self._actions = actions  # [A, E]
         return actions

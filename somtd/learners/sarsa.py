@@ -178,7 +178,8 @@ class Sarsa(LearnerBase):
             if obs is None:
                 obs = env.observe(state)  # [A, E, D]
             q = self.value.q_values(obs)  # [A, E, K]
-            actions = epsilon_greedy(q, env.valid_actions(state), self.epsilon, self.seeds, step, greedy)  # [A, E]
+            valid = env.valid_actions(state)  # [A, E, K]
+            actions = epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
         if not greedy:
             self._actions, self._step = actions, step
         return actions

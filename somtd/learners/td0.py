@@ -32,13 +32,23 @@ def epsilon_greedy(
     seeds: torch.Tensor,
     step: int,
     greedy: bool,
+    ties: str = "first",
 ) -> torch.Tensor:
-    """Epsilon-greedy choice over valid actions from scores ``q`` [A, E, K]; returns [A, E] long."""
+    """Epsilon-greedy choice over valid actions from scores ``q`` [A, E, K]; returns [A, E] long.
+
+    ``greedy``: epsilon 0, and exact ties among the best valid actions go to the lowest action index
+    (``ties="first"``) or to one of them uniformly at random (``"random"``, ``logging.eval_ties``), drawn from
+    ``STREAM_EVAL_TIES`` keyed by the agent's seed and ``step``: reproducible, no training stream touched, and
+    a choice without a tie is the same under both rules.
+    """
     q = torch.where(valid, q, torch.full_like(q, -torch.inf))  # [A, E, K]
     best = (q == q.amax(dim=-1, keepdim=True)) & valid  # [A, E, K]
-    if greedy:
-        return first_true(best)  # [A, E]
     e, k = q.shape[1], q.shape[2]  # E, K
+    if greedy:
+        if ties == "random":
+            u = rng.uniform(seeds, rng.STREAM_EVAL_TIES, step, (e, k))  # [A, E, K]
+            return torch.where(best, u, torch.full_like(u, -1.0)).argmax(dim=-1)  # [A, E]
+        return first_true(best)  # [A, E]
     # one draw per step serves tie-breaking, the exploration coin and the random action
     u = rng.uniform(seeds, rng.STREAM_EXPLORE, step, (e, 2 * k + 1))  # [A, E, 2K+1]
     neg = torch.full_like(q, -1.0)  # [A, E, K]
@@ -96,7 +106,7 @@ class TD0Model(LearnerBase):
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         """Epsilon-greedy actions [A, E] over the model's look-ahead scores."""
         q, valid = self.lookahead(env, state)  # [A, E, K], [A, E, K]
-        return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy)  # [A, E]
+        return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
 
     def targets(self, result: StepResult) -> torch.Tensor:
         """Y = r + gamma * V(s'), V(s') = 0 at terminal states (and at truncation unless bootstrapping)."""

@@ -4,7 +4,7 @@
 
 The run's ``config.yaml`` and ``checkpoint.pt`` are loaded safely (``torch.load(..., weights_only=True)``),
 the population is rebuilt with N envs per agent and the trained value function restored; each env then runs
-one greedy episode (epsilon 0, ``act(..., greedy=True)``: ties go to the lowest action index), no learning.
+one greedy episode (epsilon 0, ``act(..., greedy=True)``: ties by ``logging.eval_ties``), no learning.
 Env seeds are ``S + k`` for agent k (default ``S`` = the run's seed + ``EVAL_SEED_OFFSET``, so the Khepera's
 start poses and sensor noise are not the training ones; the gridworld is deterministic).
 

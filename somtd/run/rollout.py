@@ -5,8 +5,9 @@ somtd-eval. ``evaluation_episodes`` is the evaluation protocol of summary.json: 
 episodes per agent on fresh seeds (agent seed + ``EVAL_SEED_OFFSET``, as somtd-eval), one env per episode; a
 deterministic env (the gridworld) runs one, since every episode would be the same.
 
-Greedy means epsilon 0 and ties broken by the lowest action index (``learner.act(..., greedy=True)``), so a
-rollout draws no random numbers and never disturbs a training run's random streams.
+Greedy means epsilon 0 and ties broken by the lowest action index (``learner.act(..., greedy=True)``), or at
+random with ``logging.eval_ties: random`` from the evaluation's own stream (``STREAM_EVAL_TIES``), so a rollout
+never disturbs a training run's random streams.
 """
 
 from __future__ import annotations
