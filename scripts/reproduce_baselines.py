@@ -128,13 +128,18 @@ def cell_spec(task: str, value: str) -> tuple[Path, list[str]] | str:
         return base, ["agent.value=tiles", *GRID_TILES]
     if value == "table":
         return "n/a: a look-up table needs discrete states (the env has continuous observations)"
-    return ROOT / "configs" / f"{task}_tiles.yaml", [*_budget(load_config(str(base), [])), *TILES_GRID.get(task, ())]
+    return ROOT / "configs" / f"{task}_tiles.yaml", [*_budget(load_config(str(base), []))]
 
 
-TILES_GRID = {"mountaincar": ("agent.tiles.alpha=0.6",)}
-"""Tiles overrides of the grid: mountaincar_tiles.yaml is the book's setting (E = 1, alpha 1.2); with the SOM
-config's E = 8 envs the eight envs' trace steps add up and alpha 1.2 diverges to the 200-step cap, so the grid
-uses alpha 0.6, the best of {0.3, 0.6, 1.2} on seeds 0-1 at E = 8 and 40k steps."""
+TILES_GRID: dict[tuple[str, str], tuple[str, ...]] = {
+    ("mountaincar", "sarsa"): ("agent.tiles.alpha=0.6",),
+    ("mountaincar", "td0_model"): ("agent.tiles.alpha=0.6",),
+    ("mountaincar", "qlearning"): ("agent.tiles.alpha=0.6",),
+}
+"""Tiles overrides of the grid per (task, learner), chosen by ``--protocol tune`` on seeds below 1000
+(docs/results/baselines_tuning.json; ``TUNE_GRID`` lists what was tried). mountaincar_tiles.yaml is the book's
+setting (E = 1, alpha 1.2); with the SOM config's E = 8 envs the eight envs' trace steps add up and alpha 1.2
+diverges to the 200-step cap, so Sarsa(lambda) uses alpha 0.6, the best of {0.3, 0.6, 1.2} on seeds 0-1."""
 GRID_TILES = ("agent.tiles.per_dim=17",)
 """The gridworld's tiles: 8 tilings of 17 x 17 tiles over the 17 x 17 maze (a tile a cell wide; the
 offsets make neighbouring cells share tiles), alpha 0.5 (the default); no separate config."""
@@ -146,18 +151,49 @@ def _per_agent_summary(a: dict) -> dict:
     return {k: a.get(k) for k in keys}
 
 
+EVAL_TIES = "logging.eval_ties=random"
+"""Every grid cell (and tuning member) evaluates greedily with ties broken at random: a piecewise-constant value
+(tiles, a table, the SOM's winner readout) ties often, and the lowest index (action 0) would bias it."""
+
+
+def _first_ties(pop, task: str) -> list[dict]:
+    """Per agent, what the lowest-index tie rule gives on the trained ``pop`` (``logging.eval_ties: first``)."""
+    from somtd.run.rollout import evaluation_episodes, greedy_rollout
+
+    pop.learner.eval_ties = "first"
+    try:
+        if task == "gridworld":
+            g = greedy_rollout(pop)
+            return [{"greedy_length": g.greedy_length(k)} for k in range(pop.num_agents)]
+        ev = evaluation_episodes(pop)
+        return [{"eval_return100": float(ev.ret[k].mean())} for k in range(pop.num_agents)]
+    finally:
+        pop.learner.eval_ties = pop.cfgs[0].logging.eval_ties
+
+
+def _cell_overrides(task: str, value: str, learner: str, seeds: int, seed0: int) -> tuple[Path, list[str]] | str:
+    """The config and overrides of one cell (or why it does not fit): ``cell_spec`` plus the learner's tuned
+    tiles settings, the learner, random evaluation ties, agents and the first seed."""
+    spec = cell_spec(task, value)
+    if isinstance(spec, str):
+        return spec
+    config, extra = spec
+    tuned = TILES_GRID.get((task, learner), ()) if value == "tiles" else ()
+    return config, [*extra, *tuned, f"agent.learner={learner}", EVAL_TIES, f"agents={seeds}", f"seed={seed0}"]
+
+
 def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | None) -> dict:
-    """One (task, value, learner) cell: ``seeds`` agents from seed 1000 as one population, via run_training."""
+    """One (task, value, learner) cell: ``seeds`` agents from seed 1000 as one population, via run_training;
+    each agent is also evaluated with the lowest-index tie rule (``first_ties``)."""
     from somtd.config import ConfigError, load_config
     from somtd.population import build_population, solo_configs
     from somtd.run.training import run_training
 
     cell: dict = {"task": task, "value": value, "learner": learner}
-    spec = cell_spec(task, value)
+    spec = _cell_overrides(task, value, learner, seeds, SEED0)
     if isinstance(spec, str):
         return {**cell, "status": spec}
-    config, extra = spec
-    ov = [*extra, f"agent.learner={learner}", f"agents={seeds}", f"seed={SEED0}"]
+    config, ov = spec
     if num_envs is not None:
         ov.append(f"env.num_envs={num_envs}")
     blob = subprocess.run(["git", "hash-object", str(config)], cwd=ROOT, capture_output=True, text=True).stdout
@@ -169,6 +205,7 @@ def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | No
         with tempfile.TemporaryDirectory() as tmp:
             res = run_training(cfg, Path(tmp) / "run", progress=False, pop=pop)
         wall = time.perf_counter() - t0
+        first = _first_ties(pop, task)
     except (ConfigError, ValueError) as exc:
         return {**cell, "status": f"n/a: {exc}"}
     agents = [_per_agent_summary(a) for a in res.summary["agents"]]
@@ -180,8 +217,100 @@ def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | No
         floats_per_agent=pop.value.num_parameters(),
         wall_s=wall,
         agents=agents,
+        first_ties=first,
     )
     return cell
+
+
+TUNE_SEEDS = 4
+"""Tuning seeds per setting: 0-3, below the held-out 1000-1019."""
+TUNE_GRID: dict[tuple[str, str], dict[str, list]] = {
+    ("mountaincar", "td0_model"): {"agent.tiles.alpha": [0.15, 0.3, 0.6, 1.2]},
+    ("mountaincar", "qlearning"): {"agent.tiles.alpha": [0.15, 0.3, 0.6, 1.2]},
+    ("mountaincar", "sarsa"): {"agent.tiles.alpha": [0.3, 0.6, 1.2]},
+    ("cartpole", "td0_model"): {"agent.tiles.alpha": [0.25, 0.5, 1.0, 2.0]},
+    ("cartpole", "qlearning"): {"agent.tiles.alpha": [0.25, 0.5, 1.0, 2.0]},
+    ("cartpole", "sarsa"): {"agent.tiles.alpha": [0.5, 1.0, 2.0]},
+    ("acrobot", "sarsa"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5, 1.0]},
+    ("acrobot", "td0_model"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5, 1.0]},
+    ("acrobot", "qlearning"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5, 1.0]},
+    ("gridworld", "td0_model"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
+    ("gridworld", "qlearning"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
+    ("gridworld", "sarsa"): {"agent.tiles.alpha": [0.25, 0.5, 1.0], "agent.sarsa.trace_decay": [0.5, 0.9]},
+}
+"""What ``--protocol tune`` tries per (task, learner) for the tiles rows, each setting on ``TUNE_SEEDS`` seeds
+at the grid's budget with random evaluation ties; the best mean objective goes into ``TILES_GRID``."""
+
+
+def _objective(task: str, a: dict) -> float:
+    """Larger is better: the evaluation return, or minus the episodes to the optimal return (never = E + 1)."""
+    if task == "gridworld":
+        return -float(a["episodes_to_optimal"] or a["episodes"] + 1)
+    return float(a["eval_return100"])
+
+
+def run_tune(tasks: list[str], learners: list[str], seeds: int) -> None:
+    """Each (task, learner) of ``TUNE_GRID`` as populations of its settings x seeds 0..seeds-1, merged into
+    baselines_tuning.json (the other sweeps kept)."""
+    import itertools
+
+    from somtd.config import load_config
+    from somtd.population import build_population, group_key
+    from somtd.run.training import run_training
+
+    path = RESULTS / "baselines_tuning.json"
+    for task in tasks:
+        for learner in learners:
+            grid = TUNE_GRID.get((task, learner))
+            if grid is None:
+                continue
+            config, ov = _cell_overrides(task, "tiles", learner, 1, 0)
+            settings = [dict(zip(grid, vals, strict=True)) for vals in itertools.product(*grid.values())]
+            members = [(st, sd) for st in settings for sd in range(seeds)]
+            quiet = ["logging.tensorboard=false", "logging.image_every=0", "logging.checkpoint_every=0"]
+            cfgs = [
+                load_config(str(config), [*ov, *quiet, *(f"{k}={v}" for k, v in st.items()), f"seed={sd}"])
+                for st, sd in members
+            ]
+            groups: dict = {}
+            for i, c in enumerate(cfgs):
+                groups.setdefault(group_key(c), []).append(i)
+            results: list = [None] * len(cfgs)
+            t0 = time.perf_counter()
+            for idx in groups.values():
+                pop = build_population([cfgs[i] for i in idx])
+                with tempfile.TemporaryDirectory() as tmp:
+                    res = run_training(cfgs[idx[0]], Path(tmp) / "run", progress=False, pop=pop)
+                for i, a in zip(idx, res.summary["agents"], strict=True):
+                    results[i] = _per_agent_summary(a)
+            rows = [{"setting": st, **r} for (st, _), r in zip(members, results, strict=True)]
+            means = [
+                {"setting": st, "mean": statistics.mean(_objective(task, r) for r in rows if r["setting"] == st)}
+                for st in settings
+            ]
+            best = max(means, key=lambda m: m["mean"])
+            sweep = {
+                "task": task,
+                "learner": learner,
+                "config": str(config.relative_to(ROOT)),
+                "overrides": ov,
+                "grid": grid,
+                "objective": "episodes_to_optimal (never = episodes + 1), lower is better"
+                if task == "gridworld"
+                else "eval_return100, higher is better",
+                "seeds": list(range(seeds)),
+                "means": means,
+                "best": best,
+                "wall_s": time.perf_counter() - t0,
+                "meta": _meta(ov),
+                "members": rows,
+            }
+            raw = json.loads(path.read_text()) if path.exists() else {"sweeps": []}
+            keep = [w for w in raw["sweeps"] if (w["task"], w["learner"]) != (task, learner)]
+            raw["sweeps"] = sorted([*keep, sweep], key=lambda w: (TASKS.index(w["task"]), LEARNERS.index(w["learner"])))
+            path.write_text(json.dumps(raw, indent=1) + "\n")
+            line = ", ".join(f"{m['setting']}: {m['mean']:.1f}" for m in means)
+            print(f"tune {task} {learner} ({sweep['wall_s']:.0f} s): {line}; best {best['setting']}", flush=True)
 
 
 def _key(c: dict) -> tuple[str, str, str]:
@@ -254,6 +383,8 @@ def _cell_text(c: dict | None) -> str:
     else:
         core = f"{f['median']:.1f} [{f['q1']:.1f}, {f['q3']:.1f}], solved {f['solved']}/{n}"
     stale = " (stale config)" if _stale(c) else ""
+    stale += "" if _fair(c) else " (lowest-index ties)"
+    stale += " (other tiles settings)" if _fair(c) and not _current(c) else ""
     return f"{core}{fails}<br>{c['floats_per_agent']} floats, {c['wall_s']:.0f} s{stale}"
 
 
@@ -282,6 +413,23 @@ def _stale(c: dict) -> bool:
     if old.returncode != 0:
         return True
     return _settings(old.stdout) != _settings((ROOT / c["config"]).read_text())
+
+
+def _fair(c: dict) -> bool:
+    """Whether the cell evaluated with random ties (``EVAL_TIES``; earlier cells took the lowest index)."""
+    return EVAL_TIES in c.get("overrides", [])
+
+
+def _current(c: dict) -> bool:
+    """Whether the cell ran with the overrides the grid gives it now (the tuned tiles settings)."""
+    spec = _cell_overrides(c["task"], c["value"], c["learner"], len(c["agents"]), SEED0)
+    ran = c.get("overrides", [])
+    return isinstance(spec, tuple) and ran[: len(spec[1])] == spec[1]  # (--num-envs appends one more)
+
+
+def _comparable(c: dict) -> bool:
+    """A ran cell on the current config and settings, evaluated with random ties: the verdict reads these only."""
+    return c.get("status") == "ok" and not _stale(c) and _fair(c) and _current(c)
 
 
 TASK_HEAD = {
@@ -317,7 +465,7 @@ def som_vs_tiles(cells: list[dict]) -> list[dict]:
 
     Cells on a stale config (``_stale``) are left out: they no longer say what the shipped config does.
     """
-    ok = {_key(c): c for c in cells if c.get("status") == "ok" and not _stale(c)}
+    ok = {_key(c): c for c in cells if _comparable(c)}
     out = []
     for le in LEARNERS:
         for t in TASKS:
@@ -344,7 +492,7 @@ def som_vs_tiles(cells: list[dict]) -> list[dict]:
 
 def best_lines(cells: list[dict]) -> list[str]:
     """Per task the best SOM cell against the best tiles cell, each over its learners (median figure)."""
-    ok = [c for c in cells if c.get("status") == "ok" and not _stale(c)]
+    ok = [c for c in cells if _comparable(c)]
     out = []
     for t in TASKS:
         best = {}
@@ -383,6 +531,93 @@ def best_lines(cells: list[dict]) -> list[str]:
     return out
 
 
+def _median_of(c: dict, rule: str) -> float | None:
+    """A cell's median figure under the ``rule`` tie rule (``random``: the cell's own; ``first``: first_ties)."""
+    if rule == "first":
+        if "first_ties" not in c:
+            return None
+        agents = [{**a, **f} for a, f in zip(c["agents"], c["first_ties"], strict=True)]
+    else:
+        agents = c["agents"]
+    if c["task"] == "gridworld":
+        return float(sum(a["greedy_length"] == a["shortest_path"] for a in agents))
+    return statistics.median(float(a["eval_return100"]) for a in agents)
+
+
+def ties_section(cells: list[dict]) -> list[str]:
+    """The same trained agents evaluated with both tie rules: random (the table) against the lowest index."""
+    have = [c for c in cells if c.get("status") == "ok" and _fair(c) and "first_ties" in c]
+    if not have:
+        return []
+    by = {_key(c): c for c in have}
+    lines = [
+        "### What the lowest-index tie rule gives",
+        "",
+        "The same trained agents of each cell evaluated twice: with random ties (the table above) and with "
+        "`logging.eval_ties: first` (the lowest action index, the default and every earlier figure). Control "
+        "tasks: median `eval_return100`; gridworld: greedy paths that are shortest (of 20). Training is the same "
+        "under both (the rule acts on greedy evaluation only).",
+        "",
+        "| value | learner | " + " | ".join(TASK_HEAD[t].split(" (")[0] for t in TASKS) + " |",
+        "| --- | --- |" + " --- |" * len(TASKS),
+    ]
+    for v in VALUES:
+        for le in LEARNERS:
+            row = []
+            for t in TASKS:
+                c = by.get((t, v, le))
+                if c is None:
+                    row.append("-")
+                    continue
+                r, f = _median_of(c, "random"), _median_of(c, "first")
+                fmt = "{:g}" if t == "gridworld" else "{:.1f}"
+                row.append(f"{fmt.format(r)} random, {fmt.format(f)} lowest index")
+            if any(x != "-" for x in row):
+                lines.append(f"| {v} | {LEARNER_NAME[le]} | " + " | ".join(row) + " |")
+    return [*lines, ""]
+
+
+def tiles_settings_section() -> list[str]:
+    """Which tiles settings each (task, learner) cell uses, and how they were chosen (baselines_tuning.json)."""
+    from somtd.config import load_config
+
+    path = RESULTS / "baselines_tuning.json"
+    sweeps = {(w["task"], w["learner"]): w for w in json.loads(path.read_text())["sweeps"]} if path.exists() else {}
+    lines = [
+        "### Tiles settings per cell",
+        "",
+        "Each tiles cell's settings beyond its base config, and how they were chosen: `--protocol tune` trains "
+        "every setting of a small grid on seeds 0-3 (below the held-out seeds) at the cell's budget, with random "
+        "evaluation ties, and keeps the best mean (control: `eval_return100`; gridworld: episodes to the "
+        "optimal return). Raw output: [`baselines_tuning.json`](baselines_tuning.json).",
+        "",
+        "| task | learner | settings | chosen by |",
+        "| --- | --- | --- | --- |",
+    ]
+    for t in TASKS:
+        for le in LEARNERS:
+            spec = cell_spec(t, "tiles")
+            if isinstance(spec, str):
+                continue
+            t_cfg = load_config(str(spec[0]), _cell_overrides(t, "tiles", le, 1, 0)[1]).agent
+            tl = t_cfg.tiles
+            settings = f"tilings {tl.tilings}, per_dim {tl.per_dim}, size {tl.size}, alpha {tl.alpha:g}"
+            if le == "sarsa":
+                settings += f", lambda {t_cfg.sarsa.trace_decay:g} ({t_cfg.sarsa.traces})"
+            settings += f", epsilon {t_cfg.epsilon:g}"
+            w = sweeps.get((t, le))
+            if w is not None:
+                tried = ", ".join(
+                    " ".join(f"{k.split('.')[-1]} {v}" for k, v in m["setting"].items()) + f": {m['mean']:.1f}"
+                    for m in w["means"]
+                )
+                how = f"best mean of {len(w['means'])} settings x {len(w['seeds'])} seeds ({tried})"
+            else:
+                how = "not tuned for this learner: the base config's settings"
+            lines.append(f"| {t} | {LEARNER_NAME[le]} | {settings} | {how} |")
+    return [*lines, ""]
+
+
 def grid_section(g: dict) -> list[str]:
     """The value x learner table, its reading and the cells that did not run, from the raw grid JSON."""
     cells = g["cells"]
@@ -398,7 +633,11 @@ def grid_section(g: dict) -> list[str]:
         "the paper's measure as in [gridworld.md](gridworld.md), episodes to the first optimal return, median "
         "[IQR] (never = 101), how many reached it, and how many greedy paths after training are shortest. "
         "Under each cell: the value function's floats per agent and the cell's wall time (20 agents together, "
-        "one thread, this 2-core machine shared with other jobs).",
+        "one thread, this 2-core machine shared with other jobs). Every cell evaluates with "
+        "`logging.eval_ties: random`: exact ties between equally valued actions are broken at random "
+        "(seeded by the agent and the evaluation step), not by the lowest action index, which pushes a "
+        "piecewise-constant value (tiles, the table, the SOM's winner readout) to action 0; the section after "
+        "the comparison shows what the lowest-index rule gives.",
         "",
         "| value | learner | " + " | ".join(TASK_HEAD[t] for t in TASKS) + " |",
         "| --- | --- |" + " --- |" * len(TASKS),
@@ -408,7 +647,11 @@ def grid_section(g: dict) -> list[str]:
             row = ["n/a" if v == "table" and t != "gridworld" else _cell_text(by.get((t, v, le))) for t in TASKS]
             lines.append(f"| {v} | {LEARNER_NAME[le]} | " + " | ".join(row) + " |")
     lines += ["", "### SOM against tiles under the same learner", ""]
-    lines += ["Cells on a stale config are not compared.", ""]
+    lines += [
+        "Only cells on the current config and tiles settings, evaluated with random ties, are compared "
+        "(*stale config*, *other tiles settings* and *lowest-index ties* mark the others).",
+        "",
+    ]
     cmp = som_vs_tiles(cells)
     if cmp:
         lines += ["| learner | task | better (median, Mann-Whitney p < 0.05) | p | SOM floats | tiles floats |"]
@@ -438,6 +681,8 @@ def grid_section(g: dict) -> list[str]:
         lines += best_lines(cells)
     else:
         lines += ["No task has both a SOM and a tiles cell on current configs yet.", ""]
+    lines += ties_section(cells)
+    lines += tiles_settings_section()
     missing = [c for c in cells if c.get("status") != "ok" and not c["status"].startswith("n/a: a look-up")]
     notes = [f"- {c['task']} {c['value']} {c['learner']}: {c['status']}" for c in missing]
     fits = [(t, v, le) for t in TASKS for v in VALUES for le in LEARNERS if v != "table" or t == "gridworld"]
@@ -452,12 +697,12 @@ def grid_section(g: dict) -> list[str]:
         "`configs/<task>_tiles.yaml` with the SOM config's budget (`steps`, `episodes`, `env.num_envs`, "
         "`env.max_steps`, `logging.eval_episodes`), the gridworld's tiles row `configs/gridworld.yaml` with "
         "`agent.value=tiles agent.tiles.per_dim=17`, the table row `configs/gridworld_table.yaml`; each cell "
-        "sets only `agent.learner`. Every cell's config, overrides and commit are in "
-        "[`baselines_raw_grid.json`](baselines_raw_grid.json). The tiles settings (tilings, tiles per "
-        "dimension, hash size, alpha) were chosen for Sarsa(lambda) on seeds below 1000 (alpha: the best of "
-        "three values on two seeds) and are used unchanged under TD(0) and Q-learning; the SOM rows use the "
-        "SOM configs as they were when the cell ran (`config_blob` in the JSON; *stale config* marks a "
-        "cell whose config's settings have changed since). Wall times were measured "
+        "sets `agent.learner`, `logging.eval_ties=random` and the tiles settings of the table above. Every "
+        "cell's config, overrides and commit are in "
+        "[`baselines_raw_grid.json`](baselines_raw_grid.json). The tiles settings of each (task, learner) are "
+        "in the table above (tuned on seeds below 1000); the SOM rows use the SOM configs as they were when "
+        "the cell ran (`config_blob` in the JSON; *stale config* marks a cell whose config's settings have "
+        "changed since). Wall times were measured "
         "with several cells and other engineers' jobs sharing the 2 cores: compare them within a column only "
         "roughly.",
         "",
@@ -502,7 +747,7 @@ def tables() -> str:
 def main() -> None:
     """Parse the arguments, run, write the raw JSON and the table."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--protocol", choices=("book", "grid"), default="book")
+    p.add_argument("--protocol", choices=("book", "grid", "tune"), default="book")
     p.add_argument("--agents", type=int, default=100, help="runs of the book protocol (default 100)")
     p.add_argument("--seeds", type=int, default=20, help="held-out seeds per grid cell (default 20)")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
@@ -515,6 +760,9 @@ def main() -> None:
     if not args.tables_only and args.protocol == "book":
         raw = run_book(args.agents)
         (RESULTS / "baselines_raw_book.json").write_text(json.dumps(raw, indent=1) + "\n")
+    elif not args.tables_only and args.protocol == "tune":
+        run_tune(args.tasks, args.learners, TUNE_SEEDS)
+        return
     elif not args.tables_only:
         run_grid(args.tasks, args.values, args.learners, args.seeds, args.num_envs)
     (RESULTS / "baselines.md").write_text(tables())

@@ -116,6 +116,8 @@ def _cell(task: str, value: str, learner: str, figure: float, floats: int) -> di
         "task": task,
         "value": value,
         "learner": learner,
+        "overrides": _script()._cell_overrides(task, value, learner, 5, 1000)[1],
+        "first_ties": [{"eval_return100": figure - 50.0} for _ in agents],
         "status": "ok",
         "reward_threshold": figure + 3,
         "floats_per_agent": floats,
@@ -150,3 +152,9 @@ def test_grid_cells_merge_into_the_raw_json_and_the_verdict_reads_them(tmp_path:
     text = "\n".join(mod.grid_section(raw))
     assert "the SOM beats tiles on 1 of 3 tasks (acrobot)" in text and "**no**" in text
     assert "- acrobot: SOM + Sarsa(lambda) (-88.0) against tiles + Sarsa(lambda) (-298.0): the SOM is better" in text
+    # the same agents under the lowest-index tie rule, beside the random-ties figure
+    assert "| tiles | Sarsa(lambda) | -108.0 random, -160.0 lowest index |" in text
+    # a cell evaluated with lowest-index ties (an earlier round's) is marked and left out of the verdict
+    raw["cells"][0]["overrides"] = [o for o in raw["cells"][0]["overrides"] if "eval_ties" not in o]
+    assert "(lowest-index ties)" in "\n".join(mod.grid_section(raw))
+    assert "mountaincar" not in {r["task"] for r in mod.som_vs_tiles(raw["cells"])}
