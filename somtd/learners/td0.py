@@ -18,6 +18,7 @@ from somtd import rng
 from somtd.envs.base import EnvBase, StepResult
 from somtd.learners.base import LearnerBase
 from somtd.values.base import ValueFunction
+from somtd.values.som_value import SomValueMap
 
 
 def first_true(mask: torch.Tensor) -> torch.Tensor:
@@ -82,6 +83,15 @@ class TD0Model(LearnerBase):
         self.seeds = seeds  # [A]
         self.model_reward = model_reward
         self.bootstrap_truncated = bootstrap_truncated
+        # Feature reuse (soft SOM without refinement, ``SomValueMap.reusable_features``): the last training
+        # act's chosen successors [A, E, D] with their soft features [A, E, N], then the last learn's next_obs
+        # [A, E, D] with its features [A, E, N]; each with the version of the prototypes it is valid for.
+        self._succ: tuple[torch.Tensor, torch.Tensor, int] | None = None
+        self._next: tuple[torch.Tensor, torch.Tensor, int] | None = None
+
+    def _reuse(self, e: int, k: int) -> bool:
+        """Whether the value's soft features of E x K successors can serve V(s') and V(s) bit for bit."""
+        return isinstance(self.value, SomValueMap) and self.value.reusable_features(e, k)
 
     def score(self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
         """The one look-ahead scorer: r + gamma * V(next) [A, M, K] of predicted successors ``next_obs``.
@@ -92,6 +102,10 @@ class TD0Model(LearnerBase):
         """
         a, m, k, d = next_obs.shape  # A, M, K, D
         v_next = self.value.value(next_obs.reshape(a, m * k, d)).view(a, m, k)  # [A, M, K]
+        return self.q_from(v_next, reward, terminated)  # [A, M, K]
+
+    def q_from(self, v_next: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """``score``'s arithmetic on successor values ``v_next`` [A, M, K] already evaluated."""
         v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)  # [A, M, K]
         q = self.gamma.view(-1, 1, 1) * v_next  # [A, M, K]
         if self.model_reward:
@@ -104,13 +118,35 @@ class TD0Model(LearnerBase):
         return self.score(pred.next_obs, pred.reward, pred.terminated), pred.valid  # [A, E, K], [A, E, K]
 
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
-        """Epsilon-greedy actions [A, E] over the model's look-ahead scores."""
-        q, valid = self.lookahead(env, state)  # [A, E, K], [A, E, K]
-        return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
+        """Epsilon-greedy actions [A, E] over the model's look-ahead scores.
 
-    def targets(self, result: StepResult) -> torch.Tensor:
-        """Y = r + gamma * V(s'), V(s') = 0 at terminal states (and at truncation unless bootstrapping)."""
-        v_next = self.value.value(result.next_obs)  # [A, E]
+        A training act whose successors' features can be reused (``_reuse``) keeps them for ``learn``.
+        """
+        self._succ = None
+        pred = env.model(state)
+        a, e, k, d = pred.next_obs.shape  # A, E, K, D
+        if greedy or not self._reuse(e, k):
+            q = self.score(pred.next_obs, pred.reward, pred.terminated)  # [A, E, K]
+            return epsilon_greedy(q, pred.valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
+        feat = self.value.features(pred.next_obs.reshape(a, e * k, d))  # [A, E*K, N]
+        v_next = self.value.value_from(feat).view(a, e, k)  # [A, E, K]: score's values, the same floats
+        q = self.q_from(v_next, pred.reward, pred.terminated)  # [A, E, K]
+        actions = epsilon_greedy(q, pred.valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
+        n = feat.shape[-1]  # N
+        # row (a, e, actions[a, e]) of the flattened [A*E*K] successors: whole-row copies (index_select)
+        rows = (torch.arange(a * e, device=actions.device) * k).view(a, e) + actions  # [A, E]
+        chosen_obs = pred.next_obs.reshape(a * e * k, d).index_select(0, rows.view(-1)).view(a, e, d)  # [A, E, D]
+        chosen_feat = feat.reshape(a * e * k, n).index_select(0, rows.view(-1)).view(a, e, n)  # [A, E, N]
+        self._succ = (chosen_obs, chosen_feat, self.value.w._version)
+        return actions
+
+    def targets(self, result: StepResult, v_next: torch.Tensor | None = None) -> torch.Tensor:
+        """Y = r + gamma * V(s'), V(s') = 0 at terminal states (and at truncation unless bootstrapping).
+
+        ``v_next`` [A, E] may pass V(s') already evaluated with the current output weights.
+        """
+        if v_next is None:
+            v_next = self.value.value(result.next_obs)  # [A, E]
         boot = ~result.terminated  # [A, E]
         if not self.bootstrap_truncated:
             boot = boot & ~result.truncated  # [A, E]
@@ -118,10 +154,30 @@ class TD0Model(LearnerBase):
         return result.reward + self.gamma.view(-1, 1) * v_next  # [A, E]
 
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
-        """TD(0) update of V(obs) toward r + gamma * V(s') for active agents; returns the TD error [A, E]."""
-        y = self.targets(result)  # [A, E]
+        """TD(0) update of V(obs) toward r + gamma * V(s') for active agents; returns the TD error [A, E].
+
+        After a training act that kept its successors' soft features (``act``), the features of s' are the
+        chosen successor's (recomputed only in rows where s' differs from the model's prediction) and those of
+        s are the last step's s' (recomputed in rows that were reset): the same floats as evaluating them anew
+        (``SomValueMap.features_known``), half the readout work per step on an exact model.
+        """
+        succ, self._succ = self._succ, None
+        if succ is None or succ[2] != self.value.w._version or succ[0].shape != result.next_obs.shape:
+            self._next = None
+            y = self.targets(result)  # [A, E]
+            mask = active.view(-1, 1).expand_as(y)  # [A, E]
+            return self.value.update(obs, y, mask)  # [A, E]
+        chosen_obs, chosen_feat, version = succ  # [A, E, D], [A, E, N]
+        f_next = self.value.features_known(result.next_obs, chosen_obs, chosen_feat)  # [A, E, N]
+        y = self.targets(result, self.value.value_from(f_next))  # [A, E]
+        prev = self._next
+        if prev is not None and prev[2] == version and prev[0].shape == obs.shape:
+            f_obs = self.value.features_known(obs, prev[0], prev[1])  # [A, E, N]
+        else:
+            f_obs = self.value.features(obs)  # [A, E, N]
+        self._next = (result.next_obs.clone(), f_next, version)  # a copy: an env may reuse its buffers
         mask = active.view(-1, 1).expand_as(y)  # [A, E]
-        return self.value.update(obs, y, mask)  # [A, E]
+        return self.value.update_from(f_obs, y, mask)  # [A, E]
 
 
 class RandomPolicy(LearnerBase):

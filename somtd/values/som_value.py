@@ -38,6 +38,13 @@ from somtd.som.update import _H_TINY, _LOG_H_TINY  # weights below 1e-30 are 0 (
 from somtd.values.base import normalised_update
 
 READOUTS = ("winner", "soft")
+_MIN_BUCKET = 8
+"""Fewest rows of a batch whose soft features ``features_known`` recomputes (see ``reusable_features``)."""
+
+
+def _bucket(p: int) -> int:
+    """Rows of the padded batch that recomputes ``p`` rows: the next power of two >= p, at least 8."""
+    return max(_MIN_BUCKET, 1 << max(0, p - 1).bit_length())
 
 
 class SomMapBase:
@@ -94,6 +101,7 @@ class SomMapBase:
         width = soft_width if soft_width is not None else torch.ones(self.num_agents)  # [A]
         spacing = mean_neighbour_spacing(self.w, self.coords)  # [A]
         self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
+        self._reuse_probe: dict[tuple[int, int], bool] = {}  # (E, K) -> ``reusable_features``' finding
 
     # -- readout ---------------------------------------------------------------------------------------------
     def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
@@ -150,6 +158,63 @@ class SomValueMap(SomMapBase):
         if self.readout == "winner":
             return winners(obs, self.w)[0]  # [A, M]
         return self._soft_weights_(sq_distances(obs, self.w))  # [A, M, N]
+
+    def reusable_features(self, e: int, k: int) -> bool:
+        """Whether soft features of E states can be taken from the look-ahead's E*K rows bit for bit.
+
+        A row of ``features`` is a function of that row's observation alone (row-wise softmax), except that
+        the distance ``bmm`` picks its kernel by shape: on CPU a batch of one row (a matrix-vector kernel) or of
+        fewer than ~400 / ((D + 2) N) rows (torch's own loop) rounds differently from the BLAS kernel of larger
+        batches, by 1-2 ulp. So reuse is on only for the soft readout without refinement on CPU, and only if a
+        probe (once per E and K) finds the rows of an [A, E*K] batch, of an [A, E] batch and of every padded
+        batch ``features_known`` recomputes (``_bucket`` rows, 8 to the next power of two >= E) the same floats.
+        """
+        if self.readout != "soft" or self.refine or self.w.device.type != "cpu" or e < _MIN_BUCKET:
+            return False
+        key = (e, k)
+        if key not in self._reuse_probe:
+            self._reuse_probe[key] = self._probe_row_invariance(e, k)
+        return self._reuse_probe[key]
+
+    def _probe_row_invariance(self, e: int, k: int) -> bool:
+        """``reusable_features``' probe: random observations in [0, 1]^D through every batch shape it uses."""
+        a, _, d = self.w.shape  # A, N, D
+        gen = torch.Generator().manual_seed(0)
+        x = torch.rand(a, e * k, d, generator=gen)  # [A, E*K, D]
+        full = self.features(x.clone())  # [A, E*K, N]
+        if not torch.equal(self.features(x[:, :e].clone()), full[:, :e]):
+            return False
+        p = _MIN_BUCKET
+        while p < 2 * e:  # every bucket up to the next power of two >= E
+            idx = torch.randint(0, e * k, (a, p), generator=gen)  # [A, P]
+            sub = self.features(x.gather(1, idx.unsqueeze(-1).expand(a, p, d)))  # [A, P, N]
+            if not torch.equal(sub, full.gather(1, idx.unsqueeze(-1).expand(a, p, full.shape[2]))):
+                return False
+            p *= 2
+        return True
+
+    def features_known(self, obs: torch.Tensor, known_obs: torch.Tensor, known_feat: torch.Tensor) -> torch.Tensor:
+        """``features(obs)`` [A, M, N] of obs [A, M, D], reusing ``known_feat`` [A, M, N] of ``known_obs``.
+
+        ``known_feat`` holds soft weights already computed for ``known_obs`` [A, M, D]; a row is taken from it
+        where the observation rows are equal bit for bit. The other rows are computed in one padded batch of
+        ``_bucket`` rows per agent and written into ``known_feat`` (consumed). Bit for bit ``features(obs)``
+        where ``reusable_features`` holds for these shapes. One host sync (the count of rows to compute).
+        """
+        a, m, d = obs.shape  # A, M, D
+        same = (obs.view(torch.int32) == known_obs.view(torch.int32)).all(dim=-1)  # [A, M]
+        miss = (~same).nonzero()  # [R, 2] (agent, row), row-major
+        if miss.shape[0] == 0:
+            return known_feat
+        ai, mi = miss[:, 0], miss[:, 1]  # [R], [R]
+        counts = torch.bincount(ai, minlength=a)  # [A]
+        p = _bucket(int(counts.max()))
+        pos = torch.arange(ai.shape[0], device=obs.device) - (torch.cumsum(counts, 0) - counts)[ai]  # [R]
+        rows = torch.zeros(a, p, dtype=torch.int64, device=obs.device)  # [A, P]: padding computes row 0
+        rows[ai, pos] = mi
+        sub = self.features(obs.gather(1, rows.unsqueeze(-1).expand(a, p, d)))  # [A, P, N]
+        known_feat[ai, mi] = sub[ai, pos]  # [R, N]
+        return known_feat
 
     def value_from(self, feat: torch.Tensor) -> torch.Tensor:
         """V [A, M] from ``features`` (with the current output weights)."""
