@@ -1,10 +1,12 @@
 # CartPole (native, Gymnasium's CartPole-v1) by SOM TD(0) with the env's exact model; map sized from the data.
 # Run: somtd-train --config cartpole.yaml      (results: docs/results/control.md; tuning: docs/control.md)
-# Tuned on seeds 0-3 (somtd-sweep --objective eval_return100, 2 seeds per point): a fixed pre-classified map
-# (online.refine: false) is the big step (eval 437, 450 against 102, 128 with refinement); eta2 0.3 was best of
-# {0.1, 0.3, 1} and soft_width 0.6 of {0.4, 0.6, 1}; gamma 0.99-0.999, epsilon 0-0.01 and 2000-5000 samples tie;
-# value_init 100 (optimistic) scored 500, 450 on the same 2 seeds: not adopted for lack of time to confirm it.
-# Sweeps: docs/results/control_tuning.json.
+# Tuned on seeds 0-17 (somtd-sweep --objective eval_return100; sweeps in docs/results/control_tuning.json): a
+# fixed pre-classified map (online.refine: false) is the big step (eval 437, 450 against 102, 128 with
+# refinement, cpA/cpB); soft_width 0.6 was best of {0.4, 0.6, 1}; gamma 0.99-0.999, epsilon 0-0.01 and
+# 2000-5000 samples tie (cpC, cpD). Round 2: eta2 0.6 beat 0.3 (seeds 2-5: mean 480, 3/4 >= 475, against
+# 450, 1/4; r2cpA) and held on seeds 6-17 (7/12 >= 475; r2cpB, r2cpC); value_init 100 or 200 (optimistic)
+# was worse on seeds 2-5 (mean 353-369, r2cpA; it had looked best on seeds 0-1), and Dyna planning (1 or 2
+# two-sided backups per step) did not help (r2cpB, r2cpC).
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
@@ -35,7 +37,7 @@ pretrain:
 online:
   sigma: 0.5
   eta: 0.05
-  eta2: 0.3
+  eta2: 0.6
   refine: false        # keep the pre-classified map: refinement drifts the prototypes and unlearns
 
 logging:

@@ -364,8 +364,9 @@ def tuning_tables(tuning: dict[str, Any]) -> list[str]:
     lines = [
         "## Tuning (seeds below 1000)",
         "",
-        f"From `{TUNING}` (somtd-sweep directories collected by `reproduce_control.py --collect-tuning`). "
-        "Each sweep ran with `--set logging.eval_episodes=20 --objective eval_return100`; seeds from 0. "
+        f"From `{TUNING}` (somtd-sweep directories collected by `reproduce_control.py --collect-tuning` or "
+        "`--add-tuning`). Each sweep ran with `--set logging.eval_episodes=20 --objective eval_return100`; seeds "
+        "from 0, or from the `seed=` a sweep fixes (every seed below 1000). "
         "Points best first by the mean of their seeds' `eval_return100`.",
         "",
     ]
@@ -445,6 +446,12 @@ def main(argv: list[str] | None = None) -> int:
         help=f"write {TUNING} from somtd-sweep directories (the tuning record), then the tables",
     )
     p.add_argument(
+        "--add-tuning",
+        nargs="+",
+        metavar="DIR",
+        help=f"append somtd-sweep directories to {TUNING} (a sweep of the same name is replaced), then the tables",
+    )
+    p.add_argument(
         "--merge",
         nargs="+",
         metavar="DIR",
@@ -463,7 +470,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.collect_tuning:
         (out / TUNING).write_text(json.dumps(collect_tuning(args.collect_tuning), indent=1) + "\n")
-    if args.collect_tuning and not args.merge:
+    if args.add_tuning:
+        record = json.loads((out / TUNING).read_text())
+        added = collect_tuning(args.add_tuning)["sweeps"]
+        names = {sw["name"] for sw in added}
+        record["sweeps"] = [sw for sw in record["sweeps"] if sw["name"] not in names] + added
+        (out / TUNING).write_text(json.dumps(record, indent=1) + "\n")
+    if (args.collect_tuning or args.add_tuning) and not args.merge:
         raw = json.loads((out / RAW).read_text()) if (out / RAW).exists() else {"meta": None, "results": {}}
     elif args.merge:
         parts = [json.loads((Path(d) / RAW).read_text()) for d in args.merge]
