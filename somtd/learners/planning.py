@@ -36,6 +36,7 @@ import torch
 
 from somtd import rng
 from somtd.envs.base import EnvBase, StepResult
+from somtd.learners._planning_kernels import draw_slots, plan_backups
 from somtd.learners.td0 import TD0Model, epsilon_greedy
 from somtd.values.base import ValueFunction
 
@@ -61,6 +62,7 @@ class PlanningTD0(TD0Model):
         self.planning_batch = planning_batch
         self.capacity = planning_buffer  # B
         self.lower_only = lower_only
+        self.fused = True  # CPU: the static-feature backups run in one numba call (False: the torch ops)
         self._pending: tuple[torch.Tensor, ...] | None = None  # the look-ahead of the last training act
         self._buf: dict[str, torch.Tensor] | None = None
         self._ptr = 0  # next slot to write (shared: every agent writes E slots per step)
@@ -211,7 +213,10 @@ class PlanningTD0(TD0Model):
         When the value's features are static (a SOM without refinement: the prototypes never move), every
         backup's states are drawn first and their features (winners or soft weights) evaluated in ONE batched
         call; the backups then run in order on the output weights only, with exactly the arithmetic of
-        ``score`` and ``update`` (the same targets and values, a fraction of the work).
+        ``score`` and ``update`` (the same targets and values, a fraction of the work). On CPU the draw and all
+        P backups run in two numba calls (``_planning_kernels``: the remembered features are read in place;
+        the same slots, and output weights equal to the torch ops within float rounding); CUDA, or a feature
+        buffer over 512 MiB, runs the torch ops (``_plan_torch``).
         """
         m = self.planning_batch
         mask = active.view(-1, 1).expand(-1, m)  # [A, M]
@@ -224,7 +229,35 @@ class PlanningTD0(TD0Model):
                 value.update(b["obs"], y, ok)  # [A, M]
             return
         p = self.planning_steps
-        idx = self._draw_indices()  # [A, P*M]  every backup's slots, one draw
+        if self.fused and self._fbuf is not None and value.v.device.type == "cpu":
+            # the fused kernels: every backup's slots in one call (the same integers as ``_draw_indices``), then
+            # every backup of this step in one call, reading the buffers in place
+            idx = draw_slots(self.seeds, rng.STREAM_PLANNING, self._step * p, p, m, self._filled)  # [A, P*M]
+            plan_backups(
+                value.v,
+                idx,
+                (self._fbuf["obs"], self._fbuf["next_obs"]),
+                self._buf,
+                active,
+                self.gamma,
+                value.eta2,
+                steps=p,
+                batch=m,
+                soft=value.readout == "soft",
+                model_reward=self.model_reward,
+                lower_only=self.lower_only,
+                h_tab=value._h_tab,
+                h_idx=value._h_idx,
+            )
+            return
+        self._plan_torch(self._draw_indices(), mask)
+
+    def _plan_torch(self, idx: torch.Tensor, mask: torch.Tensor) -> None:
+        """The static-feature backups of ``plan`` as torch ops (CUDA, and feature buffers over 512 MiB).
+
+        ``idx`` [A, P*M] are this step's drawn slots, ``mask`` [A, M] the active agents.
+        """
+        p, m, value = self.planning_steps, self.planning_batch, self.value
         buf = self._buf
         a, _, k, d = buf["next_obs"].shape  # A, B, K, D
         # only what the backups read: the rewards, flags and features (not the remembered states themselves)

@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
+from somtd import rng
 from somtd.config import ConfigError, load_config
+from somtd.learners._planning_kernels import draw_slots
 from somtd.learners.planning import PlanningTD0
 from somtd.learners.td0 import TD0Model
 from somtd.population import build_population, solo_configs
@@ -63,7 +65,7 @@ def test_buffer_is_a_bounded_ring():
 
 
 def test_planning_is_deterministic_and_agents_match_solo_runs():
-    over = ["episodes=3", "agent.planning.steps=2", "agent.planning.batch=4", "agent.epsilon=0.1"]
+    over = ["episodes=3", "env.max_steps=150", "agent.planning.steps=2", "agent.planning.batch=4", "agent.epsilon=0.1"]
 
     def run(extra):
         pop = _pop("configs/gridworld.yaml", [*over, *extra])
@@ -89,6 +91,7 @@ def test_static_feature_backups_equal_the_per_backup_path_winner_readout():
 
     def run(static: bool, steps: int):
         pop = _pop("configs/gridworld.yaml", over)
+        pop.learner.fused = False  # the torch ops (the fused kernel sums in another order: see the next test)
         if not static:
             pop.value.static_features = lambda: False  # the per-backup path (and no feature buffer)
         ls = initial_loop_state(pop)
@@ -99,6 +102,44 @@ def test_static_feature_backups_equal_the_per_backup_path_winner_readout():
     assert fast.learner._fbuf is not None and slow.learner._fbuf is None
     assert torch.equal(fast.value.v, slow.value.v)
     assert not torch.equal(fast.value.v, run(True, 40).value.v)
+
+
+@pytest.mark.parametrize("lower_only", [True, False])
+@pytest.mark.parametrize("readout", ["soft", "winner"])
+def test_fused_backups_equal_the_torch_backups(readout: str, lower_only: bool):
+    """The fused CPU kernel (one call per step) gives the output weights of the torch backups within 1e-6
+    relative, one step at a time from the same state, at several points of a run (an inactive agent keeps its
+    values; the backups do move the others)."""
+    over = ["agents=3", "episodes=50", "env.max_steps=60", "pretrain.epochs=5", f"agent.som.readout={readout}"]
+    over += ["agent.planning.steps=3", "agent.planning.batch=5", "agent.epsilon=0.2"]
+    pop = _pop("configs/gridworld.yaml", [*over, f"agent.planning.lower_only={str(lower_only).lower()}"])
+    learner, value = pop.learner, pop.value
+    ls = initial_loop_state(pop)
+    active = torch.tensor([True, False, True])  # [A]
+    for stop in (40, 90, 140):
+        train_steps(pop, ls, should_stop=lambda s, stop=stop: s.step >= stop)
+        assert learner._fbuf is not None
+        v0 = value.v.clone()  # [A, N]
+        learner.plan(active)
+        fused = value.v.clone()  # [A, N]
+        value.v.copy_(v0)
+        learner._plan_torch(learner._draw_indices(), active.view(-1, 1).expand(-1, learner.planning_batch))
+        rel = ((fused - value.v).abs() / value.v.abs().clamp_min(1e-3)).max()
+        assert float(rel) < 1e-6, (stop, float(rel))
+        assert torch.equal(fused[1], v0[1]) and not torch.equal(fused, v0)
+        value.v.copy_(fused)
+
+
+def test_fused_draw_equals_the_torch_draw():
+    """The kernel's slot draw gives the integers of ``rng.randint`` (``_draw_indices``), at any step and fill."""
+    pop = _pop(
+        "configs/gridworld.yaml", ["agents=4", "seed=1099511627776", "agent.planning.steps=3", "agent.planning.batch=7"]
+    )
+    learner = pop.learner
+    for step, filled in ((0, 1), (5, 16), (123457, 1999), (10**9, 2048)):
+        learner._step, learner._filled = step, filled
+        got = draw_slots(learner.seeds, rng.STREAM_PLANNING, step * 3, 3, 7, filled)  # [A, P*M]
+        assert torch.equal(got, learner._draw_indices()), step
 
 
 @pytest.mark.slow
