@@ -1,0 +1,126 @@
+"""TD(0) soft-feature reuse (issue 13): the reused path equals the recomputed path bit for bit.
+
+With refinement off a soft SOM's features of a state never change, so ``TD0Model`` takes V(s') from the
+look-ahead's features of the chosen successor and V(s) from the last step's s' (``SomValueMap.features_known``
+recomputes only rows whose observation differs). These tests run the same training with reuse on and off
+(``reusable_features`` forced False) and compare everything, on an exact model (CartPole, the gridworld) and on
+a model that is wrong in some rows; and check where the probe turns reuse off.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from somtd.config import load_config
+from somtd.envs.base import ModelPrediction
+from somtd.population import build_population, solo_configs
+from somtd.run.loop import initial_loop_state, train_steps
+from somtd.values.som_value import SomValueMap
+
+
+def _train(config: str, sets: list[str], reuse: bool, break_model: bool = False):
+    cfg = load_config(config, [*sets, "logging.tensorboard=false"])
+    pop = build_population(solo_configs(cfg), device="cpu")
+    if not reuse:
+        pop.value.reusable_features = lambda e, k: False
+    if break_model:
+        exact = pop.env.model
+
+        def model(state):
+            # the even envs' predictions are off by 1e-3: their successors' features cannot be reused
+            pred = exact(state)
+            nxt = pred.next_obs.clone()  # [A, E, K, D]
+            nxt[:, ::2] = (nxt[:, ::2] + 1e-3).clamp(max=1.0)  # [A, E/2, K, D]
+            return ModelPrediction(nxt, pred.reward, pred.terminated, pred.valid)
+
+        pop.env.model = model
+    ls = initial_loop_state(pop)
+    calls = {"known": 0}
+    orig = pop.value.features_known
+
+    def counted(*args):
+        calls["known"] += 1
+        return orig(*args)
+
+    pop.value.features_known = counted
+    train_steps(pop, ls)
+    return ls, pop, calls["known"]
+
+
+CARTPOLE = ["agents=2", "env.num_envs=16", "steps=3200", "pretrain.sample=400", "pretrain.epochs=5"]
+GRIDWORLD = ["agents=2", "env.num_envs=8", "episodes=6", "env.max_steps=100", "pretrain.epochs=5"]
+
+
+@pytest.mark.parametrize(
+    ("config", "sets", "break_model"),
+    [
+        ("cartpole.yaml", CARTPOLE, False),
+        ("cartpole.yaml", CARTPOLE, True),
+        ("gridworld.yaml", GRIDWORLD, False),
+    ],
+    ids=["cartpole", "cartpole-inexact-model", "gridworld"],
+)
+def test_reused_features_train_bit_for_bit_like_recomputed(config, sets, break_model):
+    off, pop_off, n_off = _train(config, sets, reuse=False, break_model=break_model)
+    on, pop_on, n_on = _train(config, sets, reuse=True, break_model=break_model)
+    assert n_off == 0 and n_on >= on.step  # reuse ran (V(s') every step, V(s) from the second step on)
+    assert on.rows and on.rows == off.rows and on.row_steps == off.row_steps
+    assert torch.equal(pop_on.value.v, pop_off.value.v)
+    assert torch.equal(on.td_abs_sum, off.td_abs_sum)
+    assert torch.equal(on.obs, off.obs)
+
+
+def _map(a: int, n_side: int, d: int, refine: bool = False, readout: str = "soft", seed: int = 0) -> SomValueMap:
+    g = torch.Generator().manual_seed(seed)
+    return SomValueMap(
+        torch.rand(a, n_side * n_side, d, generator=g),
+        n_side,
+        n_side,
+        value_init=torch.zeros(a),
+        sigma=torch.full((a,), 0.5),
+        eta=torch.full((a,), 0.1),
+        eta2=torch.full((a,), 0.3),
+        refine=refine,
+        readout=readout,
+        soft_width=torch.full((a,), 0.6),
+    )
+
+
+@pytest.mark.parametrize(("a", "e", "changed"), [(1, 1024, 7), (3, 64, 40), (2, 16, 16), (2, 16, 0)])
+def test_features_known_equals_features(a, e, changed):
+    som = _map(a, 10, 4)
+    som.v = torch.randn(a, 100, generator=torch.Generator().manual_seed(1))  # [A, N]
+    g = torch.Generator().manual_seed(2)
+    obs = torch.rand(a, e, 4, generator=g)  # [A, E, D]
+    known = obs.clone()  # [A, E, D]
+    rows = torch.randperm(a * e, generator=g)[:changed]  # rows that differ (some agents more than others)
+    known.view(-1, 4)[rows] = torch.rand(changed, 4, generator=g)
+    assert som.reusable_features(e, 2)
+    got = som.features_known(obs, known, som.features(known))  # [A, E, N]
+    want = som.features(obs)  # [A, E, N]
+    assert torch.equal(got, want)
+    v_got, v_want = som.value_from(got), som.value(obs)  # [A, E]
+    assert torch.equal(v_got, v_want)
+    # the 1e-6-relative bound the lead asked for holds a fortiori
+    assert torch.allclose(v_got, v_want, rtol=1e-6, atol=0.0)
+
+
+def test_reuse_off_where_it_could_change_results():
+    assert not _map(2, 10, 2).reusable_features(1, 4)  # one row: the matrix-vector kernel rounds differently
+    assert not _map(2, 10, 2, refine=True).reusable_features(64, 4)  # prototypes move
+    assert not _map(2, 10, 2, readout="winner").reusable_features(64, 4)
+    assert _map(2, 10, 2).reusable_features(64, 4)
+
+
+def test_learn_recomputes_after_the_prototypes_change():
+    # a change of w between act and learn (e.g. consolidation) invalidates the kept features
+    _, pop, _ = _train("cartpole.yaml", ["agents=1", "env.num_envs=8", "steps=80", "pretrain.epochs=2"], True)
+    ls = initial_loop_state(pop)
+    learner = pop.learner
+    learner.act(pop.env, ls.env_state, ls.obs, 0)
+    assert learner._succ is not None
+    res = pop.env.step(ls.env_state, torch.zeros(1, 8, dtype=torch.int64))
+    pop.value.w.add_(0.0)  # same values, new version
+    learner.learn(ls.obs, res, torch.ones(1, dtype=torch.bool))
+    assert learner._succ is None and learner._next is None  # took the recomputing path, kept nothing
