@@ -18,9 +18,9 @@ agent:
   value_init: 0.0
   tiles:
     tilings: 8         # 8 tilings over all 6 scaled dims (cos, sin of both angles, both velocities)
-    per_dim: 6
-    size: 4096         # the 8 x 7 x 9 x 11 x 13 x 14 x 16-tile grid is hashed into 4096 weights per action
-    alpha: 0.5          # best of {0.25, 0.5, 1.0} on seeds 0-1 (greedy eval), at this budget
+    per_dim: 4         # best of {4, 6} x alpha {0.25, 0.5, 1.0} on seeds 0-3 with random eval ties (mean eval
+    size: 4096         # -165 against -274 for the earlier 6 / 0.5): docs/results/baselines_tuning.json
+    alpha: 0.25        # (the 5^6 grid's tiles per tiling are hashed into 4096 weights per action, tiles3)
   sarsa:
     trace_decay: 0.9
     traces: replacing

@@ -12,13 +12,21 @@ held-out seeds 1000-1019 trained by ``run_training``: the control tasks measure 
 greedy paths (docs/results/gridworld.md). Base configs: ``cell_spec``. Each finished cell is merged into
 docs/results/baselines_raw_grid.json at once (the others kept), so ``--tasks/--values/--learners`` rerun a row.
 
+Every grid cell evaluates with ``logging.eval_ties: random`` (greedy ties broken at random, seeded; the lowest
+index would push tiles, tables and a winner-readout SOM to action 0) and also records what the lowest-index rule
+gives on the same trained agents (``first_ties``).
+
+``--protocol tune``: the tiles settings per (task, learner) (``TUNE_GRID``), each setting on seeds 0-3 at the
+grid's budget, into docs/results/baselines_tuning.json; the chosen ones are ``TILES_GRID``.
+
 Every run writes docs/results/baselines_raw_<protocol>.json (a meta block, per-agent numbers, memory in floats
 per agent, wall time); ``--tables-only`` regenerates docs/results/baselines.md from the committed raw JSON.
-Tiles settings (configs/*_tiles.yaml) were tuned on seeds below 1000 only.
+Tiles settings were tuned on seeds below 1000 only.
 
     .venv/bin/python scripts/reproduce_baselines.py --protocol book
     .venv/bin/python scripts/reproduce_baselines.py --protocol grid
     .venv/bin/python scripts/reproduce_baselines.py --protocol grid --tasks cartpole --values som
+    .venv/bin/python scripts/reproduce_baselines.py --protocol tune --tasks acrobot --learners sarsa
     .venv/bin/python scripts/reproduce_baselines.py --tables-only
 """
 
@@ -132,14 +140,26 @@ def cell_spec(task: str, value: str) -> tuple[Path, list[str]] | str:
 
 
 TILES_GRID: dict[tuple[str, str], tuple[str, ...]] = {
+    ("mountaincar", "td0_model"): ("agent.tiles.alpha=0.3",),
+    ("mountaincar", "qlearning"): ("agent.tiles.alpha=1.2",),
     ("mountaincar", "sarsa"): ("agent.tiles.alpha=0.6",),
-    ("mountaincar", "td0_model"): ("agent.tiles.alpha=0.6",),
-    ("mountaincar", "qlearning"): ("agent.tiles.alpha=0.6",),
+    ("cartpole", "td0_model"): ("agent.tiles.alpha=1.0",),
+    ("cartpole", "qlearning"): ("agent.tiles.alpha=1.0",),
 }
 """Tiles overrides of the grid per (task, learner), chosen by ``--protocol tune`` on seeds below 1000
 (docs/results/baselines_tuning.json; ``TUNE_GRID`` lists what was tried). mountaincar_tiles.yaml is the book's
 setting (E = 1, alpha 1.2); with the SOM config's E = 8 envs the eight envs' trace steps add up and alpha 1.2
 diverges to the 200-step cap, so Sarsa(lambda) uses alpha 0.6, the best of {0.3, 0.6, 1.2} on seeds 0-1."""
+TILES_FROM: dict[tuple[str, str], str] = {
+    ("mountaincar", "sarsa"): "an earlier round: best alpha of {0.3, 0.6, 1.2} on seeds 0-1 at E = 8 (no raw output)",
+    ("cartpole", "sarsa"): "an earlier round: best alpha of {0.25, 0.5, 1.0} on seeds 0-1 (cartpole_tiles.yaml)",
+    ("acrobot", "td0_model"): "not tuned for this learner (time): the Acrobot Sarsa(lambda) sweep's choice",
+    ("acrobot", "qlearning"): "not tuned for this learner (time): the Acrobot Sarsa(lambda) sweep's choice",
+    ("gridworld", "td0_model"): "not tuned (time): one tile a cell, the default alpha 0.5",
+    ("gridworld", "qlearning"): "not tuned (time): one tile a cell, the default alpha 0.5",
+    ("gridworld", "sarsa"): "not tuned (time): one tile a cell, the default alpha 0.5",
+}
+"""How the tiles settings of a (task, learner) without a sweep in baselines_tuning.json were chosen."""
 GRID_TILES = ("agent.tiles.per_dim=17",)
 """The gridworld's tiles: 8 tilings of 17 x 17 tiles over the 17 x 17 maze (a tile a cell wide; the
 offsets make neighbouring cells share tiles), alpha 0.5 (the default); no separate config."""
@@ -154,6 +174,26 @@ def _per_agent_summary(a: dict) -> dict:
 EVAL_TIES = "logging.eval_ties=random"
 """Every grid cell (and tuning member) evaluates greedily with ties broken at random: a piecewise-constant value
 (tiles, a table, the SOM's winner readout) ties often, and the lowest index (action 0) would bias it."""
+
+
+def _train_summary(pop) -> dict:
+    """Train ``pop`` and summarise it as ``run_training`` does (the same loop, greedy rollout, evaluation and
+    ``summarise``), without files; unlike ``run_training`` it also summarises when an agent failed (its values
+    became NaN/inf: ``failed`` true), which stops that agent early under a step budget."""
+    from somtd.run.loop import initial_loop_state, train_steps
+    from somtd.run.metrics import summarise
+    from somtd.run.rollout import evaluation_episodes, greedy_rollout
+
+    ls = train_steps(pop, initial_loop_state(pop))
+    return summarise(
+        pop,
+        ls.rows,
+        greedy_rollout(pop),
+        ls.failed,
+        row_steps=ls.row_steps,
+        total_steps=ls.agent_steps.tolist() if ls.agent_steps is not None else None,
+        evaluation=evaluation_episodes(pop),
+    )
 
 
 def _first_ties(pop, task: str) -> list[dict]:
@@ -187,7 +227,6 @@ def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | No
     each agent is also evaluated with the lowest-index tie rule (``first_ties``)."""
     from somtd.config import ConfigError, load_config
     from somtd.population import build_population, solo_configs
-    from somtd.run.training import run_training
 
     cell: dict = {"task": task, "value": value, "learner": learner}
     spec = _cell_overrides(task, value, learner, seeds, SEED0)
@@ -202,13 +241,12 @@ def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | No
         cfg = load_config(str(config), [*ov, "logging.tensorboard=false", "logging.image_every=0"])
         t0 = time.perf_counter()
         pop = build_population(solo_configs(cfg))
-        with tempfile.TemporaryDirectory() as tmp:
-            res = run_training(cfg, Path(tmp) / "run", progress=False, pop=pop)
+        summary = _train_summary(pop)
         wall = time.perf_counter() - t0
         first = _first_ties(pop, task)
     except (ConfigError, ValueError) as exc:
         return {**cell, "status": f"n/a: {exc}"}
-    agents = [_per_agent_summary(a) for a in res.summary["agents"]]
+    agents = [_per_agent_summary(a) for a in summary["agents"]]
     cell.update(
         status="ok",
         meta=_meta(ov),
@@ -226,13 +264,13 @@ TUNE_SEEDS = 4
 """Tuning seeds per setting: 0-3, below the held-out 1000-1019."""
 TUNE_GRID: dict[tuple[str, str], dict[str, list]] = {
     ("mountaincar", "td0_model"): {"agent.tiles.alpha": [0.15, 0.3, 0.6, 1.2]},
-    ("mountaincar", "qlearning"): {"agent.tiles.alpha": [0.15, 0.3, 0.6, 1.2]},
+    ("mountaincar", "qlearning"): {"agent.tiles.alpha": [0.15, 0.3, 0.6, 1.2, 2.4]},
     ("mountaincar", "sarsa"): {"agent.tiles.alpha": [0.3, 0.6, 1.2]},
     ("cartpole", "td0_model"): {"agent.tiles.alpha": [0.25, 0.5, 1.0, 2.0]},
     ("cartpole", "qlearning"): {"agent.tiles.alpha": [0.25, 0.5, 1.0, 2.0]},
     ("cartpole", "sarsa"): {"agent.tiles.alpha": [0.5, 1.0, 2.0]},
     ("acrobot", "sarsa"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5, 1.0]},
-    ("acrobot", "td0_model"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5, 1.0]},
+    ("acrobot", "td0_model"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5]},
     ("acrobot", "qlearning"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5, 1.0]},
     ("gridworld", "td0_model"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
     ("gridworld", "qlearning"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
@@ -249,6 +287,11 @@ def _objective(task: str, a: dict) -> float:
     return float(a["eval_return100"])
 
 
+def _mean_text(m: dict) -> str:
+    """A tuning setting's mean objective, or how many of its seeds diverged."""
+    return f"{m['mean']:.1f}" if m["mean"] is not None else f"{m['failed']} seeds diverged"
+
+
 def run_tune(tasks: list[str], learners: list[str], seeds: int) -> None:
     """Each (task, learner) of ``TUNE_GRID`` as populations of its settings x seeds 0..seeds-1, merged into
     baselines_tuning.json (the other sweeps kept)."""
@@ -256,7 +299,6 @@ def run_tune(tasks: list[str], learners: list[str], seeds: int) -> None:
 
     from somtd.config import load_config
     from somtd.population import build_population, group_key
-    from somtd.run.training import run_training
 
     path = RESULTS / "baselines_tuning.json"
     for task in tasks:
@@ -279,16 +321,16 @@ def run_tune(tasks: list[str], learners: list[str], seeds: int) -> None:
             t0 = time.perf_counter()
             for idx in groups.values():
                 pop = build_population([cfgs[i] for i in idx])
-                with tempfile.TemporaryDirectory() as tmp:
-                    res = run_training(cfgs[idx[0]], Path(tmp) / "run", progress=False, pop=pop)
-                for i, a in zip(idx, res.summary["agents"], strict=True):
+                for i, a in zip(idx, _train_summary(pop)["agents"], strict=True):
                     results[i] = _per_agent_summary(a)
             rows = [{"setting": st, **r} for (st, _), r in zip(members, results, strict=True)]
-            means = [
-                {"setting": st, "mean": statistics.mean(_objective(task, r) for r in rows if r["setting"] == st)}
-                for st in settings
-            ]
-            best = max(means, key=lambda m: m["mean"])
+            means = []
+            for st in settings:
+                mine = [r for r in rows if r["setting"] == st]
+                failed = sum(bool(r["failed"]) for r in mine)  # diverged: the setting is out
+                mean = None if failed else statistics.mean(_objective(task, r) for r in mine)
+                means.append({"setting": st, "mean": mean, "failed": failed})
+            best = max((m for m in means if m["mean"] is not None), key=lambda m: m["mean"])
             sweep = {
                 "task": task,
                 "learner": learner,
@@ -309,7 +351,7 @@ def run_tune(tasks: list[str], learners: list[str], seeds: int) -> None:
             keep = [w for w in raw["sweeps"] if (w["task"], w["learner"]) != (task, learner)]
             raw["sweeps"] = sorted([*keep, sweep], key=lambda w: (TASKS.index(w["task"]), LEARNERS.index(w["learner"])))
             path.write_text(json.dumps(raw, indent=1) + "\n")
-            line = ", ".join(f"{m['setting']}: {m['mean']:.1f}" for m in means)
+            line = ", ".join(f"{m['setting']}: {_mean_text(m)}" for m in means)
             print(f"tune {task} {learner} ({sweep['wall_s']:.0f} s): {line}; best {best['setting']}", flush=True)
 
 
@@ -522,8 +564,9 @@ def best_lines(cells: list[dict]) -> list[str]:
         )
     if out:
         out = [
-            "Each value function with its own best learner (the tiles settings were tuned for Sarsa(lambda), "
-            "the SOM configs for TD(0) with a model; medians as in the table, the gridworld's in episodes):",
+            "Each value function with its own best learner (the tiles settings were tuned per learner, see "
+            "*Tiles settings per cell*; the SOM configs for TD(0) with a model; medians as in the table, the "
+            "gridworld's in episodes):",
             "",
             *out,
             "",
@@ -608,12 +651,12 @@ def tiles_settings_section() -> list[str]:
             w = sweeps.get((t, le))
             if w is not None:
                 tried = ", ".join(
-                    " ".join(f"{k.split('.')[-1]} {v}" for k, v in m["setting"].items()) + f": {m['mean']:.1f}"
+                    " ".join(f"{k.split('.')[-1]} {v}" for k, v in m["setting"].items()) + f": {_mean_text(m)}"
                     for m in w["means"]
                 )
                 how = f"best mean of {len(w['means'])} settings x {len(w['seeds'])} seeds ({tried})"
             else:
-                how = "not tuned for this learner: the base config's settings"
+                how = TILES_FROM.get((t, le), "not tuned: the base config's settings")
             lines.append(f"| {t} | {LEARNER_NAME[le]} | {settings} | {how} |")
     return [*lines, ""]
 
