@@ -175,6 +175,31 @@ def test_rewards_and_collision_ends_episode():
     assert done_seen
 
 
+def test_model_contact_false_leaves_the_contact_out_of_the_predicted_reward(office_env):
+    """``model_contact: false``: the model still predicts the contact and the pose, but its reward is the
+    forward progress alone; the step's reward keeps the contact penalty."""
+    base = KheperaParams(forward_reward=5.0)
+    full = KheperaEnv("office", base, A, E, seeds=torch.tensor([11, 12]))
+    odo = KheperaEnv(
+        "office", KheperaParams(forward_reward=5.0, model_contact=False), A, E, seeds=torch.tensor([11, 12])
+    )
+    state, _ = full.reset()
+    gen = torch.Generator().manual_seed(3)
+    seen = False
+    for _ in range(60):
+        m_full, m_odo = full.model(state), odo.model(state)
+        assert torch.equal(m_full.collision, m_odo.collision) and torch.equal(m_full.next_obs, m_odo.next_obs)
+        want = torch.where(m_full.collision, m_full.reward + 1.0, m_full.reward)  # [A, E, K]: the penalty removed
+        assert torch.allclose(m_odo.reward, want, atol=1e-6), (m_odo.reward - want).abs().max()
+        assert (m_odo.reward >= 0).all()
+        seen |= bool(m_full.collision.any())
+        state = full.step(state, _random_actions(gen, (A, E))).state
+    assert seen, "some look-ahead should predict a contact"
+    s_odo, _ = odo.reset()
+    res = odo.step(s_odo, torch.full((A, E), 2))
+    assert torch.allclose(res.reward, torch.where(res.info["collision"], -1.0, 0.0) + 5.0 * res.info["forward"])
+
+
 def test_state_index_bits(office_env):
     env = office_env
     obs = torch.zeros(2, 8)
@@ -196,6 +221,28 @@ def test_representative_states_seeded_per_agent():
     assert (reps.amax(-1) > 0.2).float().mean() > 0.05, "some samples should be near walls or blocks"
     mixed = solo.representative_states(100, arenas=["empty", "cluttered"])
     assert mixed.shape == (1, 100, 8)
+
+
+def test_representative_states_near_obstacles():
+    """``pretrain_near``: that fraction of the sample lies within ``pretrain_near_distance`` of an obstacle (so
+    far fewer all-zero readings), the uniform part is unchanged, and a population equals its solo runs."""
+    near = KheperaParams(pretrain_near=0.5, pretrain_near_distance=0.02)
+    pop = KheperaEnv("office", near, 2, 1, seeds=torch.tensor([5, 6]))
+    solo = KheperaEnv("office", near, 1, 1, seeds=torch.tensor([6]))
+    uni = KheperaEnv("office", KheperaParams(), 2, 1, seeds=torch.tensor([5, 6]))
+    reps, reps_uni = pop.representative_states(400), uni.representative_states(400)  # [2, 400, 8] x2
+    assert torch.equal(reps[1], solo.representative_states(400)[0])
+    assert torch.equal(reps[:, :200], reps_uni[:, :200]), "the uniform part does not depend on the near part"
+    poses = pop._sample_poses(pop.geometry, 200, 2048, 0.02)  # [2, 200, 3]: the near part's poses
+    clear = pop.geometry.clearance(poses.reshape(-1, 3)[:, :2])  # [400]
+    assert (clear >= 0).all() and (clear <= 0.02).all()
+    zero_near = (reps[:, 200:].amax(-1) == 0).float().mean()  # near part: a sensor almost always sees the wall
+    zero_uni = (reps_uni.amax(-1) == 0).float().mean()
+    assert zero_uni > 0.25 and zero_near < 0.05, (zero_uni, zero_near)
+    with pytest.raises(ValueError, match="pretrain_near must be in"):
+        KheperaParams(pretrain_near=1.5)
+    with pytest.raises(ValueError, match="pretrain_near_distance must be positive"):
+        KheperaParams(pretrain_near_distance=0.0)
 
 
 def test_model_cache_sees_pose_changes(office_env):

@@ -22,6 +22,7 @@ on seeds[a].
 from __future__ import annotations
 
 import functools
+import math
 import weakref
 from dataclasses import dataclass
 
@@ -346,7 +347,7 @@ class KheperaEnv(base.EnvBase):
         pred, clearance, pushed = self._predict(pose0, self._state_clearance(state))  # [A,E,K,3], [A,E,K] x2
         collision = clearance < p.contact_tolerance  # [A, E, K]
         values = self._readings(pred)  # [A, E, K, 8]
-        reward = np.where(collision, p.collision_reward, 0.0)  # [A, E, K]
+        reward = np.where(collision & p.model_contact, p.collision_reward, 0.0)  # [A, E, K]
         if p.forward_reward != 0.0:
             disp = pred[..., :2] - pose0[..., None, :2]  # [A, E, K, 2]
             c, s = np.cos(pose0[..., 2])[..., None], np.sin(pose0[..., 2])[..., None]  # [A, E, 1]
@@ -373,38 +374,53 @@ class KheperaEnv(base.EnvBase):
         """[A, M, 8] readings (noise-free, / 1023) at ``count`` random collision-free poses per agent.
 
         Poses are uniform over the free desk (heading uniform), drawn from ``STREAM_SAMPLE`` with agent a's
-        seed. With ``arenas`` given, the M poses are split evenly (in order) over those arenas instead of the
-        training arena.
+        seed. With ``params.pretrain_near`` > 0, the last round(``pretrain_near`` * m) of each arena's m poses
+        are drawn uniformly among the poses whose clearance is at most ``pretrain_near_distance`` (near an
+        obstacle; their own counters of the stream). With ``arenas`` given, the M poses are split evenly (in
+        order) over those arenas instead of the training arena.
         """
         if count < 1:
             raise ValueError("count must be >= 1")
         geoms = [self.geometry] if arenas is None else [_geometry(load_arena(a), self.params) for a in arenas]
-        a_n = self.num_agents
         chunks = np.array_split(np.arange(count), len(geoms))  # [m] per arena
-        out = np.zeros((a_n, count, NUM_SENSORS))  # [A, M, 8]
+        out = np.zeros((self.num_agents, count, NUM_SENSORS))  # [A, M, 8]
         for gi, (geom, idx) in enumerate(zip(geoms, chunks, strict=True)):
             m = idx.size
-            if m == 0:
-                continue
-            todo = np.ones((a_n, m), dtype=bool)  # [A, m]
-            poses = np.zeros((a_n, m, 3))  # [A, m, 3]
-            w, h = geom.arena.size
-            for attempt in range(64):
-                if not todo.any():
-                    break
-                shape = (m, START_CANDIDATES, 3)
-                u = uniform(self.seeds, STREAM_SAMPLE, gi * 4096 + attempt, shape)  # [A, m, C, 3]
-                cand, found = geom.sample_free_poses(
-                    u.double().numpy().reshape(a_n * m, START_CANDIDATES, 3), 0.0, (0.0, 0.0, w, h)
-                )  # [A*m, 3], [A*m]
-                cand, found = cand.reshape(a_n, m, 3), found.reshape(a_n, m)  # [A, m, 3], [A, m]
-                take = todo & found  # [A, m]
-                poses[take] = cand[take]
-                todo &= ~take
-            if todo.any():
-                raise RuntimeError(f"no free poses found in arena {geom.arena.name!r}")
-            out[:, idx] = geom.sensor_values(poses.reshape(-1, 3)).reshape(a_n, m, NUM_SENSORS)  # [A, m, 8]
+            near = int(round(self.params.pretrain_near * m))
+            parts = [
+                self._sample_poses(geom, m - near, gi * 4096, math.inf),
+                self._sample_poses(geom, near, gi * 4096 + 2048, self.params.pretrain_near_distance),
+            ]  # [A, m - near, 3], [A, near, 3]
+            poses = np.concatenate(parts, axis=1)  # [A, m, 3]
+            out[:, idx] = geom.sensor_values(poses.reshape(-1, 3)).reshape(self.num_agents, m, NUM_SENSORS)
         return self._out(_scaled(out))  # [A, M, 8]
+
+    def _sample_poses(self, geom: ArenaGeometry, m: int, counter0: int, max_clearance: float) -> np.ndarray:
+        """[A, m, 3] uniform free poses of ``geom`` with clearance at most ``max_clearance``.
+
+        Drawn from ``STREAM_SAMPLE`` counters ``counter0`` + attempt (64 attempts of ``START_CANDIDATES``
+        candidates each).
+        """
+        a_n = self.num_agents
+        poses = np.zeros((a_n, m, 3))  # [A, m, 3]
+        if m == 0:
+            return poses
+        todo = np.ones((a_n, m), dtype=bool)  # [A, m]
+        w, h = geom.arena.size
+        for attempt in range(64):
+            if not todo.any():
+                break
+            u = uniform(self.seeds, STREAM_SAMPLE, counter0 + attempt, (m, START_CANDIDATES, 3))  # [A, m, C, 3]
+            cand, found = geom.sample_free_poses(
+                u.double().numpy().reshape(a_n * m, START_CANDIDATES, 3), 0.0, (0.0, 0.0, w, h), max_clearance
+            )  # [A*m, 3], [A*m]
+            cand, found = cand.reshape(a_n, m, 3), found.reshape(a_n, m)  # [A, m, 3], [A, m]
+            take = todo & found  # [A, m]
+            poses[take] = cand[take]
+            todo &= ~take
+        if todo.any():
+            raise RuntimeError(f"no free poses found in arena {geom.arena.name!r}")
+        return poses  # [A, m, 3]
 
     # ------------------------------------------------------------------ checkpoints and references
     def get_state(self, state: KheperaState) -> dict[str, torch.Tensor]:

@@ -488,11 +488,16 @@ class ArenaGeometry:
         return p  # [Q, 2]
 
     def sample_free_poses(
-        self, u: np.ndarray, margin: float, region: tuple[float, float, float, float]
+        self,
+        u: np.ndarray,
+        margin: float,
+        region: tuple[float, float, float, float],
+        max_clearance: float = math.inf,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Poses from uniforms ``u`` [M, C, 3] in ``region`` (xmin, ymin, xmax, ymax).
 
-        The first of each row's C candidates with clearance >= ``margin``. Returns poses [M, 3] and found [M] bool.
+        The first of each row's C candidates with ``margin`` <= clearance <= ``max_clearance``. Returns poses
+        [M, 3] and found [M] bool.
         """
         r = self.params.body_radius
         x0, y0, x1, y1 = region
@@ -506,7 +511,8 @@ class ArenaGeometry:
         px = x0 + (x1 - x0) * u[..., 0]  # [M, C]
         py = y0 + (y1 - y0) * u[..., 1]  # [M, C]
         th = (2.0 * u[..., 2] - 1.0) * math.pi  # [M, C]
-        ok = self.clearance(np.stack([px.ravel(), py.ravel()], axis=1)).reshape(m, cands) >= margin  # [M, C]
+        clear = self.clearance(np.stack([px.ravel(), py.ravel()], axis=1)).reshape(m, cands)  # [M, C]
+        ok = (clear >= margin) & (clear <= max_clearance)  # [M, C]
         first = ok.argmax(axis=1)  # [M]
         idx = np.arange(m)  # [M]
         pose = np.stack([px[idx, first], py[idx, first], th[idx, first]], axis=1)  # [M, 3]

@@ -74,10 +74,21 @@ class KheperaParams:
     """Reward per metre moved forward (displacement along the start heading, >= 0); 0 = the paper's reward."""
     collision_reward: float = -1.0
     """Reward of a step that ends in contact (the paper: -1)."""
+    model_contact: bool = True
+    """Whether the model's predicted reward (``KheperaEnv.model``) includes ``collision_reward`` for a predicted
+    contact. False: the model predicts only the forward progress's reward (odometry), so a learner's look-ahead
+    must learn from experience (its V of the sensor readings) which situations lead to contact; the env's step
+    reward is unchanged."""
     collision_ends_episode: bool = False
     """End (terminate) the episode at the first contact; the paper's episodes run the full 50 steps."""
     start_clearance: float = 0.005
     """Random start poses keep at least this gap to every wall and block (metres)."""
+    pretrain_near: float = 0.0
+    """Fraction of the pre-classification sample (``KheperaEnv.representative_states``) drawn near an obstacle,
+    at a clearance of at most ``pretrain_near_distance``; the rest is uniform over the free desk. 0 = all
+    uniform (where ~40% of the office sample is the all-zero reading)."""
+    pretrain_near_distance: float = 0.05
+    """The near part's poses keep at most this gap to a wall or block (metres; default the sensor range)."""
     grid_cell: float = 0.02
     """Cell size of the culling grid for the batched sensor and contact queries (metres)."""
     heading_bins: int = 16
@@ -100,6 +111,10 @@ class KheperaParams:
         ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"KheperaParams.{name} must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.pretrain_near <= 1.0:
+            raise ValueError(f"pretrain_near must be in [0, 1], got {self.pretrain_near}")
+        if self.pretrain_near_distance <= 0.0:
+            raise ValueError(f"pretrain_near_distance must be positive, got {self.pretrain_near_distance}")
         if self.physics_substeps < 1 or self.sensor_rays < 1 or self.heading_bins < 1:
             raise ValueError("physics_substeps, sensor_rays and heading_bins must be >= 1")
         if self.drive_force_margin < 1.0:
