@@ -84,9 +84,10 @@ class TD0Model(LearnerBase):
         self.model_reward = model_reward
         self.bootstrap_truncated = bootstrap_truncated
         # Feature reuse (soft SOM without refinement, ``SomValueMap.reusable_features``): the last training
-        # act's chosen successors [A, E, D] with their soft features [A, E, N], then the last learn's next_obs
-        # [A, E, D] with its features [A, E, N]; each with the version of the prototypes it is valid for.
-        self._succ: tuple[torch.Tensor, torch.Tensor, int] | None = None
+        # act's chosen successors [A, E, D] with their soft features [A, E, N] and values [A, E], then the last
+        # learn's next_obs [A, E, D] with its features [A, E, N]; with the versions of the prototypes (and of the
+        # output weights) they are valid for.
+        self._succ: tuple[torch.Tensor, torch.Tensor, torch.Tensor, int, int] | None = None
         self._next: tuple[torch.Tensor, torch.Tensor, int] | None = None
 
     def _reuse(self, e: int, k: int) -> bool:
@@ -137,7 +138,8 @@ class TD0Model(LearnerBase):
         rows = (torch.arange(a * e, device=actions.device) * k).view(a, e) + actions  # [A, E]
         chosen_obs = pred.next_obs.reshape(a * e * k, d).index_select(0, rows.view(-1)).view(a, e, d)  # [A, E, D]
         chosen_feat = feat.reshape(a * e * k, n).index_select(0, rows.view(-1)).view(a, e, n)  # [A, E, N]
-        self._succ = (chosen_obs, chosen_feat, self.value.w._version)
+        chosen_v = v_next.reshape(-1).index_select(0, rows.view(-1)).view(a, e)  # [A, E]
+        self._succ = (chosen_obs, chosen_feat, chosen_v, self.value.w._version, self.value.v._version)
         return actions
 
     def targets(self, result: StepResult, v_next: torch.Tensor | None = None) -> torch.Tensor:
@@ -157,22 +159,25 @@ class TD0Model(LearnerBase):
         """TD(0) update of V(obs) toward r + gamma * V(s') for active agents; returns the TD error [A, E].
 
         After a training act that kept its successors' soft features (``act``), the features of s' are the
-        chosen successor's (recomputed only in rows where s' differs from the model's prediction) and those of
-        s are the last step's s' (recomputed in rows that were reset): the same floats as evaluating them anew
-        (``SomValueMap.features_known``), half the readout work per step on an exact model.
+        chosen successor's (recomputed only in rows where s' differs from the model's prediction), V(s') is the
+        look-ahead's where no row differs, and the features of s are the last step's s' (recomputed in rows
+        that were reset): the same floats as evaluating them anew (``SomValueMap.features_known``), half the
+        readout work per step on an exact model.
         """
         succ, self._succ = self._succ, None
-        if succ is None or succ[2] != self.value.w._version or succ[0].shape != result.next_obs.shape:
+        if succ is None or succ[3] != self.value.w._version or succ[0].shape != result.next_obs.shape:
             self._next = None
             y = self.targets(result)  # [A, E]
             mask = active.view(-1, 1).expand_as(y)  # [A, E]
             return self.value.update(obs, y, mask)  # [A, E]
-        chosen_obs, chosen_feat, version = succ  # [A, E, D], [A, E, N]
-        f_next = self.value.features_known(result.next_obs, chosen_obs, chosen_feat)  # [A, E, N]
-        y = self.targets(result, self.value.value_from(f_next))  # [A, E]
+        chosen_obs, chosen_feat, chosen_v, version, v_version = succ  # [A, E, D], [A, E, N], [A, E]
+        f_next, all_known = self.value.features_known(result.next_obs, chosen_obs, chosen_feat)  # [A, E, N]
+        if not (all_known and v_version == self.value.v._version):
+            chosen_v = self.value.value_from(f_next)  # [A, E]
+        y = self.targets(result, chosen_v)  # [A, E]
         prev = self._next
         if prev is not None and prev[2] == version and prev[0].shape == obs.shape:
-            f_obs = self.value.features_known(obs, prev[0], prev[1])  # [A, E, N]
+            f_obs = self.value.features_known(obs, prev[0], prev[1])[0]  # [A, E, N]
         else:
             f_obs = self.value.features(obs)  # [A, E, N]
         self._next = (result.next_obs.clone(), f_next, version)  # a copy: an env may reuse its buffers

@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
+from numba import njit
 
 from somtd.som import (
     grid_coords,
@@ -40,6 +42,29 @@ from somtd.values.base import normalised_update
 READOUTS = ("winner", "soft")
 _MIN_BUCKET = 8
 """Fewest rows of a batch whose soft features ``features_known`` recomputes (see ``reusable_features``)."""
+
+
+@njit(cache=True, nogil=True)
+def _soft_logits_kernel(d2: np.ndarray, coef: np.ndarray, log_tiny: np.float32) -> None:
+    """``_soft_weights_``' logits in place in one pass per row: z = d2 * coef[a], z -= max(z), z <= log_tiny -> -inf.
+
+    float32 throughout, each step torch's (a float32 product, the exact row max with NaN propagating like
+    ``amax``, a float32 difference, ``threshold_``'s <= test), so the floats are torch's bit for bit.
+    """
+    ninf = np.float32(-np.inf)
+    for a in range(d2.shape[0]):
+        c = coef[a]
+        for m in range(d2.shape[1]):
+            row = d2[a, m]
+            mx = ninf
+            for i in range(row.shape[0]):
+                z = row[i] * c
+                row[i] = z
+                if z > mx or z != z:
+                    mx = z if mx == mx else mx
+            for i in range(row.shape[0]):
+                z = row[i] - mx
+                row[i] = ninf if z <= log_tiny else z
 
 
 def _bucket(p: int) -> int:
@@ -118,7 +143,12 @@ class SomMapBase:
 
         The same floats as ``softmax(_soft_logits(d2))``, without the [A, M, N] temporary (``d2`` is consumed).
         """
-        z = d2.mul_(-0.5 / self.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
+        coef = -0.5 / self.tau.view(-1, 1, 1) ** 2  # [A, 1, 1]
+        if d2.device.type == "cpu" and d2.dtype == torch.float32 and d2.is_contiguous() and d2.shape[2] > 0:
+            # CPU: the scaling, the row max, the shift and the threshold in one pass (the same floats)
+            _soft_logits_kernel(d2.numpy(), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY))
+            return torch.softmax(d2, dim=-1)  # [A, M, N]
+        z = d2.mul_(coef)  # [A, M, N]
         z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
         torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
         return torch.softmax(z, dim=-1)  # [A, M, N]
@@ -162,12 +192,13 @@ class SomValueMap(SomMapBase):
     def reusable_features(self, e: int, k: int) -> bool:
         """Whether soft features of E states can be taken from the look-ahead's E*K rows bit for bit.
 
-        A row of ``features`` is a function of that row's observation alone (row-wise softmax), except that
-        the distance ``bmm`` picks its kernel by shape: on CPU a batch of one row (a matrix-vector kernel) or of
+        A row of ``features`` (and of ``value_from``) is a function of that row alone (row-wise softmax),
+        except that ``bmm`` picks its kernel by shape: on CPU a batch of one row (a matrix-vector kernel) or of
         fewer than ~400 / ((D + 2) N) rows (torch's own loop) rounds differently from the BLAS kernel of larger
         batches, by 1-2 ulp. So reuse is on only for the soft readout without refinement on CPU, and only if a
         probe (once per E and K) finds the rows of an [A, E*K] batch, of an [A, E] batch and of every padded
-        batch ``features_known`` recomputes (``_bucket`` rows, 8 to the next power of two >= E) the same floats.
+        batch ``features_known`` recomputes (``_bucket`` rows, 8 to the next power of two >= E) the same floats,
+        and the values ``value_from`` reads from E rows the same as from the E*K rows they came from.
         """
         if self.readout != "soft" or self.refine or self.w.device.type != "cpu" or e < _MIN_BUCKET:
             return False
@@ -184,6 +215,11 @@ class SomValueMap(SomMapBase):
         full = self.features(x.clone())  # [A, E*K, N]
         if not torch.equal(self.features(x[:, :e].clone()), full[:, :e]):
             return False
+        v = torch.randn(a, full.shape[2], 1, generator=gen)  # [A, N, 1]
+        rows = torch.randint(0, e * k, (a, e), generator=gen)  # [A, E]
+        sub = full.gather(1, rows.unsqueeze(-1).expand(a, e, full.shape[2]))  # [A, E, N]
+        if not torch.equal(torch.bmm(sub, v), torch.bmm(full, v).gather(1, rows.unsqueeze(-1))):
+            return False  # value_from of E rows must equal the look-ahead's value_from of E*K rows
         p = _MIN_BUCKET
         while p < 2 * e:  # every bucket up to the next power of two >= E
             idx = torch.randint(0, e * k, (a, p), generator=gen)  # [A, P]
@@ -193,19 +229,22 @@ class SomValueMap(SomMapBase):
             p *= 2
         return True
 
-    def features_known(self, obs: torch.Tensor, known_obs: torch.Tensor, known_feat: torch.Tensor) -> torch.Tensor:
+    def features_known(
+        self, obs: torch.Tensor, known_obs: torch.Tensor, known_feat: torch.Tensor
+    ) -> tuple[torch.Tensor, bool]:
         """``features(obs)`` [A, M, N] of obs [A, M, D], reusing ``known_feat`` [A, M, N] of ``known_obs``.
 
         ``known_feat`` holds soft weights already computed for ``known_obs`` [A, M, D]; a row is taken from it
         where the observation rows are equal bit for bit. The other rows are computed in one padded batch of
         ``_bucket`` rows per agent and written into ``known_feat`` (consumed). Bit for bit ``features(obs)``
-        where ``reusable_features`` holds for these shapes. One host sync (the count of rows to compute).
+        where ``reusable_features`` holds for these shapes; the flag says whether every row was known. One host
+        sync (the count of rows to compute).
         """
         a, m, d = obs.shape  # A, M, D
         same = (obs.view(torch.int32) == known_obs.view(torch.int32)).all(dim=-1)  # [A, M]
         miss = (~same).nonzero()  # [R, 2] (agent, row), row-major
         if miss.shape[0] == 0:
-            return known_feat
+            return known_feat, True
         ai, mi = miss[:, 0], miss[:, 1]  # [R], [R]
         counts = torch.bincount(ai, minlength=a)  # [A]
         p = _bucket(int(counts.max()))
@@ -214,7 +253,7 @@ class SomValueMap(SomMapBase):
         rows[ai, pos] = mi
         sub = self.features(obs.gather(1, rows.unsqueeze(-1).expand(a, p, d)))  # [A, P, N]
         known_feat[ai, mi] = sub[ai, pos]  # [R, N]
-        return known_feat
+        return known_feat, False
 
     def value_from(self, feat: torch.Tensor) -> torch.Tensor:
         """V [A, M] from ``features`` (with the current output weights)."""
@@ -234,16 +273,19 @@ class SomValueMap(SomMapBase):
         batched product depends on its own row only), and masked-out rows contribute exact zeros either way.
         """
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
+        every = self.w.device.type == "cpu" and bool(mask.all())  # then x * m is x: skip the [A, M, N] product
         if self.readout == "winner":
             h = self._h_rows(feat).mul_(m)  # [A, M, N]
             if before is None:
                 before = torch.gather(self.v, 1, feat)  # [A, M]
             dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
         else:
-            g = feat * m  # [A, M, N]
+            g = feat if every else feat * m  # [A, M, N]
             if before is None:
                 before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
-            err = (target - before).unsqueeze(-1) * m  # [A, M, 1]
+            err = (target - before).unsqueeze(-1)  # [A, M, 1]
+            if not every:
+                err = err * m  # [A, M, 1]
             den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
             dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]

@@ -97,7 +97,8 @@ def test_features_known_equals_features(a, e, changed):
     rows = torch.randperm(a * e, generator=g)[:changed]  # rows that differ (some agents more than others)
     known.view(-1, 4)[rows] = torch.rand(changed, 4, generator=g)
     assert som.reusable_features(e, 2)
-    got = som.features_known(obs, known, som.features(known))  # [A, E, N]
+    got, all_known = som.features_known(obs, known, som.features(known))  # [A, E, N]
+    assert all_known == (changed == 0)
     want = som.features(obs)  # [A, E, N]
     assert torch.equal(got, want)
     v_got, v_want = som.value_from(got), som.value(obs)  # [A, E]
