@@ -91,6 +91,11 @@ def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tin
         lo = np.full(n, -1, dtype=np.int64)  # [N]  table mode: nonzero range of each winner's row, found lazily
         hi = np.zeros(n, dtype=np.int64)  # [N]
         w = wt[a]  # [D, N]
+        lut_small = True  # table mode: every step weight of this map below 1/2 in magnitude
+        if code == TABLE:
+            for u in range(lut.shape[1]):
+                if not abs(lut[a, u]) < half:
+                    lut_small = False
         for i in range(m):
             if not keep[a, i]:
                 continue
@@ -155,14 +160,24 @@ def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tin
                 continue
             # eq. 3: w + eta h (x - w) as torch's vectorised lerp (one fma either way); zero weights are exact
             rr = step[j0:j1]  # [J]
-            for k in range(d):
-                xk = xi[k]
-                wk = w[k, j0:j1]  # [J]
-                for j in range(j1 - j0):
-                    st = rr[j]
-                    wv = wk[j]
-                    diff = xk - wv
-                    wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
+            # every |step| < 1/2 (table: checked; per sample: |h| <= 1 and |eta| < 1/4, so exp's rounding cannot reach
+            # 1/2): the lerp's first branch everywhere, one fma per coordinate, the same floats
+            if lut_small if code == TABLE else abs(eta[a, i]) < half * half:
+                for k in range(d):
+                    xk = xi[k]
+                    wk = w[k, j0:j1]  # [J]
+                    for j in range(j1 - j0):
+                        wv = wk[j]
+                        wk[j] = wv + rr[j] * (xk - wv)
+            else:
+                for k in range(d):
+                    xk = xi[k]
+                    wk = w[k, j0:j1]  # [J]
+                    for j in range(j1 - j0):
+                        st = rr[j]
+                        wv = wk[j]
+                        diff = xk - wv
+                        wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
 
 
 _online_serial = njit(cache=True, fastmath={"contract"}, nogil=True)(_online_body)
