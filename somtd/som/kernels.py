@@ -128,8 +128,6 @@ def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tin
                     hi[c] = j1
                 j0 = lo[c]
                 j1 = hi[c]
-                for j in range(j0, j1):
-                    step[j] = lu[gc[j]]
             else:
                 s = sig[a, i]
                 e = eta[a, i]
@@ -160,9 +158,41 @@ def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tin
                 continue
             # eq. 3: w + eta h (x - w) as torch's vectorised lerp (one fma either way); zero weights are exact
             rr = step[j0:j1]  # [J]
-            # every |step| < 1/2 (table: checked; per sample: |h| <= 1 and |eta| < 1/4, so exp's rounding cannot reach
-            # 1/2): the lerp's first branch everywhere, one fma per coordinate, the same floats
-            if lut_small if code == TABLE else abs(eta[a, i]) < half * half:
+            # When every |step| < 1/2 (table: checked per map; per sample: |h| <= 1 and |eta| < 1/4, so exp's
+            # rounding cannot reach 1/2) the lerp takes its first branch everywhere: one fma per coordinate, no
+            # select, the same floats.
+            if code == TABLE and lut_small:
+                # the first coordinate's pass gathers the step weights as it goes (kept for the other passes; ~9%
+                # faster than a separate gather loop)
+                lu = lut[a]  # [U]
+                gc = gcode[c, j0:j1]  # [J]
+                xk = xi[0]
+                wk = w[0, j0:j1]  # [J]
+                for j in range(j1 - j0):
+                    st = lu[gc[j]]
+                    rr[j] = st
+                    wv = wk[j]
+                    wk[j] = wv + st * (xk - wv)
+                for k in range(1, d):
+                    xk = xi[k]
+                    wk = w[k, j0:j1]  # [J]
+                    for j in range(j1 - j0):
+                        wv = wk[j]
+                        wk[j] = wv + rr[j] * (xk - wv)
+            elif code == TABLE:
+                lu = lut[a]  # [U]
+                gc = gcode[c]  # [N]
+                for j in range(j0, j1):
+                    step[j] = lu[gc[j]]
+                for k in range(d):
+                    xk = xi[k]
+                    wk = w[k, j0:j1]  # [J]
+                    for j in range(j1 - j0):
+                        st = rr[j]
+                        wv = wk[j]
+                        diff = xk - wv
+                        wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
+            elif abs(eta[a, i]) < half * half:
                 for k in range(d):
                     xk = xi[k]
                     wk = w[k, j0:j1]  # [J]
