@@ -17,6 +17,8 @@ batch``); the ``som_online_pretrain`` row uses the paper's sequential rule inste
 
 ``khepera.md`` is the written discussion around the table.
 
+``--part diagnosis`` (``khepera_diagnosis.py``) logs the look-ahead's terms of robots whose V takes part.
+
 Usage: python scripts/reproduce_khepera.py [--seeds 20] [--seed0 1000] [--episodes 100] [--out docs/results]
                                            [--runs DIR] [--methods som,table,...]
 """
@@ -37,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
+import khepera_diagnosis  # noqa: E402
 from results_tables import khepera_table, make_meta  # noqa: E402
 
 from somtd.config import load_config  # noqa: E402
@@ -79,6 +82,9 @@ def _mean(xs: list[float]) -> float:
 DRIVING_ARENAS = ("office", "cluttered", "corridor", "random")
 """Evaluation arenas: office and cluttered were used for tuning (seeds < 1000); corridor and random never were."""
 TUNING_ARENAS = ("office", "cluttered")
+SOM_V = ["agent.gamma=0.7", "agent.som.readout=soft", "env.khepera.pretrain_near=0.5"]
+"""The best setting found whose learned V takes part in the choice (tuned in office on seeds below 1000; see the
+diagnosis section of khepera.md): gamma 0.7, soft readout, half the pre-classification sample near obstacles."""
 DRIVING_METHODS = {
     "random": ("khepera.yaml", ["agent.learner=random"], "random policy"),
     "braitenberg": (
@@ -92,8 +98,13 @@ DRIVING_METHODS = {
     "som": ("khepera.yaml", [], "driving SOM, khepera.yaml (default: gamma 0, forward reward 5/m)"),
     "som_v": (
         "khepera.yaml",
-        ["agent.gamma=0.5", "env.khepera.forward_reward=50"],
-        "driving SOM with V in the look-ahead (gamma 0.5, forward reward 50/m)",
+        [*SOM_V, "env.khepera.forward_reward=50"],
+        "driving SOM with V in the look-ahead (gamma 0.7, forward reward 50/m, soft readout, near-obstacle sample)",
+    ),
+    "som_v_contact": (
+        "khepera.yaml",
+        [*SOM_V, "env.khepera.forward_reward=50", "env.khepera.model_contact=false"],
+        "the same, contact learned by V (the model predicts the progress only)",
     ),
     "braitenberg_noise": (
         "khepera.yaml",
@@ -108,6 +119,11 @@ DRIVING_METHODS = {
         "khepera.yaml",
         [f"env.khepera.noise_std={NOISE_STD}"],
         f"driving SOM, sensor noise std {NOISE_STD:g}",
+    ),
+    "som_v_noise": (
+        "khepera.yaml",
+        [*SOM_V, "env.khepera.forward_reward=50", f"env.khepera.noise_std={NOISE_STD}"],
+        f"driving SOM with V in the look-ahead (as above), sensor noise std {NOISE_STD:g}",
     ),
 }
 """name -> (config, overrides, label). Every method trains in the config's arena (office) for --episodes."""
@@ -286,15 +302,17 @@ def driving_section(raw: dict) -> str:
                 f"drives at least as far | collisions <= and distance >= Braitenberg's ({cell(br, arena)}) "
                 f"| {cell(som, arena)} | {_verdict(c_ok and d_ok)} |"
             )
-        if "som_v" in methods:
+        for mv in ("som_v", "som_v_contact"):
+            if mv not in methods:
+                continue
             for arena in arenas:
-                if arena not in methods["som_v"]["eval"] or arena not in methods[br]["eval"]:
+                if arena not in methods[mv]["eval"] or arena not in methods[br]["eval"]:
                     continue
-                c_ok = med("som_v", arena, "collisions") <= med(br, arena, "collisions")
-                d_ok = med("som_v", arena, "distance") >= med(br, arena, "distance")
+                c_ok = med(mv, arena, "collisions") <= med(br, arena, "collisions")
+                d_ok = med(mv, arena, "distance") >= med(br, arena, "distance")
                 lines.append(
-                    f"| {arena}: the same with a robot whose learned V takes part in the choice (gamma 0.5) "
-                    f"| collisions <= and distance >= Braitenberg's ({cell(br, arena)}) | {cell('som_v', arena)} "
+                    f"| {arena}: {methods[mv]['label']}, against the Braitenberg avoider "
+                    f"| collisions <= and distance >= Braitenberg's ({cell(br, arena)}) | {cell(mv, arena)} "
                     f"| {_verdict(c_ok and d_ok)} |"
                 )
         a = "office"
@@ -305,22 +323,24 @@ def driving_section(raw: dict) -> str:
                 f"collisions per episode (office) | {0.8 * fwd:.2f} m, < 0.1 | {c:.2f} / {d:.3f} m "
                 f"| {_verdict(d >= 0.8 * fwd and c < 0.1)} |"
             )
-    if "som_noise" in methods and "braitenberg_noise" in methods:
+    for mn, base in (("som_noise", som), ("som_v_noise", "som_v")):
+        if mn not in methods or "braitenberg_noise" not in methods:
+            continue
         n = meta["noise_std"]
         for arena in arenas:
-            if arena not in methods["som_noise"]["eval"]:
+            if arena not in methods[mn]["eval"]:
                 continue
-            c_ok = med("som_noise", arena, "collisions") <= med("braitenberg_noise", arena, "collisions")
-            d_ok = med("som_noise", arena, "distance") >= med("braitenberg_noise", arena, "distance")
+            c_ok = med(mn, arena, "collisions") <= med("braitenberg_noise", arena, "collisions")
+            d_ok = med(mn, arena, "distance") >= med("braitenberg_noise", arena, "distance")
             keys = ("collisions", "distance", "displacement")
-            same = som in methods and all(
-                methods["som_noise"]["eval"][arena][k] == methods[som]["eval"].get(arena, {}).get(k) for k in keys
+            same = base in methods and all(
+                methods[mn]["eval"][arena][k] == methods[base]["eval"].get(arena, {}).get(k) for k in keys
             )
             note = " (trivially: the look-ahead predicts from the exact pose, the noise reaches no decision)"
             lines.append(
-                f"| sensor noise std {n:g}/1023, {arena}: the same ordering | collisions <= and distance >= "
-                f"Braitenberg's ({cell('braitenberg_noise', arena)}) | {cell('som_noise', arena)} "
-                f"| {_verdict(c_ok and d_ok)}{note if same else ''} |"
+                f"| sensor noise std {n:g}/1023, {arena}: the same ordering, {methods[mn]['label']} "
+                f"| collisions <= and distance >= Braitenberg's ({cell('braitenberg_noise', arena)}) "
+                f"| {cell(mn, arena)} | {_verdict(c_ok and d_ok)}{note if same else ''} |"
             )
     if "khepera_fig6" in methods and "khepera_paper" in methods:
         f6, pp = methods["khepera_fig6"], methods["khepera_paper"]
@@ -593,9 +613,51 @@ def figure6(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def diagnosis(args: argparse.Namespace, argv: list[str]) -> int:
+    """``--part diagnosis``: the look-ahead terms of V-using robots (``khepera_diagnosis.py``), seeds < 1000."""
+    out = Path(args.out)
+    seed0 = args.seed0 if args.seed0 < 1000 else 0
+    seeds = min(args.seeds, 1000 - seed0)
+    names = [m for m in (args.methods or ",".join(khepera_diagnosis.SETTINGS)).split(",") if m]
+    unknown = sorted(set(names) - set(khepera_diagnosis.SETTINGS))
+    if unknown:
+        print(f"error: --methods: unknown {', '.join(unknown)} (known: {', '.join(khepera_diagnosis.SETTINGS)})")
+        return 2
+    t0 = time.perf_counter()
+    meta = make_meta(
+        "reproduce_khepera.py",
+        "khepera_diagnosis_raw.json",
+        argv,
+        seed0,
+        seeds,
+        episodes=args.episodes,
+        eval_episodes=args.eval_episodes,
+    )
+    settings = {}
+    for name in names:
+        settings[name] = khepera_diagnosis.run_setting(name, seed0, seeds, args.episodes, args.eval_episodes)
+        print(f"{name}: {settings[name]['seconds']:.0f} s", flush=True)
+    meta["seconds"] = time.perf_counter() - t0
+    raw = {"meta": meta, "settings": settings}
+    (out / "khepera_diagnosis_raw.json").write_text(json.dumps(raw, indent=1))
+    section = khepera_diagnosis.diagnosis_section(raw)
+    doc = out / "khepera.md"
+    text = doc.read_text() if doc.is_file() else "# Khepera results\n"
+    start, end = khepera_diagnosis.DIAGNOSIS_START, khepera_diagnosis.DIAGNOSIS_END
+    if start in text:
+        a, b = text.index(start), text.index(end) + len(end)
+        text = text[:a] + section + text[b:]
+    else:  # after the threshold table
+        b = text.index(THRESHOLD_END) + len(THRESHOLD_END)
+        text = text[:b] + "\n\n" + section + text[b:]
+    doc.write_text(text)
+    print(section)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("driving", "figure6", "threshold"), default="driving")
+    p.add_argument("--part", choices=("driving", "figure6", "threshold", "diagnosis"), default="driving")
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--seed0", type=int, default=1000, help="first seed (held out: tuning used seeds < 1000)")
     p.add_argument("--episodes", type=int, default=100)
@@ -616,6 +678,8 @@ def main(argv: list[str] | None = None) -> int:
         return figure6(args, argv)
     if args.part == "threshold":
         return threshold(args, argv)
+    if args.part == "diagnosis":
+        return diagnosis(args, argv)
     return driving(args, argv)
 
 
