@@ -36,6 +36,7 @@ from somtd.som import (
     sq_distances,
     winners,
 )
+from somtd.som.distance import sq_norms, x_operand
 from somtd.som.update import _H_TINY, _LOG_H_TINY  # weights below 1e-30 are 0 (no subnormal floats)
 from somtd.values.base import normalised_update
 
@@ -45,12 +46,14 @@ _MIN_BUCKET = 8
 
 
 @njit(cache=True, nogil=True)
-def _soft_logits_kernel(d2: np.ndarray, coef: np.ndarray, log_tiny: np.float32) -> None:
+def _soft_logits_kernel(d2: np.ndarray, coef: np.ndarray, log_tiny: np.float32, clamp: bool) -> None:
     """``_soft_weights_``' logits in place in one pass per row: z = d2 * coef[a], z -= max(z), z <= log_tiny -> -inf.
 
-    float32 throughout, each step torch's (a float32 product, the exact row max with NaN propagating like
-    ``amax``, a float32 difference, ``threshold_``'s <= test), so the floats are torch's bit for bit.
+    float32 throughout, each step torch's (``clamp``: first ``sq_distances``' clamp at 0, NaN kept; a float32
+    product, the exact row max with NaN propagating like ``amax``, a float32 difference, ``threshold_``'s <=
+    test), so the floats are torch's bit for bit.
     """
+    zero = np.float32(0.0)
     ninf = np.float32(-np.inf)
     for a in range(d2.shape[0]):
         c = coef[a]
@@ -58,7 +61,10 @@ def _soft_logits_kernel(d2: np.ndarray, coef: np.ndarray, log_tiny: np.float32) 
             row = d2[a, m]
             mx = ninf
             for i in range(row.shape[0]):
-                z = row[i] * c
+                z = row[i]
+                if clamp and z < zero:
+                    z = zero
+                z = z * c
                 row[i] = z
                 if z > mx or z != z:
                     mx = z if mx == mx else mx
@@ -127,6 +133,7 @@ class SomMapBase:
         spacing = mean_neighbour_spacing(self.w, self.coords)  # [A]
         self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
         self._reuse_probe: dict[tuple[int, int], bool] = {}  # (E, K) -> ``reusable_features``' finding
+        self._w_side: tuple[tuple[int, int], torch.Tensor] | None = None  # ``features``' prototype operand
 
     # -- readout ---------------------------------------------------------------------------------------------
     def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
@@ -138,16 +145,19 @@ class SomMapBase:
         z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
         return torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
 
-    def _soft_weights_(self, d2: torch.Tensor) -> torch.Tensor:
+    def _soft_weights_(self, d2: torch.Tensor, clamp: bool = False) -> torch.Tensor:
         """Soft readout weights (softmax of ``_soft_logits``) [A, M, N], computed in place in ``d2`` [A, M, N].
 
         The same floats as ``softmax(_soft_logits(d2))``, without the [A, M, N] temporary (``d2`` is consumed).
+        ``clamp``: ``d2`` is ``sq_distances`` before its clamp at 0, which the CPU kernel applies (its only path).
         """
         coef = -0.5 / self.tau.view(-1, 1, 1) ** 2  # [A, 1, 1]
         if d2.device.type == "cpu" and d2.dtype == torch.float32 and d2.is_contiguous() and d2.shape[2] > 0:
             # CPU: the scaling, the row max, the shift and the threshold in one pass (the same floats)
-            _soft_logits_kernel(d2.numpy(), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY))
+            _soft_logits_kernel(d2.numpy(), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY), clamp)
             return torch.softmax(d2, dim=-1)  # [A, M, N]
+        if clamp:
+            d2.clamp_(min=0.0)  # [A, M, N]
         z = d2.mul_(coef)  # [A, M, N]
         z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
         torch.nn.functional.threshold_(z, _LOG_H_TINY, -math.inf)  # [A, M, N]
@@ -187,7 +197,17 @@ class SomValueMap(SomMapBase):
         """
         if self.readout == "winner":
             return winners(obs, self.w)[0]  # [A, M]
-        return self._soft_weights_(sq_distances(obs, self.w))  # [A, M, N]
+        if obs.device.type != "cpu" or obs.dtype != torch.float32:
+            return self._soft_weights_(sq_distances(obs, self.w))  # [A, M, N]
+        # sq_distances' operands and matmul, the prototype side kept while w is unchanged, its clamp at 0 done
+        # by the fused logits kernel
+        key = (self.w.data_ptr(), self.w._version)
+        if self._w_side is None or self._w_side[0] != key:
+            w = self.w
+            wa = torch.cat((-2.0 * w, sq_norms(w).unsqueeze(-1).to(w.dtype), w.new_ones((*w.shape[:-1], 1))), dim=-1)
+            self._w_side = (key, wa.transpose(1, 2))  # [A, D+2, N]
+        xa = torch.cat((x_operand(obs), (obs * obs).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]
+        return self._soft_weights_(torch.bmm(xa, self._w_side[1]), clamp=True)  # [A, M, N]
 
     def reusable_features(self, e: int, k: int) -> bool:
         """Whether soft features of E states can be taken from the look-ahead's E*K rows bit for bit.

@@ -125,3 +125,33 @@ def test_learn_recomputes_after_the_prototypes_change():
     pop.value.w.add_(0.0)  # same values, new version
     learner.learn(ls.obs, res, torch.ones(1, dtype=torch.bool))
     assert learner._succ is None and learner._next is None  # took the recomputing path, kept nothing
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fused_cpu_features_equal_the_torch_ops(seed):
+    # features' CPU path (cached prototype operand, clamp/scale/max/shift/threshold in one numba pass) against
+    # sq_distances + the torch ops it replaces, on random maps, widths and points (a zero distance included)
+    from somtd.som import sq_distances
+    from somtd.som.update import _LOG_H_TINY
+
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(10):
+        a, r, c, d = (int(torch.randint(lo, hi, (1,), generator=g)) for lo, hi in ((1, 4), (1, 12), (2, 12), (1, 9)))
+        m = int(torch.randint(1, 300, (1,), generator=g))
+        som = SomValueMap(
+            torch.rand(a, r * c, d, generator=g),
+            r,
+            c,
+            value_init=torch.zeros(a),
+            sigma=torch.full((a,), 0.5),
+            eta=torch.zeros(a),
+            eta2=torch.full((a,), 0.3),
+            refine=False,
+            soft_width=torch.rand(a, generator=g) + 0.2,
+        )
+        x = torch.rand(a, m, d, generator=g)  # [A, M, D]
+        x[0, 0] = som.w[0, 0]
+        z = sq_distances(x, som.w) * (-0.5 / som.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
+        z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
+        want = torch.softmax(torch.nn.functional.threshold(z, _LOG_H_TINY, -float("inf")), dim=-1)  # [A, M, N]
+        assert torch.equal(som.features(x), want)
