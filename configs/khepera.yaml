@@ -1,7 +1,9 @@
 # The driving Khepera (issue 16): obstacle avoidance that goes somewhere. The paper's robot (section 5.2: 8 IR
 # sensors, 3 actions, a SOM value function, 50-step episodes, epsilon 0.01) with a reward for forward progress
 # that the look-ahead sees: the model predicts each action's pose, so r(s, a) + gamma * V(f(s, a)) includes the
-# predicted progress and the predicted contact, and a small gamma lets the immediate prediction dominate.
+# predicted progress and the predicted contact. At gamma 0 the score is r(s, a) alone: the SOM learns V, but V
+# chooses no action (a model-predictive avoider). Every setting with gamma > 0 tried (docs/results/khepera.md:
+# the som_v rows and the diagnosis table) drove less far or collided more; the diagnosis says why.
 # Tuned on office and cluttered with seeds below 1000; reported in docs/results/khepera.md (driving section) on
 # seeds 1000-1019 in office, cluttered and two arenas never used for tuning (corridor, random).
 # khepera_paper.yaml is the paper as written, khepera_fig6.yaml the setting of figure 6's learning curve.

@@ -458,6 +458,8 @@ def driving(args: argparse.Namespace, argv: list[str]) -> int:
         meta["seconds"] = time.perf_counter() - t_all + (old["meta"]["seconds"] if old else 0.0)
         if old:
             meta["command"] = old["meta"]["command"] + " && " + meta["command"]
+            if "wall_note" in old["meta"]:  # the kept methods' seconds were summed over side-by-side runs
+                meta["wall_note"] = old["meta"]["wall_note"]
         order = [m for m in DRIVING_METHODS if m in methods]
         raw = {"meta": meta, "methods": {m: methods[m] for m in order}}
         raw["meta"]["pictures"] = _draw(raw, out)

@@ -39,3 +39,20 @@ def test_default_robot_drives_farther_than_random_and_collides_no_more_than_brai
     # at most the Braitenberg avoider's documented collisions per episode (0 there: one collision in the 24
     # episodes is allowed, for the short run)
     assert collisions <= _documented("braitenberg", "collisions") + 1 / 24 + 1e-9, collisions
+
+
+def test_khepera_md_sections_are_generated_from_the_committed_raw_json():
+    """The driving and diagnosis sections of docs/results/khepera.md are what scripts/reproduce_khepera.py makes
+    of khepera_driving_raw.json and khepera_diagnosis_raw.json."""
+    import importlib.util
+    import sys
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    spec = importlib.util.spec_from_file_location("reproduce_khepera", ROOT / "scripts" / "reproduce_khepera.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    results = ROOT / "docs" / "results"
+    doc = (results / "khepera.md").read_text()
+    assert mod.driving_section(json.loads(RAW.read_text())) in doc
+    diagnosis = json.loads((results / "khepera_diagnosis_raw.json").read_text())
+    assert mod.khepera_diagnosis.diagnosis_section(diagnosis) in doc
