@@ -3,6 +3,11 @@
 # Tuned on seeds 0-1 (somtd-sweep --objective eval_return100): a fixed pre-classified map (online.refine:
 # false); eta2 0.3 and soft_width 0.6 were best of {0.3, 0.6, 1} x {0.6, 1}; soft_width 0.3 or 0.45 and gamma 1
 # were worse. Seeds 0-1 were lucky: the held-out seeds score far lower (docs/results/control.md).
+# Round 2 (seeds 0-11): Dyna planning (1 backup batch per step) ends at -500 on every seed, eta2 1.0 and
+# value_init -50 were no better (r2acA); bigger maps were within the seed noise at two to three times the
+# cost (pretrain.sample 8000, 447 neurons: mean -269 on seeds 2-11 against -303 for the shipped 224; 20000,
+# 707 neurons: -250 on seeds 2-5 against -271; r2acB, r2acC). Why its training return falls back:
+# docs/control.md ("Acrobot: why the training return falls back").
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)

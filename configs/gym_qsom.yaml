@@ -1,10 +1,10 @@
 # Any Gymnasium env with Discrete actions by model-free Q-learning on a Q-SOM (here gym:CartPole-v1).
 # Run: somtd-train --config gym_qsom.yaml --set env.name=gym:Acrobot-v1      (docs/control.md)
-# Results: docs/results/control.md. Tuned on gym:CartPole-v1, seeds 0-1 (somtd-sweep --objective eval_return100):
-# a fixed pre-classified map (online.refine: false); eta2 0.3 and epsilon 0.1 were best of {0.1, 0.3} x {0.02, 0.1}
-# (eval 58 and 173 against 10-34 for the others). A later sweep (qB in docs/results/control_tuning.json, done
-# after the held-out run had started) found eta2 1.0 better (500 and 341): the next setting to try; not adopted,
-# so that this file stays the config docs/results/control.md measured.
+# Results: docs/results/control.md. Tuned with somtd-sweep --objective eval_return100 (seeds below 1000; sweeps in
+# docs/results/control_tuning.json): a fixed pre-classified map (online.refine: false); on gym:CartPole-v1 seeds
+# 0-1 eta2 0.3 and epsilon 0.1 were best of {0.1, 0.3} x {0.02, 0.1} (qA), then eta2 1.0 better still (500 and
+# 341, qB); round 2 confirmed eta2 1.0 against 0.3 on the native CartPole, MountainCar and Acrobot, seeds 2-3
+# (eval means 362 vs 124, -114 vs -183, -212 vs -314; r2qA).
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 100000          # env steps per agent, its E envs together
@@ -37,7 +37,7 @@ pretrain:
 online:
   sigma: 0.5
   eta: 0.05
-  eta2: 0.3
+  eta2: 1.0
   refine: false        # keep the pre-classified map
 
 logging:

@@ -3,6 +3,8 @@
 # Tuned on seeds 0-3 (somtd-sweep --objective eval_return100): a fixed pre-classified map (online.refine:
 # false), eta2 0.6 and soft_width 0.8 were best of {0.1, 0.3, 0.6, 0.8, 1} x {0.4, 0.8, 1, 1.3}; the auto
 # 15x15 map beat 20x20 and 25x25 at this budget (eval -113 against -158 and -193, 4 seeds).
+# Round 2 (seeds 4-17, docs/results/control_tuning.json): Dyna planning (agent.planning.steps 1 or 4, r2mcA,
+# r2mcB) and num_envs 2 or 4 (r2mcC) did not beat this config (means within the seed noise of 5-7).
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 40000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
