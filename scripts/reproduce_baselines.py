@@ -7,10 +7,11 @@ The book's figure reads about 184 at alpha x 8 = 1.2 between its lambda = .92 (~
 
 ``--protocol grid``: the table's cells, value function (table, tiles, som) x learner (td0_model, qlearning,
 sarsa) x task (MountainCar, CartPole, Acrobot, the gridworld), each cell one population of 20 agents on the
-held-out seeds 1000-1019 trained by ``run_training``: the control tasks measure the greedy evaluation return
-(``eval_return100``, median [IQR], solved counts), the gridworld the paper's episodes to the optimal return and
-greedy paths (docs/results/gridworld.md). Base configs: ``cell_spec``. Each finished cell is merged into
-docs/results/baselines_raw_grid.json at once (the others kept), so ``--tasks/--values/--learners`` rerun a row.
+held-out seeds 1000-1019 trained and summarised as ``run_training`` does: the control tasks measure the greedy
+evaluation return (``eval_return100``, median [IQR], solved counts), the gridworld the paper's episodes to the
+optimal return and greedy paths (docs/results/gridworld.md). Base configs: ``cell_spec``. Each finished cell is
+merged into docs/results/baselines_raw_grid.json at once (the others kept), so ``--tasks/--values/--learners``
+rerun a row.
 
 Every grid cell evaluates with ``logging.eval_ties: random`` (greedy ties broken at random, seeded; the lowest
 index would push tiles, tables and a winner-readout SOM to action 0) and also records what the lowest-index rule
@@ -223,8 +224,8 @@ def _cell_overrides(task: str, value: str, learner: str, seeds: int, seed0: int)
 
 
 def run_cell(task: str, value: str, learner: str, seeds: int, num_envs: int | None) -> dict:
-    """One (task, value, learner) cell: ``seeds`` agents from seed 1000 as one population, via run_training;
-    each agent is also evaluated with the lowest-index tie rule (``first_ties``)."""
+    """One (task, value, learner) cell: ``seeds`` agents from seed 1000 as one population, trained as
+    run_training does; each agent is also evaluated with the lowest-index tie rule (``first_ties``)."""
     from somtd.config import ConfigError, load_config
     from somtd.population import build_population, solo_configs
 
@@ -629,7 +630,8 @@ def tiles_settings_section() -> list[str]:
     lines = [
         "### Tiles settings per cell",
         "",
-        "Each tiles cell's settings beyond its base config, and how they were chosen: `--protocol tune` trains "
+        "Each tiles cell's settings (its base config with the cell's overrides), and how they were chosen: "
+        "`--protocol tune` trains "
         "every setting of a small grid on seeds 0-3 (below the held-out seeds) at the cell's budget, with random "
         "evaluation ties, and keeps the best mean (control: `eval_return100`; gridworld: episodes to the "
         "optimal return). Raw output: [`baselines_tuning.json`](baselines_tuning.json).",
@@ -668,8 +670,9 @@ def grid_section(g: dict) -> list[str]:
     seeds = g["seeds"]
     lines = [
         f"Every cell is one population of {len(seeds)} agents, seeds {seeds[0]}-{seeds[-1]} (held out: the SOM "
-        "configs and the tiles settings were tuned on seeds below 1000; agent k uses seed 1000 + k), trained by "
-        "`run_training` as `somtd-train` does. Control tasks: the greedy evaluation return "
+        "configs and the tiles settings were tuned on seeds below 1000; agent k uses seed 1000 + k), trained and "
+        "summarised as `somtd-train` does (the same loop, greedy rollout, evaluation protocol and `summarise`). "
+        "Control tasks: the greedy evaluation return "
         "(`eval_return100`, 100 greedy episodes on fresh seeds after training) as median [IQR] over the agents, "
         "and *solved* = agents whose `eval_return100` reaches the env's `reward_threshold` (MountainCar -110, "
         "CartPole 475, Acrobot -100), within the SOM config's step budget (E = 8 envs per agent). Gridworld: "
@@ -713,11 +716,14 @@ def grid_section(g: dict) -> list[str]:
             wins = [r["task"] for r in mine if r["winner"] == "som"]
             losses = [r["task"] for r in mine if r["winner"] == "tiles"]
             smaller = [r["task"] for r in mine if r["winner"] == "som" and r["som_floats"] < r["tiles_floats"]]
+            unclear = [r["task"] for r in mine if r["winner"] not in ("som", "tiles")]
             verdict = "yes" if len(wins) >= 2 and len(smaller) == len(wins) else "no"
+            memory = "; ".join(f"{r['task']} {r['som_floats']} against {r['tiles_floats']}" for r in mine)
             lines.append(
                 f"- {LEARNER_NAME[le]}: the SOM beats tiles on {len(wins)} of {len(mine)} tasks "
                 f"({', '.join(wins) or 'none'}), with fewer floats on {len(smaller)} of them; tiles beat the SOM "
-                f"on {', '.join(losses) or 'none'}. Goal (beats tiles on at least two tasks with less memory): "
+                f"on {', '.join(losses) or 'none'}; no clear winner on {', '.join(unclear) or 'none'}. Floats per "
+                f"agent, SOM against tiles: {memory}. Goal (beats tiles on at least two tasks with less memory): "
                 f"**{verdict}**."
             )
         lines.append("")
