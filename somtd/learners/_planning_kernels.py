@@ -78,10 +78,28 @@ def _dot(f, v):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _q(g, vk, r, model_reward):
-    """One look-ahead score gamma * V(f) (+ r) in float32, as ``TD0Model.score`` rounds it."""
-    q = np.float32(g * vk)
-    return np.float32(q + r) if model_reward else q
+def _target(vals, a, s, reward, term, valid, g, model_reward):
+    """(y, any valid action) of slot s: max over valid k of gamma * V(f(s, k)) (+ r(s, k)) in float32.
+
+    ``vals`` [K] holds V(f(s, k)) where k is valid and not terminal (as ``TD0Model.score`` rounds each step).
+    """
+    y = np.float32(-np.inf)
+    anyv = False
+    for k in range(vals.shape[0]):
+        if valid[a, s, k]:
+            anyv = True
+            q = np.float32(g * (np.float32(0.0) if term[a, s, k] else vals[k]))
+            y = max(y, np.float32(q + reward[a, s, k]) if model_reward else q)
+    return y, anyv
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _accumulate(num, den, row, r):
+    """Add row * r to num and row to den, [N] each (the float64 sums of one backup's rows)."""
+    for t in range(row.shape[0]):
+        gt = np.float64(row[t])
+        den[t] += gt
+        num[t] += gt * r
 
 
 @njit(cache=True, nogil=True)
@@ -95,6 +113,7 @@ def _plan_soft(v, idx, f_obs, f_next, reward, term, valid, active, gamma, eta2, 
     kk = valid.shape[2]
     num = np.empty(n, dtype=np.float64)  # [N]
     den = np.empty(n, dtype=np.float64)  # [N]
+    vals = np.zeros(kk, dtype=np.float32)  # [K]
     for a in range(n_agents):
         if not active[a]:
             continue
@@ -106,24 +125,17 @@ def _plan_soft(v, idx, f_obs, f_next, reward, term, valid, active, gamma, eta2, 
             den[:] = 0.0
             for i in range(j * m, (j + 1) * m):
                 s = idx[a, i]
-                y = np.float32(-np.inf)
-                anyv = False
                 for k in range(kk):
-                    if valid[a, s, k]:
-                        anyv = True
-                        vk = np.float32(0.0) if term[a, s, k] else np.float32(_dot(f_next[a, s, k], va))
-                        y = max(y, _q(ga, vk, reward[a, s, k], model_reward))
+                    if valid[a, s, k] and not term[a, s, k]:
+                        vals[k] = np.float32(_dot(f_next[a, s, k], va))
+                y, anyv = _target(vals, a, s, reward, term, valid, ga, model_reward)
                 if not anyv:
                     continue
                 row = f_obs[a, s]  # [N]
                 vo = np.float32(_dot(row, va))
                 if lower_only and not y < vo:
                     continue
-                r = np.float64(np.float32(y - vo))  # the TD error, shared by the readout's weights
-                for t in range(n):
-                    gt = np.float64(row[t])
-                    den[t] += gt
-                    num[t] += gt * r
+                _accumulate(num, den, row, np.float64(np.float32(y - vo)))  # the TD error, shared by the weights
             for t in range(n):
                 d = np.float32(den[t])
                 dc = d if d > 1.0 else np.float32(1.0)
@@ -143,6 +155,7 @@ def _plan_winner(  # noqa: PLR0913
     kk = valid.shape[2]
     num = np.empty(n, dtype=np.float64)  # [N]
     den = np.empty(n, dtype=np.float64)  # [N]
+    vals = np.zeros(kk, dtype=np.float32)  # [K]
     for a in range(n_agents):
         if not active[a]:
             continue
@@ -155,24 +168,16 @@ def _plan_winner(  # noqa: PLR0913
             den[:] = 0.0
             for i in range(j * m, (j + 1) * m):
                 s = idx[a, i]
-                y = np.float32(-np.inf)
-                anyv = False
                 for k in range(kk):
-                    if valid[a, s, k]:
-                        anyv = True
-                        vk = np.float32(0.0) if term[a, s, k] else va[c_next[a, s, k]]
-                        y = max(y, _q(ga, vk, reward[a, s, k], model_reward))
+                    vals[k] = va[c_next[a, s, k]]
+                y, anyv = _target(vals, a, s, reward, term, valid, ga, model_reward)
                 if not anyv:
                     continue
                 c = c_obs[a, s]
                 if lower_only and not y < va[c]:
                     continue
                 row = ha[c]  # [N]
-                r = np.float64(y)  # eq. 7: every neighbour moves toward the target itself
-                for t in range(n):
-                    ht = np.float64(row[t])
-                    den[t] += ht
-                    num[t] += ht * r
+                _accumulate(num, den, row, np.float64(y))  # eq. 7: every neighbour moves toward the target itself
             for t in range(n):
                 d = np.float32(den[t])
                 dc = d if d > 1.0 else np.float32(1.0)
