@@ -76,6 +76,17 @@ def _argmin_row(v):
     return c
 
 
+@njit(cache=True, nogil=True, fastmath={"contract"}, inline="always")
+def _lerp_rows(w, xi, rr, j0, k0):
+    """w[k, j0 + j] += rr[j] (x_k - w[k, j0 + j]) for coordinates k >= k0: eq. 3 where every |step| < 1/2."""
+    for k in range(k0, w.shape[0]):
+        xk = xi[k]
+        wk = w[k, j0 : j0 + rr.shape[0]]  # [J]
+        for j in range(rr.shape[0]):
+            wv = wk[j]
+            wk[j] = wv + rr[j] * (xk - wv)
+
+
 def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tiny, one):  # noqa: PLR0913
     """Kernel body (compiled twice: serial and ``parallel=True``); see ``online_rule`` for the arguments.
 
@@ -173,12 +184,7 @@ def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tin
                     rr[j] = st
                     wv = wk[j]
                     wk[j] = wv + st * (xk - wv)
-                for k in range(1, d):
-                    xk = xi[k]
-                    wk = w[k, j0:j1]  # [J]
-                    for j in range(j1 - j0):
-                        wv = wk[j]
-                        wk[j] = wv + rr[j] * (xk - wv)
+                _lerp_rows(w, xi, rr, j0, 1)
             elif code == TABLE:
                 lu = lut[a]  # [U]
                 gc = gcode[c]  # [N]
@@ -193,12 +199,7 @@ def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tin
                         diff = xk - wv
                         wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
             elif abs(eta[a, i]) < half * half:
-                for k in range(d):
-                    xk = xi[k]
-                    wk = w[k, j0:j1]  # [J]
-                    for j in range(j1 - j0):
-                        wv = wk[j]
-                        wk[j] = wv + rr[j] * (xk - wv)
+                _lerp_rows(w, xi, rr, j0, 0)
             else:
                 for k in range(d):
                     xk = xi[k]
