@@ -46,30 +46,30 @@ _MIN_BUCKET = 8
 
 
 @njit(cache=True, nogil=True)
-def _soft_logits_kernel(d2: np.ndarray, coef: np.ndarray, log_tiny: np.float32, clamp: bool) -> None:
-    """``_soft_weights_``' logits in place in one pass per row: z = d2 * coef[a], z -= max(z), z <= log_tiny -> -inf.
+def _soft_logits_kernel(d2: np.ndarray, dmin: np.ndarray, coef: np.ndarray, log_tiny: np.float32) -> None:
+    """``_soft_weights_``' logits in place in one elementwise pass: max(d2, 0) * coef - row max, or -inf.
 
-    float32 throughout, each step torch's (``clamp``: first ``sq_distances``' clamp at 0, NaN kept; a float32
-    product, the exact row max with NaN propagating like ``amax``, a float32 difference, ``threshold_``'s <=
-    test), so the floats are torch's bit for bit.
+    ``dmin`` [A, M] is each row's minimum of ``d2`` (torch's ``amin``, NaN propagating). float32 throughout and
+    each step torch's: ``sq_distances``' clamp at 0 (NaN kept; idempotent on clamped input), the float32
+    product, the row max of the products, which is max(dmin, 0) * coef[a] exactly (coef < 0 and rounding is
+    monotone, so the largest product is the smallest distance's), the float32 difference and
+    ``threshold_``'s <= test. So the floats are those of the torch ops, in one vectorisable pass.
     """
-    zero = np.float32(0.0)
     ninf = np.float32(-np.inf)
+    zero = np.float32(0.0)
     for a in range(d2.shape[0]):
         c = coef[a]
         for m in range(d2.shape[1]):
+            dm = dmin[a, m]
+            if dm < zero:
+                dm = zero
+            mx = dm * c
             row = d2[a, m]
-            mx = ninf
             for i in range(row.shape[0]):
                 z = row[i]
-                if clamp and z < zero:
+                if z < zero:
                     z = zero
-                z = z * c
-                row[i] = z
-                if z > mx or z != z:
-                    mx = z if mx == mx else mx
-            for i in range(row.shape[0]):
-                z = row[i] - mx
+                z = z * c - mx
                 row[i] = ninf if z <= log_tiny else z
 
 
@@ -153,8 +153,9 @@ class SomMapBase:
         """
         coef = -0.5 / self.tau.view(-1, 1, 1) ** 2  # [A, 1, 1]
         if d2.device.type == "cpu" and d2.dtype == torch.float32 and d2.is_contiguous() and d2.shape[2] > 0:
-            # CPU: the scaling, the row max, the shift and the threshold in one pass (the same floats)
-            _soft_logits_kernel(d2.numpy(), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY), clamp)
+            # CPU: the clamp, the scaling, the shift by the row max and the threshold in one pass (the same floats)
+            dmin = d2.amin(dim=-1)  # [A, M]
+            _soft_logits_kernel(d2.numpy(), dmin.numpy(), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY))
             return torch.softmax(d2, dim=-1)  # [A, M, N]
         if clamp:
             d2.clamp_(min=0.0)  # [A, M, N]
