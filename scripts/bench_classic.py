@@ -27,8 +27,10 @@ with A = --agents x E = --loop-envs: env.model look-ahead, soft-readout values o
 act, env.step, the TD(0) update with prototype refinement, episode bookkeeping) in agent-steps/s (A x E env steps
 per loop step), after a warm-up, CPU time of this process, median of --repeats. ``--all`` runs the env
 comparison and then the loop at each A x E of ``--loop-configs``, with the shipped config and with
-``online.refine=true`` (the prototype refinement the config had before issue 14); ``--loop-set KEY=VALUE``
-overrides a key of the ``--loop`` run. ``--json PATH`` writes the figures with the
+``online.refine=true`` (the prototype refinement the config had before issue 14), the shipped config paired
+with TD(0)'s soft-feature reuse turned off (``--pair-reuse`` in ``--loop``: the same floats, every V
+recomputed); ``--loop-set KEY=VALUE`` overrides a key of the ``--loop`` run; ``--threads N`` sets torch's
+threads (default 1). ``--json PATH`` writes the figures with the
 machine (CPU, torch, load average before and after) as raw JSON; ``--table PATH`` prints the markdown tables
 that BENCHMARKS.md quotes from such a JSON.
 """
@@ -64,25 +66,36 @@ def _timed(fn: Callable[[], None]) -> tuple[float, float]:
 
 
 def bench_loop(
-    agents: int, envs: int, steps: int, repeats: int, device: str, sets: tuple[str, ...] = ()
-) -> dict[str, Any]:
-    """Print and return the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``)."""
+    agents: int, envs: int, steps: int, repeats: int, device: str, sets: tuple[str, ...] = (), pair_reuse: bool = False
+) -> list[dict[str, Any]]:
+    """Print and return the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``), one row per variant.
+
+    ``pair_reuse``: also the same run with TD(0)'s soft-feature reuse turned off (``reusable_features`` False:
+    every V recomputed, the same floats), interleaved with it repeat by repeat; each row then has the paired
+    ratio of its rate to the reuse-on rate.
+    """
     from somtd.config import load_config
     from somtd.population import build_population, solo_configs
     from somtd.run.loop import initial_loop_state, train_steps
 
     cfg = load_config("cartpole.yaml", [*sets, f"agents={agents}", f"env.num_envs={envs}", "logging.tensorboard=false"])
-    pop = build_population(solo_configs(cfg), device=device)
-    ls = initial_loop_state(pop)
-    som, refine = pop.cfgs[0].agent.som, pop.cfgs[0].online.refine
-    cpu: list[float] = []
-    wall: list[float] = []
+    variants = [True, False] if pair_reuse else [True]
+    runs = []
+    for reuse in variants:
+        pop = build_population(solo_configs(cfg), device=device)
+        if not reuse:
+            pop.value.reusable_features = lambda e, k: False
+        runs.append((pop, initial_loop_state(pop)))
+    som, refine = runs[0][0].cfgs[0].agent.som, runs[0][0].cfgs[0].online.refine
+    cpu: list[list[float]] = [[] for _ in runs]
+    wall: list[list[float]] = [[] for _ in runs]
     for r in range(repeats + 1):  # the first is a warm-up
-        pop.steps = ls.agent_steps + steps * envs  # [A]: run exactly `steps` more loop steps
-        c, w = _timed(lambda: train_steps(pop, ls))
-        if r:
-            cpu.append(c)
-            wall.append(w)
+        for i, (pop, ls) in enumerate(runs):
+            pop.steps = ls.agent_steps + steps * envs  # [A]: run exactly `steps` more loop steps
+            c, w = _timed(lambda pop=pop, ls=ls: train_steps(pop, ls))
+            if r:
+                cpu[i].append(c)
+                wall[i].append(w)
     n = agents * envs * steps
     print(
         f"SOM-TD(0) CartPole loop (configs/cartpole.yaml {' '.join(sets)}, {som.rows}x{som.cols} map, "
@@ -90,21 +103,35 @@ def bench_loop(
         f"torch {torch.__version__} ({device}), {torch.get_num_threads()} thread(s), A={agents} x E={envs}, "
         f"{steps} steps x {repeats} repeats"
     )
-    print(f"agent-steps/s (cpu) {n / statistics.median(cpu):,.0f}   (wall) {n / statistics.median(wall):,.0f}")
-    return {
-        "agents": agents,
-        "envs": envs,
-        "steps": steps,
-        "repeats": repeats,
-        "map": f"{som.rows}x{som.cols}",
-        "readout": som.readout,
-        "refine": bool(refine),
-        "sets": list(sets),
-        "agent_steps_per_s_cpu": n / statistics.median(cpu),
-        "agent_steps_per_s_wall": n / statistics.median(wall),
-        "cpu_s": cpu,
-        "wall_s": wall,
-    }
+    rows = []
+    for i in range(len(variants)):
+        reused = bool(getattr(runs[i][0].learner, "_next", None) is not None)  # the reuse path ran
+        ratio = statistics.median(c0 / c for c0, c in zip(cpu[0], cpu[i], strict=True))  # rate / reuse-on rate
+        print(
+            f"{'feature reuse ' + ('on' if reused else 'off'):<18} agent-steps/s (cpu) "
+            f"{n / statistics.median(cpu[i]):,.0f}   (wall) {n / statistics.median(wall[i]):,.0f}   "
+            f"(reused: {reused}; paired rate / reuse-on rate {ratio:.2f})"
+        )
+        paired = {"rate_over_reuse_on": ratio} if pair_reuse else {}
+        rows.append(
+            {
+                "agents": agents,
+                "envs": envs,
+                "steps": steps,
+                "repeats": repeats,
+                "map": f"{som.rows}x{som.cols}",
+                "readout": som.readout,
+                "refine": bool(refine),
+                "sets": list(sets),
+                "feature_reuse": reused,
+                **paired,
+                "agent_steps_per_s_cpu": n / statistics.median(cpu[i]),
+                "agent_steps_per_s_wall": n / statistics.median(wall[i]),
+                "cpu_s": cpu[i],
+                "wall_s": wall[i],
+            }
+        )
+    return rows
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -122,6 +149,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--all", action="store_true", help="the env comparison, then the loop at each --loop-configs")
     p.add_argument("--loop-configs", default="1x1024,16x64", help="--all: A x E of the loop timings")
     p.add_argument("--loop-set", action="append", default=[], metavar="KEY=VALUE", help="a config override")
+    p.add_argument("--pair-reuse", action="store_true", help="--loop: also time TD(0)'s feature reuse off, paired")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--json", metavar="PATH", help="write the figures and the machine as raw JSON")
     p.add_argument("--table", metavar="PATH", help="print BENCHMARKS.md's tables from a --json file and exit")
     args = p.parse_args(argv)
@@ -139,18 +168,22 @@ def main(argv: list[str] | None = None) -> None:
         args.envs, args.sync_envs, args.steps, args.repeats = 1024, 16, 20, 2
         args.agents, args.loop_envs, args.loop_steps = 2, 8, 10
         configs = [(2, 8)]
-    torch.set_num_threads(1)
-    out: dict[str, Any] = {"machine": machine_info(), "command": " ".join(sys.argv), "threads": 1}
+    torch.set_num_threads(args.threads)
+    out: dict[str, Any] = {"machine": machine_info(), "command": " ".join(sys.argv), "threads": args.threads}
     if args.loop:
         sets = tuple(args.loop_set)
-        out["loop"] = [bench_loop(args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device, sets)]
+        out["loop"] = bench_loop(
+            args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device, sets, args.pair_reuse
+        )
     else:
         out["env"] = bench_env(args)
         if args.all:
+            # the shipped config paired with its feature reuse off; refinement on (no reuse possible) alone
             out["loop"] = [
-                bench_loop(a, e, args.loop_steps, args.repeats, args.device, sets)
+                row
                 for sets in ((), ("online.refine=true",))
                 for a, e in configs
+                for row in bench_loop(a, e, args.loop_steps, args.repeats, args.device, sets, not sets)
             ]
     out["loadavg_after"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
     if args.json:
@@ -285,14 +318,17 @@ def tables(data: dict[str, Any]) -> str:
             [
                 f"{r['agents']} x {r['envs']}",
                 f"{r['map']}, {r['readout']}, refine {str(r['refine']).lower()}",
+                {True: "on", False: "off"}.get(r.get("feature_reuse"), "n/a"),
                 fmt_rate(r["agent_steps_per_s_cpu"]),
+                f"{r['rate_over_reuse_on']:.2f}x" if "rate_over_reuse_on" in r else "",
             ]
             for r in data["loop"]
         ]
         steps = {r["steps"] for r in data["loop"]}
         parts.append(
             f"SOM-TD(0) CartPole loop, {'/'.join(map(str, sorted(steps)))} loop steps x {data['loop'][0]['repeats']} "
-            "repeats after a warm-up:\n\n" + markdown_table(["A x E", "map", "agent-steps/s (cpu)"], rows)
+            "repeats after a warm-up (feature reuse on and off interleaved, paired ratio):\n\n"
+            + markdown_table(["A x E", "map", "feature reuse", "agent-steps/s (cpu)", "rate / reuse on (paired)"], rows)
         )
     return "\n\n".join(parts)
 
