@@ -180,3 +180,18 @@ def test_cartpole_fused_step_equals_torch_step(agents, envs, max_steps):
         fast, slow = rf.state, rs.state
     assert resets > envs  # every env restarted at least once on average
     assert (truncations > 0) == (max_steps is not None)
+
+
+def test_benchmarks_md_quotes_the_tables_of_the_committed_bench_classic_json():
+    # BENCHMARKS.md's classic-control tables are what scripts/bench_classic.py --table makes of the raw JSON
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("bench_classic", root / "scripts" / "bench_classic.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    raw = json.loads((root / "docs" / "benchmarks" / "bench_classic.json").read_text())
+    assert raw["loop"] and raw["env"]["candidates"]
+    assert mod.tables(raw) in (root / "BENCHMARKS.md").read_text()
