@@ -118,7 +118,10 @@ class PlanningTD0(TD0Model):
                 "terminated": term.new_zeros(a, b, k),  # [A, B, K]
                 "valid": valid.new_zeros(a, b, k),  # [A, B, K]
             }
-        slots = (self._ptr + torch.arange(e, device=obs.device)) % self.capacity  # [E]
+        if self._ptr + e <= self.capacity:
+            slots = slice(self._ptr, self._ptr + e)  # no wrap: a plain slice copy (the same writes, no index_put)
+        else:
+            slots = (self._ptr + torch.arange(e, device=obs.device)) % self.capacity  # [E]
         self._buf["obs"][:, slots] = obs  # [A, E, D]
         self._buf["next_obs"][:, slots] = nxt  # [A, E, K, D]
         self._buf["reward"][:, slots] = rew  # [A, E, K]
@@ -128,7 +131,7 @@ class PlanningTD0(TD0Model):
         self._ptr = (self._ptr + e) % self.capacity
         self._filled = min(self._filled + e, self.capacity)
 
-    def _remember_features(self, slots: torch.Tensor, a: int, e: int, k: int) -> None:
+    def _remember_features(self, slots: torch.Tensor | slice, a: int, e: int, k: int) -> None:
         """Store this step's features next to its look-aheads (static features and a buffer under 512 MiB)."""
         f_next, f_obs = self._pending_feat, self._obs_feat
         self._pending_feat = self._obs_feat = None
