@@ -14,9 +14,10 @@ then eq. 7 on the output weights, exactly as ``SomValueMap.update_from``:
 - winner readout (winners c [B], neighbourhood table h [U, N, N]): v_i += eta2 * sum_m h_{c_m i} (y_m - v_i)
   / max(1, sum_m h_{c_m i}).
 
-Sums run in float64 (each rounded to float32 where torch materialises a float32 tensor), in a fixed order (4
-partial sums per dot product), so the result is deterministic and independent of the machine's vector width;
-it equals the torch per-backup path (MKL's float32 summation order) to float rounding, not bit for bit. The
+The soft readout's dot products run in float32 in the order LLVM vectorises them (deterministic on a machine;
+MKL's order, which torch uses, depends on the machine too); the per-neuron sums of the update run in float64,
+each rounded to float32 where torch materialises a float32 tensor. The result equals the torch per-backup path
+to float rounding, not bit for bit. The
 agents are independent, so a population gives each agent the values of its solo run, bit for bit. CUDA keeps
 the torch path (``PlanningTD0._plan_torch``).
 """
@@ -66,14 +67,14 @@ def _draw_slots(seeds, stream_key, counter0, p, m, high, out):
 
 @njit(cache=True, nogil=True, fastmath={"reassoc"})
 def _dot(f, v):
-    """sum_i f_i v_i of two float32 rows [N], summed in float64.
+    """sum_i f_i v_i of two float32 rows [N] in float32, as torch's batched product rounds it.
 
-    The products of two float32 are exact in float64; ``reassoc`` lets LLVM vectorise the sum (its order is
-    fixed by the compiled code for this machine: deterministic, but not the order of a plain loop).
+    ``reassoc`` lets LLVM vectorise the sum (its order is fixed by the compiled code for this machine:
+    deterministic, but neither a plain loop's order nor MKL's). ~30% less kernel time than float64 sums.
     """
-    s = 0.0
+    s = np.float32(0.0)
     for i in range(f.shape[0]):
-        s += np.float64(f[i]) * np.float64(v[i])
+        s += f[i] * v[i]
     return s
 
 
