@@ -267,13 +267,15 @@ def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
     """[A] bool: agents whose TD errors ``td`` [A, E] or value parameters (``v``, ``w``) hold NaN or inf."""
     # One pass per tensor: a row sum is NaN/inf iff the row holds a NaN or inf (or overflows float32, which a
     # value function that large has in effect already done); isfinite(..).all() costs three passes + a copy.
-    bad = ~torch.isfinite(td.sum(dim=1))  # [A]
+    # The per-agent sums are added up and tested once: s - s is 0 for finite s and NaN for NaN or inf (two
+    # small ops where isfinite is four, per tensor).
+    total = td.sum(dim=1)  # [A]
     names = ("v", "w") if getattr(value, "refine", True) else ("v",)  # w only moves when refined
     for name in names:
         t = getattr(value, name, None)
         if isinstance(t, torch.Tensor):
-            bad = bad | ~torch.isfinite(t.reshape(t.shape[0], -1).sum(dim=1))  # [A]
-    return bad
+            total = total + t.reshape(t.shape[0], -1).sum(dim=1)  # [A]
+    return (total - total) != 0  # [A]
 
 
 def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) -> list[EpisodeRow]:
