@@ -77,14 +77,15 @@ def _eval_means(pop) -> list[float]:
 
 @pytest.mark.slow
 def test_cartpole_som_td0_balances():
-    """configs/cartpole.yaml, 10,000 steps (a fifth of its budget), 3 agents, 10 greedy episodes each.
+    """configs/cartpole.yaml, 20,000 steps (40 % of its budget), 3 agents, 10 greedy episodes each.
 
-    Measured (2026-12-15, this test's setting): greedy means 431, 413, 234 (mean 359). Random policy: about 22;
-    the untuned config (refine on, eta2 0.5) reached about 130 after the full 50,000 steps (docs/control.md).
+    Measured (2026-12-15, this test's setting, eta2 0.6): greedy means 439.9, 452.2, 420.6 (mean 437.6); round
+    1's eta2 0.3 gives 435.4, 394.0, 382.0 (mean 403.8), which this test rejects. Random policy: about 22.
+    After the full 50,000 steps the held-out seeds reach a median of 484.7 (docs/results/control_raw.json).
     """
-    pop, _ = _train("cartpole.yaml", "steps=10000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    pop, _ = _train("cartpole.yaml", "steps=20000", "agents=3", "logging.eval_episodes=10", base=LEARN)
     means = _eval_means(pop)
-    assert sum(means) / 3 > 300 and min(means) > 150
+    assert sum(means) / 3 > 415 and min(means) > 390
 
 
 @pytest.mark.slow
@@ -116,9 +117,10 @@ def test_acrobot_som_td0_swings_up():
 def test_gym_cartpole_qsom_improves():
     """configs/gym_qsom.yaml (gym:CartPole-v1), 20,000 steps, 2 agents: training returns, first vs last 100.
 
-    Measured (2026-12-15, this test's setting): first 100 episodes 9.96 and 9.86, last 100 77.6 and 28.0. Its
-    greedy policy is not yet better than random at this budget (greedy means 31 and 22 after 30,000 steps), so
-    the test checks the training returns, which carry its epsilon of 0.1.
+    Measured (2026-12-15, this test's setting, eta2 1.0): first 100 episodes 10.14 and 9.85, last 100 129.2
+    and 104.8 (mean 117.0); round 1's eta2 0.3 reached 77.6 and 28.0 (mean 52.8), which this test rejects. The
+    test checks the training returns (they carry the config's epsilon of 0.1); the greedy evaluation of the
+    full 100,000 steps on the native env is in docs/results/control_raw.json (mean 289.6 over 20 held-out seeds).
     """
     _, ls = _train("gym_qsom.yaml", "steps=20000", "agents=2", "logging.eval_episodes=0", base=LEARN)
     first, last = [], []
@@ -126,7 +128,7 @@ def test_gym_cartpole_qsom_improves():
         rets = [r.ret for r in ls.rows if r.agent == k]
         first.append(sum(rets[:100]) / 100)
         last.append(sum(rets[-100:]) / 100)
-    assert all(b > 2 * a for a, b in zip(first, last, strict=True)) and sum(last) / 2 > 35
+    assert all(b > 5 * a for a, b in zip(first, last, strict=True)) and sum(last) / 2 > 90
 
 
 def test_step_budget_with_a_partial_last_step():
