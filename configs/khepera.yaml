@@ -3,7 +3,8 @@
 # that the look-ahead sees: the model predicts each action's pose, so r(s, a) + gamma * V(f(s, a)) includes the
 # predicted progress and the predicted contact. At gamma 0 the score is r(s, a) alone: the SOM learns V, but V
 # chooses no action (a model-predictive avoider). Every setting with gamma > 0 tried (docs/results/khepera.md:
-# the som_v rows and the diagnosis table) drove less far or collided more; the diagnosis says why.
+# the V rows and the diagnosis table) drove less far than this robot and than the Braitenberg avoider in the
+# unseen arenas, or collided more; the diagnosis says why (the greedy turns rock left-right at walls).
 # Tuned on office and cluttered with seeds below 1000; reported in docs/results/khepera.md (driving section) on
 # seeds 1000-1019 in office, cluttered and two arenas never used for tuning (corridor, random).
 # khepera_paper.yaml is the paper as written, khepera_fig6.yaml the setting of figure 6's learning curve.

@@ -82,9 +82,10 @@ def _mean(xs: list[float]) -> float:
 DRIVING_ARENAS = ("office", "cluttered", "corridor", "random")
 """Evaluation arenas: office and cluttered were used for tuning (seeds < 1000); corridor and random never were."""
 TUNING_ARENAS = ("office", "cluttered")
-SOM_V = ["agent.gamma=0.7", "agent.som.readout=soft", "env.khepera.pretrain_near=0.5"]
+SOM_V = ["agent.gamma=0.7", "agent.som.readout=soft", "env.khepera.pretrain_near=0.5", "online.refine=false"]
 """The best setting found whose learned V takes part in the choice (tuned in office on seeds below 1000; see the
-diagnosis section of khepera.md): gamma 0.7, soft readout, half the pre-classification sample near obstacles."""
+diagnosis section of khepera.md): gamma 0.7, soft readout, half the pre-classification sample near obstacles,
+prototypes frozen after pre-classification."""
 DRIVING_METHODS = {
     "random": ("khepera.yaml", ["agent.learner=random"], "random policy"),
     "braitenberg": (
@@ -99,12 +100,18 @@ DRIVING_METHODS = {
     "som_v": (
         "khepera.yaml",
         [*SOM_V, "env.khepera.forward_reward=50"],
-        "driving SOM with V in the look-ahead (gamma 0.7, forward reward 50/m, soft readout, near-obstacle sample)",
+        "driving SOM with V in the look-ahead (gamma 0.7, forward reward 50/m, soft readout, near-obstacle sample, "
+        "frozen prototypes)",
+    ),
+    "som_v_gamma0": (
+        "khepera.yaml",
+        [*SOM_V, "env.khepera.forward_reward=50", "agent.gamma=0.0"],
+        "ablation: the V row above at gamma 0 (V out of the score)",
     ),
     "som_v_contact": (
         "khepera.yaml",
         [*SOM_V, "env.khepera.forward_reward=50", "env.khepera.model_contact=false"],
-        "the same, contact learned by V (the model predicts the progress only)",
+        "the V row's setting, contact learned by V (the model predicts the progress only)",
     ),
     "braitenberg_noise": (
         "khepera.yaml",
