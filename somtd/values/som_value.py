@@ -132,7 +132,7 @@ class SomMapBase:
         width = soft_width if soft_width is not None else torch.ones(self.num_agents)  # [A]
         spacing = mean_neighbour_spacing(self.w, self.coords)  # [A]
         self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
-        self._reuse_probe: dict[tuple[int, int], bool] = {}  # (E, K) -> ``reusable_features``' finding
+        self._reuse_probe: dict[tuple[int, int, int], bool] = {}  # (E, K, threads) -> ``reusable_features``
         self._w_side: tuple[tuple[int, int], torch.Tensor] | None = None  # ``features``' prototype operand
 
     # -- readout ---------------------------------------------------------------------------------------------
@@ -217,13 +217,13 @@ class SomValueMap(SomMapBase):
         except that ``bmm`` picks its kernel by shape: on CPU a batch of one row (a matrix-vector kernel) or of
         fewer than ~400 / ((D + 2) N) rows (torch's own loop) rounds differently from the BLAS kernel of larger
         batches, by 1-2 ulp. So reuse is on only for the soft readout without refinement on CPU, and only if a
-        probe (once per E and K) finds the rows of an [A, E*K] batch, of an [A, E] batch and of every padded
-        batch ``features_known`` recomputes (``_bucket`` rows, 8 to the next power of two >= E) the same floats,
-        and the values ``value_from`` reads from E rows the same as from the E*K rows they came from.
+        probe (once per E, K and torch thread count) finds the rows of an [A, E*K] batch, of an [A, E] batch and
+        of every padded batch ``features_known`` recomputes (``_bucket`` rows, 8 to the next power of two >= E)
+        the same floats, and the values ``value_from`` reads from E rows the same as from the E*K rows.
         """
         if self.readout != "soft" or self.refine or self.w.device.type != "cpu" or e < _MIN_BUCKET:
             return False
-        key = (e, k)
+        key = (e, k, torch.get_num_threads())  # BLAS may pick its kernels by the thread count too
         if key not in self._reuse_probe:
             self._reuse_probe[key] = self._probe_row_invariance(e, k)
         return self._reuse_probe[key]
