@@ -146,6 +146,10 @@ TILES_GRID: dict[tuple[str, str], tuple[str, ...]] = {
     ("mountaincar", "sarsa"): ("agent.tiles.alpha=0.6",),
     ("cartpole", "td0_model"): ("agent.tiles.alpha=1.0",),
     ("cartpole", "qlearning"): ("agent.tiles.alpha=1.0",),
+    ("acrobot", "td0_model"): ("agent.tiles.alpha=0.125",),
+    ("acrobot", "qlearning"): ("agent.tiles.alpha=0.5",),
+    ("gridworld", "td0_model"): ("agent.tiles.alpha=1.0",),
+    ("gridworld", "sarsa"): ("agent.tiles.alpha=1.0", "agent.sarsa.trace_decay=0.9"),
 }
 """Tiles overrides of the grid per (task, learner), chosen by ``--protocol tune`` on seeds below 1000
 (docs/results/baselines_tuning.json; ``TUNE_GRID`` lists what was tried). mountaincar_tiles.yaml is the book's
@@ -154,11 +158,7 @@ diverges to the 200-step cap, so Sarsa(lambda) uses alpha 0.6, the best of {0.3,
 TILES_FROM: dict[tuple[str, str], str] = {
     ("mountaincar", "sarsa"): "an earlier round: best alpha of {0.3, 0.6, 1.2} on seeds 0-1 at E = 8 (no raw output)",
     ("cartpole", "sarsa"): "an earlier round: best alpha of {0.25, 0.5, 1.0} on seeds 0-1 (cartpole_tiles.yaml)",
-    ("acrobot", "td0_model"): "not tuned for this learner (time): the Acrobot Sarsa(lambda) sweep's choice",
-    ("acrobot", "qlearning"): "not tuned for this learner (time): the Acrobot Sarsa(lambda) sweep's choice",
-    ("gridworld", "td0_model"): "not tuned (time): one tile a cell, the default alpha 0.5",
     ("gridworld", "qlearning"): "not tuned (time): one tile a cell, the default alpha 0.5",
-    ("gridworld", "sarsa"): "not tuned (time): one tile a cell, the default alpha 0.5",
 }
 """How the tiles settings of a (task, learner) without a sweep in baselines_tuning.json were chosen."""
 GRID_TILES = ("agent.tiles.per_dim=17",)
@@ -271,7 +271,7 @@ TUNE_GRID: dict[tuple[str, str], dict[str, list]] = {
     ("cartpole", "qlearning"): {"agent.tiles.alpha": [0.25, 0.5, 1.0, 2.0]},
     ("cartpole", "sarsa"): {"agent.tiles.alpha": [0.5, 1.0, 2.0]},
     ("acrobot", "sarsa"): {"agent.tiles.per_dim": [4, 6], "agent.tiles.alpha": [0.25, 0.5, 1.0]},
-    ("acrobot", "td0_model"): {"agent.tiles.alpha": [0.125, 0.25, 0.5]},
+    ("acrobot", "td0_model"): {"agent.tiles.alpha": [0.125, 0.25, 0.5]},  # per_dim 4: the Sarsa sweep's
     ("acrobot", "qlearning"): {"agent.tiles.alpha": [0.125, 0.25, 0.5]},
     ("gridworld", "td0_model"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
     ("gridworld", "qlearning"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
@@ -657,6 +657,8 @@ def tiles_settings_section() -> list[str]:
                     for m in w["means"]
                 )
                 how = f"best mean of {len(w['means'])} settings x {len(w['seeds'])} seeds ({tried})"
+                if t == "acrobot" and "agent.tiles.per_dim" not in w["grid"]:
+                    how += "; per_dim 4 from the Sarsa(lambda) sweep (acrobot_tiles.yaml)"
             else:
                 how = TILES_FROM.get((t, le), "not tuned: the base config's settings")
             lines.append(f"| {t} | {LEARNER_NAME[le]} | {settings} | {how} |")
