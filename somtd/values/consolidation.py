@@ -74,6 +74,14 @@ class ConsolidatingValue:
         """Attributes of the map (``w``, ``v``, ``coords``, ``refine``, ``readout``, ...)."""
         return getattr(self.__dict__["base"], name)
 
+    def static_features(self) -> bool:
+        """Never: consolidation retrains the prototypes and dynamic neurons answer queries the map's features miss.
+
+        Without this, ``__getattr__`` would answer with the map's own ``static_features`` (True without
+        refinement) and planning would back up through the map's cached features, bypassing the dynamic neurons.
+        """
+        return False
+
     # -- dynamic neurons -------------------------------------------------------------------------------------
     def _dyn_valid(self) -> torch.Tensor:
         """Attributes of the wrapped object."""

@@ -114,3 +114,19 @@ def test_config_wiring():
         load_config(CONFIGS / "gridworld.yaml", ["consolidation.enabled=true", "agent.learner=qlearning"])
     with pytest.raises(ConfigError, match="consolidation.buffer"):
         load_config(CONFIGS / "gridworld.yaml", ["consolidation.buffer=0"])
+
+
+def test_planning_over_consolidation_never_takes_the_static_feature_path():
+    # the map alone without refinement has static features; wrapped in consolidation it must not (the prototypes
+    # are retrained and dynamic neurons answer queries), or planning would back up through stale map features
+    cfg = load_config(
+        CONFIGS / "gridworld.yaml",
+        ["agents=1", "episodes=1", "agent.planning.steps=2", "online.refine=false", "logging.tensorboard=false"],
+    )
+    pop = build_population(solo_configs(cfg))
+    assert pop.learner._static()  # the map alone
+    cv = ConsolidatingValue(pop.value, threshold=0.3, buffer=8, seeds=pop.seeds)
+    pop.value = cv
+    pop.learner.value = cv
+    assert not cv.static_features()
+    assert not pop.learner._static()
