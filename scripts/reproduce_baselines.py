@@ -149,6 +149,7 @@ TILES_GRID: dict[tuple[str, str], tuple[str, ...]] = {
     ("acrobot", "td0_model"): ("agent.tiles.alpha=0.125",),
     ("acrobot", "qlearning"): ("agent.tiles.alpha=0.5",),
     ("gridworld", "td0_model"): ("agent.tiles.alpha=1.0",),
+    ("gridworld", "qlearning"): ("agent.tiles.alpha=1.0",),
     ("gridworld", "sarsa"): ("agent.tiles.alpha=1.0", "agent.sarsa.trace_decay=0.9"),
 }
 """Tiles overrides of the grid per (task, learner), chosen by ``--protocol tune`` on seeds below 1000
@@ -158,7 +159,6 @@ diverges to the 200-step cap, so Sarsa(lambda) uses alpha 0.6, the best of {0.3,
 TILES_FROM: dict[tuple[str, str], str] = {
     ("mountaincar", "sarsa"): "an earlier round: best alpha of {0.3, 0.6, 1.2} on seeds 0-1 at E = 8 (no raw output)",
     ("cartpole", "sarsa"): "an earlier round: best alpha of {0.25, 0.5, 1.0} on seeds 0-1 (cartpole_tiles.yaml)",
-    ("gridworld", "qlearning"): "not tuned (time): one tile a cell, the default alpha 0.5",
 }
 """How the tiles settings of a (task, learner) without a sweep in baselines_tuning.json were chosen."""
 GRID_TILES = ("agent.tiles.per_dim=17",)
@@ -274,7 +274,7 @@ TUNE_GRID: dict[tuple[str, str], dict[str, list]] = {
     ("acrobot", "td0_model"): {"agent.tiles.alpha": [0.125, 0.25, 0.5]},  # per_dim 4: the Sarsa sweep's
     ("acrobot", "qlearning"): {"agent.tiles.alpha": [0.125, 0.25, 0.5]},
     ("gridworld", "td0_model"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
-    ("gridworld", "qlearning"): {"agent.tiles.alpha": [0.25, 0.5, 1.0]},
+    ("gridworld", "qlearning"): {"agent.tiles.alpha": [0.5, 1.0]},
     ("gridworld", "sarsa"): {"agent.tiles.alpha": [0.25, 0.5, 1.0], "agent.sarsa.trace_decay": [0.5, 0.9]},
 }
 """What ``--protocol tune`` tries per (task, learner) for the tiles rows, each setting on ``TUNE_SEEDS`` seeds
