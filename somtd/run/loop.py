@@ -155,11 +155,19 @@ def budgets(pop: Population) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def agents_done(pop: Population, ls: LoopState) -> torch.Tensor:
-    """[A] bool: agents that completed their budget (episodes or steps, whichever came first)."""
+    """[A] bool: agents that are through: budget completed (episodes or steps, whichever first), or failed.
+
+    A failed agent's values or TD errors went nonfinite: it stops there, and its summary says ``failed``.
+
+    Without the second part a failed agent under a step budget with ``episodes: 0`` would never be done, and
+    the run would end unfinished with no summary.json.
+    """
     ep, st = budgets(pop)  # [A], [A]
     done = ls.episodes_done >= ep  # [A]
     if ls.agent_steps is not None:
         done = done | (ls.agent_steps >= st)  # [A]
+    if ls.failed is not None:
+        done = done | ls.failed  # [A]
     return done
 
 
