@@ -87,6 +87,19 @@ def _lerp_rows(w, xi, rr, j0, k0):
             wk[j] = wv + rr[j] * (xk - wv)
 
 
+@njit(cache=True, nogil=True, fastmath={"contract"}, inline="always")
+def _lerp_rows_select(w, xi, rr, j0, half, one):
+    """``_lerp_rows`` from coordinate 0 for any steps: eq. 3 as torch's lerp, second branch where |step| >= 1/2."""
+    for k in range(w.shape[0]):
+        xk = xi[k]
+        wk = w[k, j0 : j0 + rr.shape[0]]  # [J]
+        for j in range(rr.shape[0]):
+            st = rr[j]
+            wv = wk[j]
+            diff = xk - wv
+            wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
+
+
 def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tiny, one):  # noqa: PLR0913
     """Kernel body (compiled twice: serial and ``parallel=True``); see ``online_rule`` for the arguments.
 
@@ -190,25 +203,11 @@ def _online_body(wt, x, keep, grid_d2, lut, gcode, sig, eta, code, tiny, log_tin
                 gc = gcode[c]  # [N]
                 for j in range(j0, j1):
                     step[j] = lu[gc[j]]
-                for k in range(d):
-                    xk = xi[k]
-                    wk = w[k, j0:j1]  # [J]
-                    for j in range(j1 - j0):
-                        st = rr[j]
-                        wv = wk[j]
-                        diff = xk - wv
-                        wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
+                _lerp_rows_select(w, xi, rr, j0, half, one)
             elif abs(eta[a, i]) < half * half:
                 _lerp_rows(w, xi, rr, j0, 0)
             else:
-                for k in range(d):
-                    xk = xi[k]
-                    wk = w[k, j0:j1]  # [J]
-                    for j in range(j1 - j0):
-                        st = rr[j]
-                        wv = wk[j]
-                        diff = xk - wv
-                        wk[j] = wv + st * diff if abs(st) < half else xk + (st - one) * diff
+                _lerp_rows_select(w, xi, rr, j0, half, one)
 
 
 _online_serial = njit(cache=True, fastmath={"contract"}, nogil=True)(_online_body)
