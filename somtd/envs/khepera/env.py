@@ -24,6 +24,7 @@ from __future__ import annotations
 import functools
 import math
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,6 +64,40 @@ START_CANDIDATES = 32
 def _scaled(values: np.ndarray) -> np.ndarray:
     """Observation from raw readings: values / 1023 as float32 (one rounding, the same everywhere)."""
     return (values * (1.0 / SENSOR_MAX)).astype(np.float32)  # same shape
+
+
+def _fill_free_poses(
+    geom: ArenaGeometry,
+    todo: np.ndarray,
+    draw: Callable[[int], torch.Tensor],
+    margin: float,
+    region: tuple[float, float, float, float],
+    max_clearance: float = math.inf,
+    *,
+    what: str,
+) -> np.ndarray:
+    """Free poses [A, X, 3] where ``todo`` [A, X] holds (zeros elsewhere), by up to 64 rejection rounds.
+
+    ``draw(attempt)`` gives the round's uniforms [A, X, C, 3]; each still-empty slot takes the first of its
+    candidates that ``geom.sample_free_poses`` accepts. Raises ``RuntimeError`` naming the arena if some stay empty.
+    """
+    a_n, x_n = todo.shape  # A, X
+    poses = np.zeros((a_n, x_n, 3))  # [A, X, 3]
+    todo = todo.copy()  # [A, X]
+    for attempt in range(64):
+        if not todo.any():
+            break
+        u = draw(attempt)  # [A, X, C, 3]
+        cand, found = geom.sample_free_poses(
+            u.double().numpy().reshape(a_n * x_n, START_CANDIDATES, 3), margin, region, max_clearance
+        )  # [A*X, 3], [A*X]
+        cand, found = cand.reshape(a_n, x_n, 3), found.reshape(a_n, x_n)  # [A, X, 3], [A, X]
+        take = todo & found  # [A, X]
+        poses[take] = cand[take]
+        todo &= ~take
+    if todo.any():
+        raise RuntimeError(f"no {what} poses found in arena {geom.arena.name!r}")
+    return poses  # [A, X, 3]
 
 
 @dataclass
@@ -151,27 +186,15 @@ class KheperaEnv(base.EnvBase):
 
     def _start_poses(self, episode: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Collision-free random start poses [A, E, 3] for episode numbers [A, E] (only ``mask`` is used)."""
-        p = self.params
         a_n, e_n = self.num_agents, self.num_envs
-        pose = np.zeros((a_n, e_n, 3))  # [A, E, 3]
-        todo = mask.copy()  # [A, E]
-        for attempt in range(64):
-            if not todo.any():
-                break
+
+        def draw(attempt: int) -> torch.Tensor:
             counter = torch.from_numpy(episode * 64 + attempt).view(a_n, e_n, 1, 1)  # [A, E, 1, 1]
-            u = uniform(self.seeds, STREAM_RESET, counter, (e_n, START_CANDIDATES, 3))  # [A, E, C, 3]
-            cand, found = self.geometry.sample_free_poses(
-                u.double().numpy().reshape(a_n * e_n, START_CANDIDATES, 3),
-                p.start_clearance,
-                self.arena.start_bounds,
-            )  # [A*E, 3], [A*E]
-            cand, found = cand.reshape(a_n, e_n, 3), found.reshape(a_n, e_n)  # [A, E, 3], [A, E]
-            take = todo & found  # [A, E]
-            pose[take] = cand[take]
-            todo &= ~take
-        if todo.any():
-            raise RuntimeError(f"no collision-free start pose found in arena {self.arena.name!r}")
-        return pose  # [A, E, 3]
+            return uniform(self.seeds, STREAM_RESET, counter, (e_n, START_CANDIDATES, 3))  # [A, E, C, 3]
+
+        return _fill_free_poses(
+            self.geometry, mask, draw, self.params.start_clearance, self.arena.start_bounds, what="collision-free start"
+        )  # [A, E, 3]
 
     def _state_clearance(self, state: KheperaState) -> np.ndarray:
         if state.clearance is not None:
@@ -402,25 +425,15 @@ class KheperaEnv(base.EnvBase):
         candidates each).
         """
         a_n = self.num_agents
-        poses = np.zeros((a_n, m, 3))  # [A, m, 3]
         if m == 0:
-            return poses
-        todo = np.ones((a_n, m), dtype=bool)  # [A, m]
+            return np.zeros((a_n, 0, 3))  # [A, 0, 3]
         w, h = geom.arena.size
-        for attempt in range(64):
-            if not todo.any():
-                break
-            u = uniform(self.seeds, STREAM_SAMPLE, counter0 + attempt, (m, START_CANDIDATES, 3))  # [A, m, C, 3]
-            cand, found = geom.sample_free_poses(
-                u.double().numpy().reshape(a_n * m, START_CANDIDATES, 3), 0.0, (0.0, 0.0, w, h), max_clearance
-            )  # [A*m, 3], [A*m]
-            cand, found = cand.reshape(a_n, m, 3), found.reshape(a_n, m)  # [A, m, 3], [A, m]
-            take = todo & found  # [A, m]
-            poses[take] = cand[take]
-            todo &= ~take
-        if todo.any():
-            raise RuntimeError(f"no free poses found in arena {geom.arena.name!r}")
-        return poses  # [A, m, 3]
+
+        def draw(attempt: int) -> torch.Tensor:
+            return uniform(self.seeds, STREAM_SAMPLE, counter0 + attempt, (m, START_CANDIDATES, 3))  # [A, m, C, 3]
+
+        todo = np.ones((a_n, m), dtype=bool)  # [A, m]
+        return _fill_free_poses(geom, todo, draw, 0.0, (0.0, 0.0, w, h), max_clearance, what="free")  # [A, m, 3]
 
     # ------------------------------------------------------------------ checkpoints and references
     def get_state(self, state: KheperaState) -> dict[str, torch.Tensor]:
