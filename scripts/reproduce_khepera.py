@@ -409,6 +409,18 @@ def _insert_section(doc: Path, section: str) -> None:
     doc.write_text(text)
 
 
+def _put_section(doc: Path, section: str, start: str, end: str, after: str) -> None:
+    """Replace the section between markers ``start`` .. ``end`` of ``doc``, or insert it after marker ``after``."""
+    text = doc.read_text() if doc.is_file() else "# Khepera results\n"
+    if start in text:
+        a, b = text.index(start), text.index(end) + len(end)
+        text = text[:a] + section + text[b:]
+    else:
+        b = text.index(after) + len(after)
+        text = text[:b] + "\n\n" + section + text[b:]
+    doc.write_text(text)
+
+
 def driving(args: argparse.Namespace, argv: list[str]) -> int:
     """``--part driving``: train every method in office, evaluate it greedily in every arena, write the doc."""
     out, runs = Path(args.out), Path(args.runs)
@@ -535,16 +547,8 @@ def threshold(args: argparse.Namespace, argv: list[str]) -> int:
     meta["seconds"] = time.perf_counter() - t0
     raw = {"meta": meta, "rows": rows}
     (out / "khepera_threshold_raw.json").write_text(json.dumps(raw, indent=1))
-    doc = out / "khepera.md"
-    text = doc.read_text()
     section = threshold_section(raw)
-    if THRESHOLD_START in text:
-        a, b = text.index(THRESHOLD_START), text.index(THRESHOLD_END) + len(THRESHOLD_END)
-        text = text[:a] + section + text[b:]
-    else:  # after the driving section
-        b = text.index(DRIVING_END) + len(DRIVING_END)
-        text = text[:b] + "\n\n" + section + text[b:]
-    doc.write_text(text)
+    _put_section(out / "khepera.md", section, THRESHOLD_START, THRESHOLD_END, after=DRIVING_END)
     print(section)
     return 0
 
@@ -650,16 +654,8 @@ def diagnosis(args: argparse.Namespace, argv: list[str]) -> int:
     raw = {"meta": meta, "settings": settings}
     (out / "khepera_diagnosis_raw.json").write_text(json.dumps(raw, indent=1))
     section = khepera_diagnosis.diagnosis_section(raw)
-    doc = out / "khepera.md"
-    text = doc.read_text() if doc.is_file() else "# Khepera results\n"
     start, end = khepera_diagnosis.DIAGNOSIS_START, khepera_diagnosis.DIAGNOSIS_END
-    if start in text:
-        a, b = text.index(start), text.index(end) + len(end)
-        text = text[:a] + section + text[b:]
-    else:  # after the threshold table
-        b = text.index(THRESHOLD_END) + len(THRESHOLD_END)
-        text = text[:b] + "\n\n" + section + text[b:]
-    doc.write_text(text)
+    _put_section(out / "khepera.md", section, start, end, after=THRESHOLD_END)
     print(section)
     return 0
 
