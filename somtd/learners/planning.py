@@ -79,14 +79,6 @@ class PlanningTD0(TD0Model):
         """Whether the value's features stay valid across updates (``SomValueMap`` without refinement)."""
         return bool(getattr(self.value, "static_features", lambda: False)())
 
-    def _q_from(self, v_next: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
-        """``score``'s arithmetic on successor values [A, M, K] already evaluated (same ops, same order)."""
-        v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)  # [A, M, K]
-        q = self.gamma.view(-1, 1, 1) * v_next  # [A, M, K]
-        if self.model_reward:
-            q = q + reward  # [A, M, K]
-        return q
-
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         """``TD0Model.act``, remembering the training act's look-ahead for the buffer."""
         if greedy:
@@ -97,7 +89,7 @@ class PlanningTD0(TD0Model):
             a, e, k, d = pred.next_obs.shape  # A, E, K, D
             self._pending_feat = self.value.features(pred.next_obs.reshape(a, e * k, d))  # [A, E*K(, N)]
             v_next = self.value.value_from(self._pending_feat).view(a, e, k)  # [A, E, K]
-            q = self._q_from(v_next, pred.reward, pred.terminated)  # [A, E, K]
+            q = self.q_from(v_next, pred.reward, pred.terminated)  # [A, E, K]
         else:
             q = self.score(pred.next_obs, pred.reward, pred.terminated)  # [A, E, K]
         valid = pred.valid  # [A, E, K]
@@ -281,7 +273,7 @@ class PlanningTD0(TD0Model):
             rows, rows_k = slice(j * m, (j + 1) * m), slice(j * m * k, (j + 1) * m * k)
             f_obs = f_obs_all[:, rows]  # [A, M(, N)]
             v_next = value.value_from(f_next_all[:, rows_k]).view(a, m, k)  # [A, M, K]
-            # ``score``'s arithmetic (``_q_from``) and ``_backup``'s, with scalar fills (the same floats)
+            # ``score``'s arithmetic (``q_from``) and ``_backup``'s, with scalar fills (the same floats)
             q = gamma * torch.where(allb["terminated"][:, rows], 0.0, v_next)  # [A, M, K]
             if self.model_reward:
                 q = q + allb["reward"][:, rows]  # [A, M, K]
