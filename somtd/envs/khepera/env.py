@@ -3,7 +3,8 @@
 Each world is one Khepera I on a desk arena (``arena.py``). Actions (K = 3): 0 turn left, 1 turn right,
 2 forward (wheel speeds in ``KheperaParams``). Observation (D = 8): the 8 IR readings / 1023. Reward:
 ``collision_reward`` (-1) for a step that ends with the robot closer than ``contact_tolerance`` to a wall or
-block, else 0, plus ``forward_reward`` per metre moved forward. Episodes last ``max_steps`` steps (50 in the
+block, else 0, plus ``forward_reward`` per metre moved forward, minus ``turn_reversal_cost`` for a turn that undoes
+the previous step's turn (off by default). Episodes last ``max_steps`` steps (50 in the
 paper) and do not end at a collision unless ``collision_ends_episode``.
 
 State and side effects: ``KheperaState`` holds the poses and counters; the physics lives in pymunk Spaces
@@ -11,7 +12,8 @@ inside the env (``physics.py``). ``step`` writes the state's poses into pymunk, 
 back, so it *mutates the Spaces*; stepping the same state again reproduces the motion exactly without contact,
 and to < 0.1 mm while pushing against something (pymunk's warm-start impulses, see ``physics.py``). ``model``
 and ``representative_states`` never touch pymunk. ``get_state``/``set_state`` convert a state to and from a
-dict of tensors for checkpoints (poses and counters are the whole state; velocities are zeroed every step).
+dict of tensors for checkpoints (poses, counters and the previous actions are the whole state; velocities are
+zeroed every step).
 
 Randomness (``somtd.rng``): start poses use ``STREAM_RESET`` with counter = 64 * (the world's episode number)
 + retry, sensor noise ``STREAM_NOISE`` with counter = 2 * clock (+1 for auto-reset observations), the
@@ -109,6 +111,8 @@ class KheperaState:
     episode: torch.Tensor  # [A, E] long: episodes started in this world (the reset stream's counter)
     clock: int  # env steps since ``reset()`` (the noise stream's counter)
     clearance: torch.Tensor | None = None  # [A, E] float64: derived from ``pose`` (cache; None = recompute)
+    prev_action: torch.Tensor | None = None  # [A, E] long: the last step's action, -1 at an episode's start
+    # (None = -1 everywhere); the turn-reversal cost (``KheperaParams.turn_reversal_cost``) reads it
 
 
 @dataclass
@@ -196,6 +200,17 @@ class KheperaEnv(base.EnvBase):
             self.geometry, mask, draw, self.params.start_clearance, self.arena.start_bounds, what="collision-free start"
         )  # [A, E, 3]
 
+    def _prev_action(self, state: KheperaState) -> np.ndarray:
+        """The state's previous actions [A, E] (-1: none, an episode's first step)."""
+        if state.prev_action is None:
+            return np.full((self.num_agents, self.num_envs), -1, dtype=np.int64)  # [A, E]
+        return state.prev_action.numpy()  # [A, E]
+
+    def _reversal_cost(self, prev: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """``turn_reversal_cost`` where turn ``act`` [...] undoes turn ``prev`` [...] (0 left, 1 right), else 0."""
+        undo = (act < 2) & (prev >= 0) & (prev < 2) & (act != prev)  # [...]
+        return np.where(undo, self.params.turn_reversal_cost, 0.0)  # [...]
+
     def _state_clearance(self, state: KheperaState) -> np.ndarray:
         if state.clearance is not None:
             return state.clearance.numpy()  # [A, E]
@@ -221,6 +236,7 @@ class KheperaEnv(base.EnvBase):
             episode=torch.from_numpy(episode),
             clock=0,
             clearance=torch.from_numpy(self._clearance(pose)),  # [A, E]
+            prev_action=torch.full((a_n, e_n), -1, dtype=torch.int64),  # [A, E]
         )
         return state, self._out(obs)
 
@@ -231,6 +247,8 @@ class KheperaEnv(base.EnvBase):
         episode = state.episode.numpy().copy()  # [A, E]
         t = state.t.numpy().copy()  # [A, E]
         clear = self._state_clearance(state).copy()  # [A, E]
+        prev = self._prev_action(state).copy()  # [A, E]
+        prev[m] = -1
         episode[m] += 1
         t[m] = 0
         if m.any():
@@ -243,7 +261,8 @@ class KheperaEnv(base.EnvBase):
             episode=torch.from_numpy(episode),
             clock=state.clock,
             clearance=torch.from_numpy(clear),
-        )  # [A, E, 3], [A, E] x3
+            prev_action=torch.from_numpy(prev),
+        )  # [A, E, 3], [A, E] x4
         return new, self._out(obs)
 
     def step(self, state: KheperaState, actions: torch.Tensor) -> base.StepResult:
@@ -292,6 +311,8 @@ class KheperaEnv(base.EnvBase):
         collision = clearance < p.contact_tolerance  # [A, E]
         next_obs = _scaled(self._noise(values, 2 * clock))  # [A, E, 8]
         reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]
+        if p.turn_reversal_cost != 0.0:
+            reward = reward - self._reversal_cost(self._prev_action(state), act)  # [A, E]
         t = state.t.numpy() + 1  # [A, E]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E]
         truncated = (t >= self.max_steps) & ~terminated  # [A, E]
@@ -302,7 +323,8 @@ class KheperaEnv(base.EnvBase):
             episode=state.episode.clone(),
             clock=clock,
             clearance=torch.from_numpy(clearance),
-        )  # [A, E, 3], [A, E] x3
+            prev_action=torch.from_numpy(act.copy()),
+        )  # [A, E, 3], [A, E] x4
         next_obs_t = self._out(next_obs)  # [A, E, 8]
         if done.any():
             new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))  # _, [A, E, 8]
@@ -375,6 +397,9 @@ class KheperaEnv(base.EnvBase):
             disp = pred[..., :2] - pose0[..., None, :2]  # [A, E, K, 2]
             c, s = np.cos(pose0[..., 2])[..., None], np.sin(pose0[..., 2])[..., None]  # [A, E, 1]
             reward += p.forward_reward * np.maximum(disp[..., 0] * c + disp[..., 1] * s, 0.0)  # [A, E, K]
+        if p.turn_reversal_cost != 0.0:
+            every = np.arange(NUM_ACTIONS)  # [K]
+            reward -= self._reversal_cost(self._prev_action(state)[..., None], every)  # [A, E, K]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E, K]
         self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values, pushed)
         obs = _scaled(values)  # [A, E, K, 8]
@@ -443,7 +468,8 @@ class KheperaEnv(base.EnvBase):
             "t": state.t.clone(),
             "episode": state.episode.clone(),
             "clock": torch.tensor(state.clock, dtype=torch.int64),
-        }  # [A, E, 3], [A, E] x2, []
+            "prev_action": torch.from_numpy(self._prev_action(state).copy()),
+        }  # [A, E, 3], [A, E] x2, [], [A, E]
 
     def set_state(self, d: dict[str, torch.Tensor], like: KheperaState | None = None) -> KheperaState:
         """Inverse of ``get_state`` (``like`` is not needed); the next ``step`` writes the poses into pymunk."""
@@ -456,7 +482,8 @@ class KheperaEnv(base.EnvBase):
             episode=torch.as_tensor(d["episode"]).long().cpu().clone(),
             clock=int(d["clock"]),
             clearance=torch.from_numpy(self._clearance(pose.numpy())),
-        )  # [A, E] each
+            prev_action=torch.as_tensor(d["prev_action"]).long().cpu().clone() if "prev_action" in d else None,
+        )  # [A, E] each (a checkpoint from before prev_action: none)
 
     def observe(self, state: KheperaState) -> torch.Tensor:
         """Noise-free observation [A, E, 8] of ``state``'s poses."""

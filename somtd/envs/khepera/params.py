@@ -79,6 +79,11 @@ class KheperaParams:
     contact. False: the model predicts only the forward progress's reward (odometry), so a learner's look-ahead
     must learn from experience (its V of the sensor readings) which situations lead to contact; the env's step
     reward is unchanged."""
+    turn_reversal_cost: float = 0.0
+    """Cost (subtracted from the reward, in the step's and in the model's predicted reward, so the look-ahead
+    sees it) of a turn that undoes the turn of the previous step (left after right or right after left: rocking
+    on the spot). The previous action is part of the env state (``KheperaState.prev_action``), none at an
+    episode's start. 0 = off (the paper's reward)."""
     collision_ends_episode: bool = False
     """End (terminate) the episode at the first contact; the paper's episodes run the full 50 steps."""
     start_clearance: float = 0.005
@@ -111,6 +116,8 @@ class KheperaParams:
         ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"KheperaParams.{name} must be positive, got {getattr(self, name)}")
+        if self.turn_reversal_cost < 0.0:
+            raise ValueError(f"turn_reversal_cost must be >= 0, got {self.turn_reversal_cost}")
         if not 0.0 <= self.pretrain_near <= 1.0:
             raise ValueError(f"pretrain_near must be in [0, 1], got {self.pretrain_near}")
         if self.pretrain_near_distance <= 0.0:
