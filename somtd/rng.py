@@ -13,7 +13,9 @@ usually the global step, which is the same for every agent of a population.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
+from numba import njit, uint64
 
 _M64 = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15
@@ -103,6 +105,34 @@ def random_bits(seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, s
     idx = torch.arange(1, numel + 1, dtype=torch.int64, device=seeds.device).view(shape)  # [*shape]
     z = _mix64(h + idx * _signed(_GOLDEN))  # [A, *shape]
     return (z >> 32) & 0xFFFFFFFF  # [A, *shape]
+
+
+def draw_key(stream: int, counter: int) -> int:
+    """The key an int-counter draw mixes into each agent's state: ``random_bits``' ``key`` as a uint64 pattern."""
+    return splitmix64(splitmix64(stream) ^ (counter & _M64))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def mix64_u64(z):
+    """``_mix64`` in numba on uint64 (wrapping multiplies, logical shifts): the same bits (integer ops are exact)."""
+    z = z ^ (z >> uint64(30))
+    z = z * uint64(_C1)
+    z = z ^ (z >> uint64(27))
+    z = z * uint64(_C2)
+    return z ^ (z >> uint64(31))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def agent_state_u64(seed, key):
+    """An agent's draw state ``h`` (``random_bits``) from its int64 ``seed`` and a ``draw_key`` (uint64)."""
+    return mix64_u64(uint64(seed) * uint64(_GOLDEN) + key)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def uniform_u64(h, i):
+    """Element of flat index ``i`` (from 0) of a ``uniform`` draw with agent state ``h``: the same float32."""
+    z = mix64_u64(h + uint64(i + 1) * uint64(_GOLDEN))
+    return np.float32(np.int64((z >> uint64(32)) >> uint64(8))) * np.float32(1.0 / (1 << 24))
 
 
 def uniform(seeds: torch.Tensor, stream: int, counter: int | torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:

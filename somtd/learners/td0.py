@@ -12,7 +12,9 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
+from numba import njit
 
 from somtd import rng
 from somtd.envs.base import EnvBase, StepResult
@@ -24,6 +26,91 @@ from somtd.values.som_value import SomValueMap
 def first_true(mask: torch.Tensor) -> torch.Tensor:
     """Index of the first True along the last dim [..., K] -> [...] (0 where none)."""
     return mask.to(torch.uint8).argmax(dim=-1)  # [...]
+
+
+@njit(cache=True, nogil=True)
+def _explore_kernel(q, valid, eps, seeds, key, mode, out):  # noqa: PLR0912 - one pass, the torch ops' branches
+    """``epsilon_greedy``'s decisions in one pass over [A, E]: the torch ops' choices, the same random bits.
+
+    ``q`` [A, E, K] float32, ``valid`` [A, E, K] bool, ``eps`` [A] float64 (exact for float32 epsilon), ``seeds``
+    [A] int64, ``key`` the ``rng.draw_key`` of the step's stream, ``mode`` 0 training, 1 greedy with the first
+    best, 2 greedy with random ties; ``out`` [A, E] int64. Each step is the torch one's: the max of the valid
+    scores (NaN propagating: then no action is best), best = valid and equal to it, argmax (first of equal
+    maxima) of the best actions' uniforms or -1, and so on; a uniform is only drawn where it can change the
+    argmax (a unique best needs none: every uniform is >= 0 > -1), which leaves the choice unchanged.
+    """
+    a_n, e_n, k_n = q.shape
+    width = 2 * k_n + 1 if mode == 0 else k_n  # the uniforms per env of the draw
+    ninf = np.float32(-np.inf)
+    for a in range(a_n):
+        h = rng.agent_state_u64(seeds[a], key)
+        for e in range(e_n):
+            base = e * width
+            if mode == 0 and np.float64(rng.uniform_u64(h, base + 2 * k_n)) < eps[a]:
+                bi, bs = 0, np.float32(-1.0)  # explore: argmax of the valid actions' uniforms, -1 elsewhere
+                for k in range(k_n):
+                    u = rng.uniform_u64(h, base + k_n + k) if valid[a, e, k] else np.float32(-1.0)
+                    if u > bs:
+                        bi, bs = k, u
+                out[a, e] = bi
+                continue
+            mx, nan = ninf, False  # amax of where(valid, q, -inf)
+            for k in range(k_n):
+                if valid[a, e, k]:
+                    x = q[a, e, k]
+                    if x != x:
+                        nan = True
+                    elif x > mx:
+                        mx = x
+            first, count = 0, 0  # best actions: valid and equal to the max
+            if not nan:
+                for k in range(k_n):
+                    if valid[a, e, k] and q[a, e, k] == mx:
+                        if count == 0:
+                            first = k
+                        count += 1
+            if count <= 1 or mode == 1:
+                out[a, e] = first  # the only best (or none: 0), or the first best
+                continue
+            bi, bs = 0, np.float32(-1.0)  # a tie: argmax of the best actions' uniforms
+            for k in range(k_n):
+                if valid[a, e, k] and q[a, e, k] == mx:
+                    u = rng.uniform_u64(h, base + k)
+                    if u > bs:
+                        bi, bs = k, u
+            out[a, e] = bi
+
+
+_FUSED_EXPLORE = True
+"""Whether ``epsilon_greedy`` runs ``_explore_kernel`` on CPU (private switch: off gives the torch ops, for the
+paired benchmark and the tests)."""
+
+
+def _fused_explore(
+    q: torch.Tensor, valid: torch.Tensor, epsilon: torch.Tensor, seeds: torch.Tensor, step: int, greedy: bool, ties: str
+) -> torch.Tensor | None:
+    """``epsilon_greedy`` by ``_explore_kernel`` [A, E], or None where it does not apply (off CPU, other dtypes)."""
+    if not (
+        _FUSED_EXPLORE
+        and q.device.type == "cpu"
+        and q.dtype == torch.float32
+        and q.dim() == 3
+        and valid.dtype == torch.bool
+        and valid.shape == q.shape
+        and isinstance(step, int)
+        and seeds.shape == (q.shape[0],)
+        and (greedy or (isinstance(epsilon, torch.Tensor) and epsilon.numel() == q.shape[0]))
+    ):
+        return None
+    mode = 0 if not greedy else (2 if ties == "random" else 1)
+    stream = rng.STREAM_EXPLORE if mode == 0 else rng.STREAM_EVAL_TIES
+    a_n, e_n = q.shape[0], q.shape[1]  # A, E
+    eps = np.zeros(a_n) if greedy else epsilon.detach().cpu().numpy().astype(np.float64).reshape(-1)  # [A]
+    seeds_np = seeds.numpy() if seeds.dtype == torch.int64 else seeds.to(torch.int64).numpy()  # [A]
+    out = np.empty((a_n, e_n), dtype=np.int64)  # [A, E]
+    key = np.uint64(rng.draw_key(stream, step))
+    _explore_kernel(q.contiguous().numpy(), valid.contiguous().numpy(), eps, seeds_np, key, mode, out)
+    return torch.from_numpy(out)  # [A, E]
 
 
 def epsilon_greedy(
@@ -41,7 +128,13 @@ def epsilon_greedy(
     (``ties="first"``) or to one of them uniformly at random (``"random"``, ``logging.eval_ties``), drawn from
     ``STREAM_EVAL_TIES`` keyed by the agent's seed and ``step``: reproducible, no training stream touched, and
     a choice without a tie is the same under both rules.
+
+    On CPU one fused pass (``_explore_kernel``) makes the torch ops' decisions from the same random bits
+    (``tests/unit/test_fused_explore.py``); elsewhere the torch ops run.
     """
+    fused = _fused_explore(q, valid, epsilon, seeds, step, greedy, ties)
+    if fused is not None:
+        return fused  # [A, E]
     q = torch.where(valid, q, torch.full_like(q, -torch.inf))  # [A, E, K]
     best = (q == q.amax(dim=-1, keepdim=True)) & valid  # [A, E, K]
     e, k = q.shape[1], q.shape[2]  # E, K
