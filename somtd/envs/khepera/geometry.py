@@ -18,10 +18,15 @@ Ray/surface semantics follow pymunk's ``segment_query`` so that the reference im
 are one-sided (a ray only hits an edge whose outside it starts on, as for pymunk's ``Poly``), circles are hit
 only from outside, the border walls are hit from inside the arena.
 
-Everything here is float64 numpy. Measured on the segment kernel (3 rays x 4500 triples, this machine): numpy
-with fresh temporaries 217-259 us, torch float64 176 us, numpy with in-place operations 120 us (what is used:
-temporaries of this size hit malloc's mmap path); float32 would be 76 us but rays grazing a block's corner then
-flip between hit and miss within ~1e-7 m, too often for the pymunk agreement test, so it is not used.
+Everything here is float64. Ray casting and clearance run in numba kernels (``_kernels``) that walk each pose's
+table rows once, with the numpy code's arithmetic in its order: the same floats (``use_kernels = False`` runs the
+numpy reference path, which ``tests/unit/test_khepera_kernels.py`` compares bit for bit). Per robot-step of the
+256-world agent loop (``khepera_fig6.yaml``) the kernels cut ray casting from ~16 us to ~5 us and clearance from
+~3.5 us to ~0.5 us (CPU time, this 2-core Xeon). The numpy path, measured on the segment kernel (3 rays x 4500
+triples, this machine): numpy with fresh temporaries 217-259 us, torch float64 176 us, numpy with in-place
+operations 120 us (temporaries of this size hit malloc's mmap path); float32 would be 76 us but rays grazing a
+block's corner then flip between hit and miss within ~1e-7 m, too often for the pymunk agreement test, so it is
+not used.
 Indexing per (cell, heading bin) rather than per (cell, heading bin, sensor) cut the key-level work 8x.
 Candidates per pose (office, wall-avoiding policy): 5.4 (pose, sensor, primitive) triples for ~1.5 sensors
 that see something; finer tables (1 cm cells, 32 bins) would give 3.8 at 8x the memory.
@@ -34,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from somtd.envs.khepera import _kernels
 from somtd.envs.khepera.arena import Arena
 from somtd.envs.khepera.robot import SENSOR_MAX, KheperaParams, SensorRays, active_reach, response, sensor_rays
 
@@ -143,6 +149,9 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
 
 class ArenaGeometry:
     """Preprocessed static geometry of one arena for one parameter set (see the module docstring)."""
+
+    use_kernels = True
+    """Ray casting and clearance by the numba kernels (``_kernels``); False: the numpy reference path."""
 
     def __init__(self, arena: Arena, params: KheperaParams):
         """Build it; the arguments are described in the class docstring."""
@@ -337,8 +346,38 @@ class ArenaGeometry:
         out[out > self._len_jk[:, None, :]] = np.inf  # beyond the cast length: nothing in range
         return out.transpose(1, 2, 0)  # [Q, K, J]
 
+    def _pose_keys(self, pose: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(cell, heading bin) keys [Q] int64 of poses [Q, 3], with their x, y, cos and sin [Q] each."""
+        x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]  # [Q]
+        nbin = self.params.heading_bins
+        hb = (np.remainder(th, 2.0 * math.pi) * (nbin / (2.0 * math.pi))).astype(np.int64)  # [Q]
+        hb = np.minimum(hb, nbin - 1)  # [Q]
+        keys = self.cell_index(x, y) * nbin + hb  # [Q] (cell, heading bin)
+        return keys, x, y, np.cos(th), np.sin(th)  # [Q] each
+
     def _first_hits(self, pose: np.ndarray) -> np.ndarray:
-        """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length).
+        """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length): the numba kernel.
+
+        ``_kernels.first_hits`` walks each pose's table rows with the numpy path's arithmetic (the same floats,
+        ``tests/unit/test_khepera_kernels.py``); ``use_kernels = False`` selects ``_first_hits_numpy``.
+        """
+        if not self.use_kernels:
+            return self._first_hits_numpy(pose)
+        q = pose.shape[0]
+        kk, jj = self.rays.t_rim.shape
+        out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
+        if q == 0:
+            return out
+        keys, x, y, c, s = self._pose_keys(pose)  # [Q] each (cos/sin by numpy, as in the numpy path)
+        rs, rc = self.ray_seg, self.ray_circ
+        _kernels.first_hits(
+            keys, c, s, np.ascontiguousarray(x), np.ascontiguousarray(y), rs.offsets, rs.ids, rs.sensor,
+            rc.offsets, rc.ids, rc.sensor, self._seg_tab, self._circ_tab, self._org, self._dir, out,
+        )  # fmt: skip
+        return out  # [J, Q*K]
+
+    def _first_hits_numpy(self, pose: np.ndarray) -> np.ndarray:
+        """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length), in numpy.
 
         Candidate primitives are moved into each pose's body frame (per triple), where a sensor's rays share one origin:
         the origin terms are per triple [T], only the direction terms per ray [J, T]. The range check is done once after
@@ -349,12 +388,7 @@ class ArenaGeometry:
         out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
         if q == 0:
             return out
-        x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]  # [Q]
-        nbin = self.params.heading_bins
-        hb = (np.remainder(th, 2.0 * math.pi) * (nbin / (2.0 * math.pi))).astype(np.int64)  # [Q]
-        hb = np.minimum(hb, nbin - 1)  # [Q]
-        keys = self.cell_index(x, y) * nbin + hb  # [Q] (cell, heading bin)
-        c, s = np.cos(th), np.sin(th)  # [Q]
+        keys, x, y, c, s = self._pose_keys(pose)  # [Q] each
         with np.errstate(divide="ignore", invalid="ignore"):
             for table, kind in ((self.ray_seg, 0), (self.ray_circ, 1)):
                 qi, ki, cand, gstart, grow = table.expand(keys)  # [T] x3, [G], [G]
@@ -407,6 +441,12 @@ class ArenaGeometry:
         q = pose.shape[0]
         kk, jj = self.rays.t_rim.shape
         hits = self._first_hits(pose)  # [J, Q*K]
+        if self.params.sensor_exponent == 1.0 and self.use_kernels:
+            vals = np.empty(q * kk)  # [Q*K]
+            _kernels.linear_readings(
+                hits, self._len_jk, SENSOR_MAX / self.params.sensor_range, SENSOR_MAX, 1.0 / jj, vals
+            )
+            return vals.reshape(q, kk)  # [Q, K]: the numpy branch's floats
         if self.params.sensor_exponent == 1.0:
             # 1023 (1 - (t - t_rim) / range), clipped to [0, 1023]: beyond the cast length (or inf) gives 0
             np.subtract(self._lim_jk, hits.reshape(jj, q, kk), out=hits.reshape(jj, q, kk))  # [J, Q, K]
@@ -423,6 +463,19 @@ class ArenaGeometry:
         Negative when overlapping. Exact when below ``near_margin`` (for walls always); otherwise a lower
         bound of at least ``near_margin``.
         """
+        if self.use_kernels:
+            out = np.empty(xy.shape[0])  # [Q]
+            nb, nc = self.near_box, self.near_circ
+            _kernels.clearance(
+                np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), float(self.width), float(self.height),
+                1.0 / self.cell, self.nx, self.ny, nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin,
+                self.box_half, nc.offsets, nc.ids, self.circ_c, self.circ_r, float(self.params.body_radius), out,
+            )  # fmt: skip
+            return out  # [Q]: ``_clearance_numpy``'s floats
+        return self._clearance_numpy(xy)  # [Q]
+
+    def _clearance_numpy(self, xy: np.ndarray) -> np.ndarray:
+        """``clearance`` in numpy (the reference of ``_kernels.clearance``)."""
         x, y = xy[:, 0], xy[:, 1]  # [Q]
         d = np.minimum(np.minimum(x, self.width - x), np.minimum(y, self.height - y))  # [Q]
         cells = self.cell_index(x, y)  # [Q]

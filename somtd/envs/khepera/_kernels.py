@@ -1,0 +1,151 @@
+"""numba kernels for the Khepera geometry: IR ray casting over the CSR culling tables, and robot clearance.
+
+Why: the numpy path (``ArenaGeometry._first_hits_numpy``) expands the (pose, sensor, candidate) triples into
+[T] and [J, T] temporaries, ~25 array passes plus gathers and a ``reduceat`` per table; at 256 worlds x 4 poses
+that was ~16 us per robot-step, a quarter of the whole agent loop. These kernels walk each pose's CSR rows
+once and keep everything in registers. numba is somtd's hard dependency (see ``somtd.som.kernels``); the
+geometry is numpy on the CPU whatever the torch device, so there is no device gate, and the numpy code stays
+as the reference the tests compare against.
+
+Bit for bit with the numpy path (``tests/unit/test_khepera_kernels.py`` checks it): every arithmetic step is
+the numpy expression's, in its order, in float64, with no fused multiply-add (numba contracts nothing without
+``fastmath``), and ``error_model="numpy"`` (a division by zero gives inf/nan as in numpy, not an exception).
+``cos``/``sin`` of the headings and the (cell, heading bin) keys are not computed here but passed in, computed
+by numpy (its vectorised ``cos``/``sin`` round differently from libm's). The numpy path reduces each group
+with ``np.minimum.reduceat`` from its first element, the kernels with a running minimum from inf: the same
+value except possibly the sign of a zero distance, which no reading can see (``lim - (-0.0) == lim - 0.0``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def first_hits(keys, c, s, x, y, seg_off, seg_ids, seg_sensor, circ_off, circ_ids, circ_sensor, seg_tab, circ_tab,
+               org, dirs, out):  # fmt: skip
+    """First-hit distances into ``out`` [J, Q*K] (filled with inf by the caller) of the rays of Q poses.
+
+    ``keys`` [Q] (cell, heading bin) of each pose, ``c``/``s``/``x``/``y`` [Q] its heading's cos/sin and
+    position; ``*_off`` [n_keys + 1], ``*_ids`` [nnz], ``*_sensor`` [nnz] the ``_PoseCSR`` tables of the
+    segments and circles; ``seg_tab`` [7, S+1], ``circ_tab`` [3, C] the packed primitives, ``org`` [2, K] the
+    sensor origins, ``dirs`` [2, J, K] the ray directions (body frame). The arithmetic of
+    ``ArenaGeometry._first_hits_numpy``, per triple and ray.
+    """
+    jj = dirs.shape[1]
+    kk = org.shape[1]
+    for q in range(keys.shape[0]):
+        key = keys[q]
+        cq, sq, xq, yq = c[q], s[q], x[q], y[q]
+        for e in range(seg_off[key], seg_off[key + 1]):
+            k = seg_sensor[e]
+            p = seg_ids[e]
+            ox, oy = org[0, k], org[1, k]
+            nx, ny, cn = seg_tab[0, p], seg_tab[1, p], seg_tab[2, p]
+            tx, ty, ct, ln = seg_tab[3, p], seg_tab[4, p], seg_tab[5, p], seg_tab[6, p]
+            nbx = cq * nx + sq * ny  # edge normal, body frame
+            nby = cq * ny - sq * nx
+            tbx = cq * tx + sq * ty  # edge tangent, body frame
+            tby = cq * ty - sq * tx
+            dn = ox * nbx + oy * nby - (cn - (nx * xq + ny * yq))  # origin's height over the edge
+            if not dn >= 0.0:
+                continue  # one-sided: behind the edge never hits (numpy: nan, never ok)
+            da = ox * tbx + oy * tby - (ct - (tx * xq + ty * yq))  # origin's place along it
+            col = q * kk + k
+            for j in range(jj):
+                ux, uy = dirs[0, j, k], dirs[1, j, k]
+                un = ux * nbx
+                un += uy * nby
+                tt = -(dn / un)  # distance to the edge's line
+                along = ux * tbx
+                along += uy * tby
+                along *= tt
+                along += da
+                if tt >= 0.0 and along >= 0.0 and along <= ln and tt < out[j, col]:
+                    out[j, col] = tt
+        for e in range(circ_off[key], circ_off[key + 1]):
+            k = circ_sensor[e]
+            p = circ_ids[e]
+            ox, oy = org[0, k], org[1, k]
+            dx0 = circ_tab[0, p] - xq
+            dy0 = circ_tab[1, p] - yq
+            dx = ox - (cq * dx0 + sq * dy0)  # ray origin minus centre, body frame
+            dy = oy - (cq * dy0 - sq * dx0)
+            cc = dx * dx + dy * dy - circ_tab[2, p]
+            if not cc >= 0.0:
+                continue  # from inside: no hit
+            col = q * kk + k
+            for j in range(jj):
+                b = dirs[0, j, k] * dx
+                b += dirs[1, j, k] * dy
+                disc = b * b
+                disc -= cc
+                if not disc >= 0.0:
+                    continue  # numpy: sqrt gives nan, never ok
+                tt = -(math.sqrt(disc) + b)  # the entry point
+                if tt >= 0.0 and tt < out[j, col]:
+                    out[j, col] = tt
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def linear_readings(hits, lim, scale, top, inv_j, vals):
+    """Readings ``vals`` [Q*K] = mean over j of clip((lim[j, k] - hits[j, q*K + k]) * scale, 0, top).
+
+    ``hits`` [J, Q*K], ``lim`` [J, K]: ``sensor_values``' numpy arithmetic for ``sensor_exponent == 1`` (the
+    sum over rays in order from ray 0, then times ``inv_j``).
+    """
+    jj, qk = hits.shape
+    kk = lim.shape[1]
+    for i in range(qk):
+        k = i % kk
+        acc = 0.0
+        for j in range(jj):
+            v = (lim[j, k] - hits[j, i]) * scale
+            if v < 0.0:
+                v = 0.0
+            elif v > top:
+                v = top
+            acc = v if j == 0 else acc + v
+        vals[i] = acc * inv_j
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def clearance(x, y, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin, box_half,
+              circ_off, circ_ids, circ_c, circ_r, body_radius, out):  # fmt: skip
+    """Clearances ``out`` [Q] of robots at (``x``, ``y``) [Q]: ``ArenaGeometry._clearance_numpy``'s arithmetic.
+
+    ``box_*`` / ``circ_*``: the near tables (CSR over cells) and the primitives' parameters.
+    """
+    for q in range(x.shape[0]):
+        xq, yq = x[q], y[q]
+        d = min(min(xq, width - xq), min(yq, height - yq))
+        ix = np.int64(xq * inv_cell)
+        iy = np.int64(yq * inv_cell)
+        ix = min(max(ix, 0), nx - 1)
+        iy = min(max(iy, 0), ny - 1)
+        cell = iy * nx + ix
+        lo, hi = box_off[cell], box_off[cell + 1]
+        if hi > lo:
+            g = np.inf
+            for e in range(lo, hi):
+                b = box_ids[e]
+                rx, ry = xq - box_c[b, 0], yq - box_c[b, 1]
+                cb, sb = box_cos[b], box_sin[b]
+                ex = abs(rx * cb + ry * sb) - box_half[b, 0]
+                ey = abs(-rx * sb + ry * cb) - box_half[b, 1]
+                sd = math.hypot(max(ex, 0.0), max(ey, 0.0)) + min(max(ex, ey), 0.0)
+                g = sd if e == lo else min(g, sd)
+            d = min(d, g)
+        lo, hi = circ_off[cell], circ_off[cell + 1]
+        if hi > lo:
+            g = np.inf
+            for e in range(lo, hi):
+                i = circ_ids[e]
+                sd = math.hypot(xq - circ_c[i, 0], yq - circ_c[i, 1])
+                sd -= circ_r[i]
+                g = sd if e == lo else min(g, sd)
+            d = min(d, g)
+        out[q] = d - body_radius

@@ -1,0 +1,84 @@
+"""The numba geometry kernels (``somtd.envs.khepera._kernels``) give the numpy reference path's floats exactly.
+
+Every case runs the same query twice on one ``ArenaGeometry``, with ``use_kernels`` off (numpy) and on, and asserts
+equality bit for bit (``assert_array_equal``: a zero distance may differ in sign only, which no reading sees).
+Poses cover the whole desk and beyond its edges, headings far outside [-pi, pi) and on heading-bin edges, robots
+inside blocks, several arenas (blocks, circles, none) and parameter sets (ray count, response exponent).
+"""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from somtd.envs.khepera import KheperaEnv, KheperaParams
+from somtd.envs.khepera.arena import parse_arena
+
+CIRCLES = parse_arena(
+    "size: [0.5, 0.4]\nobstacles:\n  - {type: box, center: [0.2, 0.2], size: [0.06, 0.03], angle: 30}\n"
+    "  - {type: circle, center: [0.35, 0.12], radius: 0.03}\n  - {type: circle, center: [0.1, 0.3], radius: 0.015}\n",
+    source="circles-test",
+)
+
+
+def _geometry(arena, params=None):
+    return KheperaEnv(arena, params, num_agents=1, num_envs=1, seeds=torch.tensor([0])).geometry
+
+
+def _poses(geom, n, seed):
+    """[n, 3] poses: uniform over the desk and 2 cm beyond, headings in [-20, 20], some on heading-bin edges."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-0.02, geom.width + 0.02, n)  # [n]
+    y = rng.uniform(-0.02, geom.height + 0.02, n)  # [n]
+    th = rng.uniform(-20.0, 20.0, n)  # [n]
+    edges = 2.0 * math.pi * rng.integers(-40, 40, n // 4) / geom.params.heading_bins  # [n/4] bin edges
+    th[: edges.shape[0]] = edges
+    return np.stack([x, y, th], axis=1)  # [n, 3]
+
+
+def _both(geom, fn):
+    """``fn(geom)`` with the numpy path and with the kernels (the class default restored after)."""
+    out = []
+    for use in (False, True):
+        geom.use_kernels = use
+        try:
+            out.append(fn(geom))
+        finally:
+            del geom.use_kernels
+    return out
+
+
+@pytest.mark.parametrize("arena", ["office", "cluttered", "empty", CIRCLES])
+@pytest.mark.parametrize("params", [None, KheperaParams(sensor_rays=1), KheperaParams(sensor_exponent=2.0)])
+def test_ray_casting_equals_numpy(arena, params):
+    geom = _geometry(arena, params)
+    pose = _poses(geom, 3000, seed=1)  # [Q, 3]
+    hits_np, hits_k = _both(geom, lambda g: g._first_hits(pose))  # [J, Q*K] each
+    assert np.isfinite(hits_np).any()  # something is in reach of some ray
+    np.testing.assert_array_equal(hits_k, hits_np)
+    vals_np, vals_k = _both(geom, lambda g: g.sensor_values(pose))  # [Q, K] each
+    assert (vals_np > 0).mean() > 0.05
+    np.testing.assert_array_equal(vals_k, vals_np)
+    ray_np, ray_k = _both(geom, lambda g: g.ray_hits(pose))  # [Q, K, J] each
+    np.testing.assert_array_equal(ray_k, ray_np)
+
+
+def test_ray_casting_strided_and_empty_queries():
+    geom = _geometry("office")
+    pose = _poses(geom, 400, seed=2)[::2]  # [200, 3] a strided view
+    a, b = _both(geom, lambda g: g.sensor_values(pose))  # [200, K] each
+    np.testing.assert_array_equal(b, a)
+    a, b = _both(geom, lambda g: g.sensor_values(np.zeros((0, 3))))  # [0, K] each
+    assert a.shape == b.shape == (0, 8)
+
+
+@pytest.mark.parametrize("arena", ["office", "cluttered", "empty", CIRCLES])
+def test_clearance_equals_numpy(arena):
+    geom = _geometry(arena)
+    xy = _poses(geom, 5000, seed=3)[:, :2]  # [Q, 2]
+    a, b = _both(geom, lambda g: g.clearance(xy))  # [Q] each
+    assert (a < 0).any() and (a < geom.near_margin).any()  # overlaps and exact near clearances are covered
+    np.testing.assert_array_equal(b, a)
+    a, b = _both(geom, lambda g: g.clearance(xy[::3]))  # strided
+    np.testing.assert_array_equal(b, a)
