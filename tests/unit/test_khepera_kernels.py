@@ -14,6 +14,7 @@ import torch
 
 from somtd.envs.khepera import KheperaEnv, KheperaParams
 from somtd.envs.khepera.arena import parse_arena
+from somtd.envs.khepera.robot import action_deltas, action_poses, apply_deltas
 
 CIRCLES = parse_arena(
     "size: [0.5, 0.4]\nobstacles:\n  - {type: box, center: [0.2, 0.2], size: [0.06, 0.03], angle: 30}\n"
@@ -82,3 +83,26 @@ def test_clearance_equals_numpy(arena):
     np.testing.assert_array_equal(b, a)
     a, b = _both(geom, lambda g: g.clearance(xy[::3]))  # strided
     np.testing.assert_array_equal(b, a)
+
+
+@pytest.mark.parametrize("arena", ["office", "cluttered", CIRCLES])
+@pytest.mark.parametrize("iterations", [1, 3])
+def test_push_out_equals_numpy(arena, iterations):
+    geom = _geometry(arena)
+    xy = _poses(geom, 4000, seed=4)[:, :2]  # [Q, 2] many overlap a wall, block or circle
+    assert (geom.clearance(xy) < 0).mean() > 0.02
+    a, b = _both(geom, lambda g: g.push_out(xy, iterations))  # [Q, 2] each
+    assert not np.array_equal(a, xy)
+    np.testing.assert_array_equal(b, a)
+    np.testing.assert_array_equal(b[::2], _both(geom, lambda g: g.push_out(xy[::2], iterations))[1])  # strided
+
+
+def test_action_poses_equal_apply_deltas():
+    params = KheperaParams(turn_forward_speed=0.02)  # arcs: every action moves and turns
+    deltas = action_deltas(params)  # [K, 3]
+    rng = np.random.default_rng(5)
+    pose = np.stack([rng.uniform(0, 1, (2, 300)), rng.uniform(0, 1, (2, 300)), rng.uniform(-20, 20, (2, 300))], -1)
+    pose[0, :40, 2] = math.pi * rng.integers(-6, 6, 40)  # [40] headings on multiples of pi (wrap edges)
+    np.testing.assert_array_equal(action_poses(pose, deltas), apply_deltas(pose[..., None, :], deltas))  # [2,300,K,3]
+    act = rng.integers(0, deltas.shape[0], (2, 300))  # [2, 300]
+    np.testing.assert_array_equal(action_poses(pose, deltas, act), apply_deltas(pose, deltas[act]))  # [2, 300, 3]

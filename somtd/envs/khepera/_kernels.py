@@ -24,21 +24,38 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _remainder(a, b):
+    """``np.remainder(a, b)`` for float64 and b > 0: numpy's ``npy_divmod`` (fmod, then the sign fix-up)."""
+    mod = np.fmod(a, b)
+    if mod != 0.0:
+        if (b < 0.0) != (mod < 0.0):
+            mod += b
+    else:
+        mod = 0.0  # copysign(0, b) with b > 0
+    return mod
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def first_hits(keys, c, s, x, y, seg_off, seg_ids, seg_sensor, circ_off, circ_ids, circ_sensor, seg_tab, circ_tab,
-               org, dirs, out):  # fmt: skip
+def first_hits(x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg_ids, seg_sensor, circ_off,
+               circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, out):  # fmt: skip
     """First-hit distances into ``out`` [J, Q*K] (filled with inf by the caller) of the rays of Q poses.
 
-    ``keys`` [Q] (cell, heading bin) of each pose, ``c``/``s``/``x``/``y`` [Q] its heading's cos/sin and
-    position; ``*_off`` [n_keys + 1], ``*_ids`` [nnz], ``*_sensor`` [nnz] the ``_PoseCSR`` tables of the
-    segments and circles; ``seg_tab`` [7, S+1], ``circ_tab`` [3, C] the packed primitives, ``org`` [2, K] the
-    sensor origins, ``dirs`` [2, J, K] the ray directions (body frame). The arithmetic of
+    ``x``/``y``/``th`` [Q] the poses, ``c``/``s`` [Q] their headings' cos/sin; each pose's (cell, heading bin)
+    key is ``ArenaGeometry._pose_keys``' (``bin_scale`` = bins / 2 pi, ``inv_cell`` = 1 / cell, a grid of
+    ``gnx`` x ``gny`` cells); ``*_off`` [n_keys + 1], ``*_ids`` [nnz], ``*_sensor`` [nnz] the ``_PoseCSR``
+    tables of the segments and circles; ``seg_tab`` [7, S+1], ``circ_tab`` [3, C] the packed primitives,
+    ``org`` [2, K] the sensor origins, ``dirs`` [2, J, K] the ray directions (body frame). The arithmetic of
     ``ArenaGeometry._first_hits_numpy``, per triple and ray.
     """
     jj = dirs.shape[1]
     kk = org.shape[1]
-    for q in range(keys.shape[0]):
-        key = keys[q]
+    twopi = 2.0 * math.pi
+    for q in range(x.shape[0]):
+        hb = min(np.int64(_remainder(th[q], twopi) * bin_scale), nbin - 1)
+        ix = min(max(np.int64(x[q] * inv_cell), 0), gnx - 1)
+        iy = min(max(np.int64(y[q] * inv_cell), 0), gny - 1)
+        key = (iy * gnx + ix) * nbin + hb
         cq, sq, xq, yq = c[q], s[q], x[q], y[q]
         for e in range(seg_off[key], seg_off[key + 1]):
             k = seg_sensor[e]
@@ -149,3 +166,83 @@ def clearance(x, y, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, bo
                 g = sd if e == lo else min(g, sd)
             d = min(d, g)
         out[q] = d - body_radius
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pose_table(pose, c, s, deltas, out):
+    """``robot.apply_deltas(pose[:, None, :], deltas)`` into ``out`` [M, K, 3] from poses [M, 3], cos/sin [M].
+
+    The numpy arithmetic: x + c f - s l, y + s f + c l, and the heading wrapped as ``robot.wrap_angle``.
+    """
+    twopi = 2.0 * math.pi
+    for m in range(pose.shape[0]):
+        x, y, th, cm, sm = pose[m, 0], pose[m, 1], pose[m, 2], c[m], s[m]
+        for k in range(deltas.shape[0]):
+            f, l_, d = deltas[k, 0], deltas[k, 1], deltas[k, 2]
+            out[m, k, 0] = x + cm * f - sm * l_
+            out[m, k, 1] = y + sm * f + cm * l_
+            out[m, k, 2] = _remainder(th + d + math.pi, twopi) - math.pi
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pose_actions(pose, c, s, deltas, actions, out):
+    """``robot.apply_deltas(pose, deltas[actions])`` into ``out`` [M, 3] from poses [M, 3], cos/sin and actions [M]."""
+    twopi = 2.0 * math.pi
+    for m in range(pose.shape[0]):
+        k = actions[m]
+        f, l_, d = deltas[k, 0], deltas[k, 1], deltas[k, 2]
+        out[m, 0] = pose[m, 0] + c[m] * f - s[m] * l_
+        out[m, 1] = pose[m, 1] + s[m] * f + c[m] * l_
+        out[m, 2] = _remainder(pose[m, 2] + d + math.pi, twopi) - math.pi
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def push_out(p, iterations, r, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin, box_half,
+             circ_off, circ_ids, circ_c, circ_r):  # fmt: skip
+    """``ArenaGeometry._push_out_numpy`` in place on robot centres ``p`` [Q, 2], one robot at a time.
+
+    Robots are independent there too: a robot whose push is zero in one pass gets zero in every later pass (its
+    clamped centre does not move), so stopping it alone equals numpy's stop when every push is zero.
+    """
+    for q in range(p.shape[0]):
+        px, py = p[q, 0], p[q, 1]
+        for _ in range(iterations):
+            px = min(max(px, r), width - r)
+            py = min(max(py, r), height - r)
+            ix = min(max(np.int64(px * inv_cell), 0), nx - 1)
+            iy = min(max(np.int64(py * inv_cell), 0), ny - 1)
+            cell = iy * nx + ix
+            ux, uy = 0.0, 0.0
+            for e in range(box_off[cell], box_off[cell + 1]):
+                b = box_ids[e]
+                cb, sb = box_cos[b], box_sin[b]
+                rx, ry = px - box_c[b, 0], py - box_c[b, 1]
+                lx, ly = rx * cb + ry * sb, -rx * sb + ry * cb  # box frame
+                ex = abs(lx) - box_half[b, 0]
+                ey = abs(ly) - box_half[b, 1]
+                ox, oy = max(ex, 0.0), max(ey, 0.0)
+                out_d = math.hypot(ox, oy)
+                inside = out_d == 0.0
+                sd = max(ex, ey) if inside else out_d  # signed distance
+                safe = 1.0 if inside else out_d
+                gx = (1.0 if ex >= ey else 0.0) if inside else ox / safe
+                gx = gx * (-1.0 if lx < 0 else 1.0)
+                gy = (1.0 if ex < ey else 0.0) if inside else oy / safe
+                gy = gy * (-1.0 if ly < 0 else 1.0)
+                pen = max(r - sd, 0.0)
+                ux += pen * (gx * cb - gy * sb)
+                uy += pen * (gx * sb + gy * cb)
+            for e in range(circ_off[cell], circ_off[cell + 1]):
+                i = circ_ids[e]
+                dx, dy = px - circ_c[i, 0], py - circ_c[i, 1]
+                dist = math.hypot(dx, dy)
+                safe = dist if dist > 0.0 else 1.0
+                pen = max(r + circ_r[i] - dist, 0.0) / safe
+                ux += pen * (dx if dist > 0 else 1.0)
+                uy += pen * dy
+            if ux == 0.0 and uy == 0.0:
+                break
+            px += ux
+            py += uy
+        p[q, 0] = min(max(px, r), width - r)
+        p[q, 1] = min(max(py, r), height - r)

@@ -42,8 +42,8 @@ from somtd.envs.khepera.robot import (
     SENSOR_MAX,
     KheperaParams,
     action_deltas,
+    action_poses,
     active_reach,
-    apply_deltas,
     response,
 )
 from somtd.rng import STREAM_NOISE, STREAM_RESET, STREAM_SAMPLE, normal, uniform
@@ -365,7 +365,7 @@ class KheperaEnv(base.EnvBase):
 
     def _predict(self, pose: np.ndarray, clearance: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """``predict_poses`` plus ``pushed`` [..., K]: which predictions were pushed out of an overlap."""
-        pred = apply_deltas(pose[..., None, :], self._deltas)  # [..., K, 3]
+        pred = action_poses(pose, self._deltas)  # [..., K, 3]
         if clearance is None:
             clearance = self._clearance(pose)  # [...]
         clear = np.repeat(clearance[..., None], NUM_ACTIONS, axis=-1)  # [..., K]

@@ -368,10 +368,12 @@ class ArenaGeometry:
         out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
         if q == 0:
             return out
-        keys, x, y, c, s = self._pose_keys(pose)  # [Q] each (cos/sin by numpy, as in the numpy path)
-        rs, rc = self.ray_seg, self.ray_circ
+        th = pose[:, 2]  # [Q]
+        c, s = np.cos(th), np.sin(th)  # [Q] by numpy, as in the numpy path
+        rs, rc, nbin = self.ray_seg, self.ray_circ, self.params.heading_bins
         _kernels.first_hits(
-            keys, c, s, np.ascontiguousarray(x), np.ascontiguousarray(y), rs.offsets, rs.ids, rs.sensor,
+            np.ascontiguousarray(pose[:, 0]), np.ascontiguousarray(pose[:, 1]), np.ascontiguousarray(th), c, s,
+            nbin / (2.0 * math.pi), nbin, 1.0 / self.cell, self.nx, self.ny, rs.offsets, rs.ids, rs.sensor,
             rc.offsets, rc.ids, rc.sensor, self._seg_tab, self._circ_tab, self._org, self._dir, out,
         )  # fmt: skip
         return out  # [J, Q*K]
@@ -501,8 +503,22 @@ class ArenaGeometry:
         flat wall ends touching it, one driven at an angle slides along it (frictionless contact). Each pass
         clamps the centre into the desk (exact for the walls) and moves it out of every overlapping block or
         circle along that primitive's surface normal (summed, Jacobi style). One pass by default: a robot
-        wedged between two blocks may keep a small overlap (it is a collision either way).
+        wedged between two blocks may keep a small overlap (it is a collision either way). The numba kernel
+        (``_kernels.push_out``) unless ``use_kernels`` is off: the same floats as ``_push_out_numpy``.
         """
+        if not self.use_kernels:
+            return self._push_out_numpy(xy, iterations)
+        p = np.array(xy, dtype=np.float64, order="C")  # [Q, 2] a copy, moved in place
+        nb, nc = self.near_box, self.near_circ
+        _kernels.push_out(
+            p, iterations, float(self.params.body_radius), float(self.width), float(self.height), 1.0 / self.cell,
+            self.nx, self.ny, nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin, self.box_half,
+            nc.offsets, nc.ids, self.circ_c, self.circ_r,
+        )  # fmt: skip
+        return p  # [Q, 2]
+
+    def _push_out_numpy(self, xy: np.ndarray, iterations: int = 1) -> np.ndarray:
+        """``push_out`` in numpy (the reference of ``_kernels.push_out``)."""
         p = xy.copy()  # [Q, 2]
         r = self.params.body_radius
         for _ in range(iterations):

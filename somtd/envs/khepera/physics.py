@@ -74,7 +74,7 @@ import pymunk.batch as pb
 from pymunk._chipmunk_cffi import lib as _lib
 
 from somtd.envs.khepera.arena import Arena
-from somtd.envs.khepera.robot import KheperaParams, action_deltas, apply_deltas, kinematic_pose
+from somtd.envs.khepera.robot import KheperaParams, action_deltas, action_poses, kinematic_pose
 
 _update_position = _lib.cpBodyUpdatePosition
 SNAP = 1e-12
@@ -228,7 +228,7 @@ class PhysicsWorlds:
         p = self.params
         n = p.physics_substeps
         dt = p.step_duration / n
-        out = apply_deltas(pose, self.deltas[actions])  # [A, E, 3] kinematic successor of every world
+        out = action_poses(pose, self.deltas, actions)  # [A, E, 3] kinematic successor of every world
         kinematic = np.ones(actions.shape, dtype=bool)  # [A, E]
         if active is None:
             active = np.ones(actions.shape, dtype=bool)  # [A, E]

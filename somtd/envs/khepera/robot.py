@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from somtd.envs.khepera import _kernels
 from somtd.envs.khepera.params import KheperaParams
 
 NUM_SENSORS = 8
@@ -110,6 +111,26 @@ def apply_deltas(pose: np.ndarray, deltas: np.ndarray) -> np.ndarray:
     out[..., 1] = pose[..., 1] + s * f + c * l_
     out[..., 2] = wrap_angle(pose[..., 2] + d)
     return out  # [..., 3]
+
+
+def action_poses(pose: np.ndarray, deltas: np.ndarray, actions: np.ndarray | None = None) -> np.ndarray:
+    """Kinematic successors of poses [..., 3] under the body-frame moves ``deltas`` [K, 3], in one numba pass.
+
+    Without ``actions``: every action, [..., K, 3] (``apply_deltas(pose[..., None, :], deltas)``); with
+    ``actions`` [...] (ints): the chosen one, [..., 3] (``apply_deltas(pose, deltas[actions])``). The same
+    floats as ``apply_deltas`` (``_kernels.pose_table`` / ``pose_actions``; cos/sin still by numpy).
+    """
+    flat = pose.reshape(-1, 3)  # [M, 3]
+    c, s = np.cos(flat[:, 2]), np.sin(flat[:, 2])  # [M] each
+    flat = np.ascontiguousarray(flat, dtype=np.float64)  # [M, 3]
+    d = np.ascontiguousarray(deltas, dtype=np.float64)  # [K, 3]
+    if actions is None:
+        out = np.empty((flat.shape[0], d.shape[0], 3))  # [M, K, 3]
+        _kernels.pose_table(flat, c, s, d, out)
+        return out.reshape(*pose.shape[:-1], d.shape[0], 3)  # [..., K, 3]
+    out = np.empty_like(flat)  # [M, 3]
+    _kernels.pose_actions(flat, c, s, d, np.ascontiguousarray(actions, dtype=np.int64).reshape(-1), out)
+    return out.reshape(pose.shape)  # [..., 3]
 
 
 @dataclass(frozen=True)
