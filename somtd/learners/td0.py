@@ -177,10 +177,11 @@ class TD0Model(LearnerBase):
         self.model_reward = model_reward
         self.bootstrap_truncated = bootstrap_truncated
         # Feature reuse (soft SOM without refinement, ``SomValueMap.reusable_features``): the last training
-        # act's chosen successors [A, E, D] with their soft features [A, E, N] and values [A, E], then the last
+        # act's chosen successors [A, E, D], the soft features [A, E*K, N] and values [A, E*K] of all its
+        # successors and the actions [A, E], then the last
         # learn's next_obs [A, E, D] with its features [A, E, N]; with the versions of the prototypes (and of the
         # output weights) they are valid for.
-        self._succ: tuple[torch.Tensor, torch.Tensor, torch.Tensor, int, int] | None = None
+        self._succ: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, int, int] | None = None
         self._next: tuple[torch.Tensor, torch.Tensor, int] | None = None
 
     def _reuse(self, e: int, k: int) -> bool:
@@ -226,13 +227,11 @@ class TD0Model(LearnerBase):
         v_next = self.value.value_from(feat).view(a, e, k)  # [A, E, K]: score's values, the same floats
         q = self.q_from(v_next, pred.reward, pred.terminated)  # [A, E, K]
         actions = epsilon_greedy(q, pred.valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
-        n = feat.shape[-1]  # N
-        # row (a, e, actions[a, e]) of the flattened [A*E*K] successors: whole-row copies (index_select)
+        # the chosen successors' observations (a copy: an env may reuse its buffers); their features and values
+        # stay in the look-ahead's tensors, which are this learner's own, and ``learn`` takes their rows
         rows = (torch.arange(a * e, device=actions.device) * k).view(a, e) + actions  # [A, E]
         chosen_obs = pred.next_obs.reshape(a * e * k, d).index_select(0, rows.view(-1)).view(a, e, d)  # [A, E, D]
-        chosen_feat = feat.reshape(a * e * k, n).index_select(0, rows.view(-1)).view(a, e, n)  # [A, E, N]
-        chosen_v = v_next.reshape(-1).index_select(0, rows.view(-1)).view(a, e)  # [A, E]
-        self._succ = (chosen_obs, chosen_feat, chosen_v, self.value.w._version, self.value.v._version)
+        self._succ = (chosen_obs, feat, v_next.view(a, e * k), actions, self.value.w._version, self.value.v._version)
         return actions
 
     def targets(self, result: StepResult, v_next: torch.Tensor | None = None) -> torch.Tensor:
@@ -254,17 +253,17 @@ class TD0Model(LearnerBase):
         After a training act that kept its successors' soft features (``act``), the features of s' are the
         chosen successor's (recomputed only in rows where s' differs from the model's prediction), V(s') is the
         look-ahead's where no row differs, and the features of s are the last step's s' (recomputed in rows
-        that were reset): the same floats as evaluating them anew (``SomValueMap.features_known``), half the
-        readout work per step on an exact model.
+        that were reset): the same floats as evaluating them anew (``SomValueMap.features_taken`` and
+        ``features_known``), half the readout work per step on an exact model.
         """
         succ, self._succ = self._succ, None
-        if succ is None or succ[3] != self.value.w._version or succ[0].shape != result.next_obs.shape:
+        if succ is None or succ[4] != self.value.w._version or succ[0].shape != result.next_obs.shape:
             self._next = None
             y = self.targets(result)  # [A, E]
             mask = active.view(-1, 1).expand_as(y)  # [A, E]
             return self.value.update(obs, y, mask)  # [A, E]
-        chosen_obs, chosen_feat, chosen_v, version, v_version = succ  # [A, E, D], [A, E, N], [A, E]
-        f_next, all_known = self.value.features_known(result.next_obs, chosen_obs, chosen_feat)  # [A, E, N]
+        chosen_obs, succ_feat, succ_v, actions, version, v_version = succ  # [A, E, D], [A, E*K, N], [A, E*K], [A, E]
+        f_next, chosen_v, all_known = self.value.features_taken(result.next_obs, chosen_obs, succ_feat, succ_v, actions)
         if not (all_known and v_version == self.value.v._version):
             chosen_v = self.value.value_from(f_next)  # [A, E]
         y = self.targets(result, chosen_v)  # [A, E]

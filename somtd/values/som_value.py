@@ -46,31 +46,107 @@ _MIN_BUCKET = 8
 
 
 @njit(cache=True, nogil=True)
-def _soft_logits_kernel(d2: np.ndarray, dmin: np.ndarray, coef: np.ndarray, log_tiny: np.float32) -> None:
-    """``_soft_weights_``' logits in place in one elementwise pass: max(d2, 0) * coef - row max, or -inf.
+def _soft_logits_kernel(d2: np.ndarray, bits: np.ndarray, coef: np.ndarray, log_tiny: np.float32) -> None:
+    """``_soft_weights_``' logits in place, a row at a time: max(d2, 0) * coef - row max, or -inf.
 
-    ``dmin`` [A, M] is each row's minimum of ``d2`` (torch's ``amin``, NaN propagating). float32 throughout and
-    each step torch's: ``sq_distances``' clamp at 0 (NaN kept; idempotent on clamped input), the float32
-    product, the row max of the products, which is max(dmin, 0) * coef[a] exactly (coef < 0 and rounding is
-    monotone, so the largest product is the smallest distance's), the float32 difference and
-    ``threshold_``'s <= test. So the floats are those of the torch ops, in one vectorisable pass.
+    ``bits`` is ``d2`` [A, M, N] viewed as int32. Per row first its clamped minimum max(min(d2), 0) =
+    min(max(d2, 0)) (torch's ``amin`` then the clamp: exact in any order) as an integer minimum (non-negative
+    floats order like their bit patterns), then one elementwise pass while the row is in cache (both loops
+    vectorise; a NaN in the row makes it all NaN, as ``amin``'s NaN did). float32 throughout and each step
+    torch's: ``sq_distances``' clamp at 0 (NaN kept; idempotent on clamped input), the float32 product, the row
+    max of the products, which is max(dmin, 0) * coef[a] exactly (coef < 0 and rounding is monotone, so the
+    largest product is the smallest distance's), the float32 difference and ``threshold_``'s <= test. So the
+    floats are those of the torch ops (up to the sign of a zero logit, which the softmax's exp erases).
     """
     ninf = np.float32(-np.inf)
     zero = np.float32(0.0)
+    fbits = np.empty(1, dtype=np.int32)
+    fview = fbits.view(np.float32)
     for a in range(d2.shape[0]):
         c = coef[a]
         for m in range(d2.shape[1]):
-            dm = dmin[a, m]
-            if dm < zero:
-                dm = zero
-            mx = dm * c
+            brow = bits[a, m]
+            lo = np.int32(0x7F800000)  # +inf: the minimum of an all-inf row
+            for i in range(brow.shape[0]):
+                lo = min(lo, max(brow[i], np.int32(0)))  # a negative float's bits are negative: clamped to +0
+            fbits[0] = lo
+            mx = fview[0] * c
             row = d2[a, m]
+            nan = False
             for i in range(row.shape[0]):
                 z = row[i]
+                nan |= z != z
                 if z < zero:
                     z = zero
                 z = z * c - mx
                 row[i] = ninf if z <= log_tiny else z
+            if nan:  # amin's NaN makes the whole row NaN
+                row[:] = np.float32(np.nan)
+
+
+@njit(cache=True, nogil=True)
+def _miss_rows_kernel(obs: np.ndarray, known: np.ndarray, miss: np.ndarray) -> int:
+    """``miss`` [A, M] = the rows of ``obs`` [A, M, D] (int32 bits) that differ from ``known``'s; returns how many."""
+    n = 0
+    for a in range(obs.shape[0]):
+        for m in range(obs.shape[1]):
+            differ = False
+            for d in range(obs.shape[2]):
+                differ |= obs[a, m, d] != known[a, m, d]
+            miss[a, m] = differ
+            n += differ
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _take_rows_kernel(obs, chosen, src_feat, src_v, act, k, out_feat, out_v, miss):  # noqa: ANN001, ANN202
+    """Take the chosen successors' rows of a look-ahead's features and values where the observation matches.
+
+    Row (a, m) of ``out_feat`` [A, M, N] / ``out_v`` [A, M] is row m*K + act[a, m] of ``src_feat`` [A, M*K, N] /
+    ``src_v`` [A, M*K] where ``obs`` [A, M, D] equals ``chosen`` bit for bit (int32 views), else ``miss``; returns
+    the number of misses (their rows are left unset). Plain copies: the same floats as ``index_select``.
+    """
+    n = 0
+    for a in range(obs.shape[0]):
+        for m in range(obs.shape[1]):
+            differ = False
+            for d in range(obs.shape[2]):
+                differ |= obs[a, m, d] != chosen[a, m, d]
+            miss[a, m] = differ
+            if differ:
+                n += 1
+                continue
+            r = m * k + act[a, m]
+            out_feat[a, m] = src_feat[a, r]
+            out_v[a, m] = src_v[a, r]
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _pad_rows_kernel(miss: np.ndarray, rows: np.ndarray) -> None:
+    """``rows`` [A, P] (zeros in): each agent's missing rows (``miss`` [A, M]) in order, padded with row 0."""
+    for a in range(miss.shape[0]):
+        j = 0
+        for m in range(miss.shape[1]):
+            if miss[a, m]:
+                rows[a, j] = m
+                j += 1
+
+
+@njit(cache=True, nogil=True)
+def _put_rows_kernel(sub: np.ndarray, rows: np.ndarray, miss: np.ndarray, feat: np.ndarray) -> None:
+    """``feat[a, rows[a, j]] = sub[a, j]`` for each agent's missing rows (``miss`` [A, M]), ``_pad_rows_kernel``'s."""
+    for a in range(miss.shape[0]):
+        j = 0
+        for m in range(miss.shape[1]):
+            if miss[a, m]:
+                feat[a, m] = sub[a, j]
+                j += 1
+
+
+def _bits(x: torch.Tensor) -> np.ndarray:
+    """A float32 CPU tensor's contiguous bits as an int32 array (a view where already contiguous)."""
+    return x.contiguous().numpy().view(np.int32)
 
 
 def _bucket(p: int) -> int:
@@ -154,8 +230,8 @@ class SomMapBase:
         coef = -0.5 / self.tau.view(-1, 1, 1) ** 2  # [A, 1, 1]
         if d2.device.type == "cpu" and d2.dtype == torch.float32 and d2.is_contiguous() and d2.shape[2] > 0:
             # CPU: the clamp, the scaling, the shift by the row max and the threshold in one pass (the same floats)
-            dmin = d2.amin(dim=-1)  # [A, M]
-            _soft_logits_kernel(d2.numpy(), dmin.numpy(), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY))
+            d2_np = d2.numpy()
+            _soft_logits_kernel(d2_np, d2_np.view(np.int32), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY))
             return torch.softmax(d2, dim=-1)  # [A, M, N]
         if clamp:
             d2.clamp_(min=0.0)  # [A, M, N]
@@ -258,23 +334,50 @@ class SomValueMap(SomMapBase):
         ``known_feat`` holds soft weights already computed for ``known_obs`` [A, M, D]; a row is taken from it
         where the observation rows are equal bit for bit. The other rows are computed in one padded batch of
         ``_bucket`` rows per agent and written into ``known_feat`` (consumed). Bit for bit ``features(obs)``
-        where ``reusable_features`` holds for these shapes; the flag says whether every row was known. One host
-        sync (the count of rows to compute).
+        where ``reusable_features`` holds for these shapes (which needs CPU); the flag says whether every row
+        was known.
         """
-        a, m, d = obs.shape  # A, M, D
-        same = (obs.view(torch.int32) == known_obs.view(torch.int32)).all(dim=-1)  # [A, M]
-        miss = (~same).nonzero()  # [R, 2] (agent, row), row-major
-        if miss.shape[0] == 0:
-            return known_feat, True
-        ai, mi = miss[:, 0], miss[:, 1]  # [R], [R]
-        counts = torch.bincount(ai, minlength=a)  # [A]
-        p = _bucket(int(counts.max()))
-        pos = torch.arange(ai.shape[0], device=obs.device) - (torch.cumsum(counts, 0) - counts)[ai]  # [R]
-        rows = torch.zeros(a, p, dtype=torch.int64, device=obs.device)  # [A, P]: padding computes row 0
-        rows[ai, pos] = mi
-        sub = self.features(obs.gather(1, rows.unsqueeze(-1).expand(a, p, d)))  # [A, P, N]
-        known_feat[ai, mi] = sub[ai, pos]  # [R, N]
-        return known_feat, False
+        miss = np.empty(obs.shape[:2], dtype=np.bool_)  # [A, M]
+        n = _miss_rows_kernel(_bits(obs), _bits(known_obs), miss)
+        if n:
+            self._fill_missing(obs, known_feat, miss)
+        return known_feat, n == 0
+
+    def features_taken(
+        self, obs: torch.Tensor, chosen_obs: torch.Tensor, feat: torch.Tensor, v: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, bool]:
+        """``features(obs)`` [A, E, N], V [A, E] and whether every row was known, from a look-ahead's features.
+
+        ``feat`` [A, E*K, N] and ``v`` [A, E*K] are the look-ahead's features and values of every successor,
+        ``actions`` [A, E] the chosen ones, ``chosen_obs`` [A, E, D] their observations. Where ``obs`` equals the
+        chosen successor bit for bit its row is taken (V included); the other rows are computed as in
+        ``features_known`` (their V entries are then unset: the caller recomputes V). CPU only (as the reuse).
+        """
+        a, e = obs.shape[0], obs.shape[1]  # A, E
+        out = np.empty((a, e, feat.shape[2]), dtype=np.float32)  # [A, E, N]
+        out_v = np.empty((a, e), dtype=np.float32)  # [A, E]
+        miss = np.empty((a, e), dtype=np.bool_)  # [A, E]
+        k = feat.shape[1] // e  # K
+        act = actions.numpy() if actions.dtype == torch.int64 else actions.to(torch.int64).numpy()  # [A, E]
+        n = _take_rows_kernel(_bits(obs), _bits(chosen_obs), feat.numpy(), v.numpy(), act, k, out, out_v, miss)
+        f_obs = torch.from_numpy(out)  # [A, E, N]
+        if n:
+            self._fill_missing(obs, f_obs, miss)
+        return f_obs, torch.from_numpy(out_v), n == 0
+
+    def _fill_missing(self, obs: torch.Tensor, feat: torch.Tensor, miss: np.ndarray) -> None:
+        """Compute ``features`` of the rows ``miss`` [A, M] of obs [A, M, D] into ``feat`` [A, M, N].
+
+        One padded batch of ``_bucket`` rows per agent (the padding computes row 0), so the batch shapes are the
+        ones ``reusable_features`` probed.
+        """
+        a, _, d = obs.shape  # A, M, D
+        p = _bucket(int(miss.sum(axis=1).max()))
+        rows = np.zeros((a, p), dtype=np.int64)  # [A, P]
+        _pad_rows_kernel(miss, rows)
+        idx = torch.from_numpy(rows)  # [A, P]
+        sub = self.features(obs.gather(1, idx.unsqueeze(-1).expand(a, p, d)))  # [A, P, N]
+        _put_rows_kernel(sub.numpy(), rows, miss, feat.numpy())
 
     def value_from(self, feat: torch.Tensor) -> torch.Tensor:
         """V [A, M] from ``features`` (with the current output weights)."""

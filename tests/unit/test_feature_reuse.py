@@ -37,13 +37,14 @@ def _train(config: str, sets: list[str], reuse: bool, break_model: bool = False)
         pop.env.model = model
     ls = initial_loop_state(pop)
     calls = {"known": 0}
-    orig = pop.value.features_known
+    for name in ("features_known", "features_taken"):  # V(s) from the last s', V(s') from the look-ahead
+        orig = getattr(pop.value, name)
 
-    def counted(*args):
-        calls["known"] += 1
-        return orig(*args)
+        def counted(*args, orig=orig):
+            calls["known"] += 1
+            return orig(*args)
 
-    pop.value.features_known = counted
+        setattr(pop.value, name, counted)
     train_steps(pop, ls)
     return ls, pop, calls["known"]
 
@@ -155,3 +156,35 @@ def test_fused_cpu_features_equal_the_torch_ops(seed):
         z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
         want = torch.softmax(torch.nn.functional.threshold(z, _LOG_H_TINY, -float("inf")), dim=-1)  # [A, M, N]
         assert torch.equal(som.features(x), want)
+
+
+def test_fused_cpu_features_keep_nan_and_inf_rows_like_the_torch_ops():
+    # the fused logits' row minimum is an integer minimum of the clamped bits; a NaN anywhere in a row makes
+    # the row NaN (amin's NaN), a point at infinity gives inf distances: both as the torch ops give them
+    from somtd.som import sq_distances
+    from somtd.som.update import _LOG_H_TINY
+
+    g = torch.Generator().manual_seed(7)
+    som = SomValueMap(
+        torch.rand(2, 12, 3, generator=g),
+        3,
+        4,
+        value_init=torch.zeros(2),
+        sigma=torch.full((2,), 0.5),
+        eta=torch.zeros(2),
+        eta2=torch.full((2,), 0.3),
+        refine=False,
+        soft_width=torch.tensor([0.5, 2.0]),
+    )
+    x = torch.rand(2, 40, 3, generator=g)  # [A, M, D]
+    x[0, 3, 1] = torch.nan
+    x[1, 5] = torch.inf
+    x[1, 6, 0] = -torch.inf
+    x[0, 7] = 1e30  # finite input, inf distances
+    x[1, 8] = som.w[1, 2]  # a zero distance
+    z = sq_distances(x, som.w) * (-0.5 / som.tau.view(-1, 1, 1) ** 2)  # [A, M, N]
+    z -= z.amax(dim=-1, keepdim=True)  # [A, M, N]
+    want = torch.softmax(torch.nn.functional.threshold(z, _LOG_H_TINY, -float("inf")), dim=-1)  # [A, M, N]
+    got = som.features(x)  # [A, M, N]
+    assert bool(got[0, 3].isnan().all()) and bool(got[1, 5].isnan().all())
+    torch.testing.assert_close(got, want, rtol=0, atol=0, equal_nan=True)
