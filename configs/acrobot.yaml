@@ -1,13 +1,14 @@
-# Acrobot (native, Gymnasium's Acrobot-v1) by SOM TD(0) with the env's exact model; map sized from the data.
+# Acrobot (native, Gymnasium's Acrobot-v1) by SOM Sarsa(lambda): model-free, on-policy, replacing eligibility
+# traces over a Q-SOM (a fixed pre-classified map sized from the data, soft readout, Q per neuron and action).
 # Run: somtd-train --config acrobot.yaml         (results: docs/results/control.md; tuning: docs/control.md)
-# Tuned on seeds 0-1 (somtd-sweep --objective eval_return100): a fixed pre-classified map (online.refine:
-# false); eta2 0.3 and soft_width 0.6 were best of {0.3, 0.6, 1} x {0.6, 1}; soft_width 0.3 or 0.45 and gamma 1
-# were worse. Seeds 0-1 were lucky: the held-out seeds score far lower (docs/results/control.md).
-# Round 2 (seeds 0-11): Dyna planning (1 backup batch per step) ends at -500 on every seed, eta2 1.0 and
-# value_init -50 were no better (r2acA); bigger maps were within the seed noise at two to three times the
-# cost (pretrain.sample 8000, 447 neurons: mean -269 on seeds 2-11 against -303 for the shipped 224; 20000,
-# 707 neurons: -250 on seeds 2-5 against -271; r2acB, r2acC). Why its training return falls back:
-# docs/control.md ("Acrobot: why the training return falls back").
+# The paper's SOM TD(0) with the model is acrobot_td0.yaml (the "SOM TD(0)" row of control.md).
+# Tuned on seeds 2-17 (somtd-sweep --objective eval_return100; sweeps in docs/results/control_tuning.json):
+# Sarsa(lambda) beat the shipped TD(0) on the tuning seeds (seeds 2-5: mean -112.8 against -270.6 for TD(0),
+# r2acD; seeds 6-13: -112.2, every seed -96 to -138, r2acE); trace_decay 0.9 beat 0.5 (r2acD) and tied 0.8
+# (seeds 6-9: -108.3 against -109.0, r3acD), 0.95 was worse (r3acA); eta2 1.0 beat 0.3 and 0.6 (r2acD,
+# r2acE); soft_width 0.6 beat 0.5 and 0.8 (r3acA, r3acD); gamma 1 and epsilon 0.02 were worse (r3acC); a
+# 447-neuron map (pretrain.sample 8000) with num_envs 4 was within the seed noise (-104.3 against -112.8 on
+# seeds 2-5, r3acB) at several times the CPU, so the 224-neuron map stays.
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
@@ -18,11 +19,14 @@ env:
   num_envs: 8          # E: parallel envs per agent
 
 agent:
-  learner: td0_model   # one-step look-ahead through env.model(): the successor of each action
+  learner: sarsa       # Sarsa(lambda) on a Q-SOM (somtd.learners.sarsa); no model
   value: som
   gamma: 0.99
   epsilon: 0.0
-  value_init: 0.0      # optimistic under -1 per step: systematic exploration
+  value_init: 0.0      # optimistic under -1 per step: systematic exploration (epsilon 0)
+  sarsa:
+    trace_decay: 0.9   # lambda: traces decay by gamma * 0.9 per step
+    traces: replacing
   som:
     rows: auto         # from the representative states: N ~ 5 sqrt(M), aspect from their spread
     cols: auto
@@ -38,7 +42,7 @@ pretrain:
 online:
   sigma: 0.5
   eta: 0.05
-  eta2: 0.3
+  eta2: 1.0            # the trace step (the 8 envs' steps add up)
   refine: false        # keep the pre-classified map
 
 logging:

@@ -119,18 +119,23 @@ def _budget(cfg) -> list[str]:
     return out
 
 
+SOM_CONFIGS = {"acrobot": "acrobot_td0.yaml"}
+"""SOM rows that read another config than configs/<task>.yaml: acrobot.yaml ships Sarsa(lambda) since issue 14's
+round 3; acrobot_td0.yaml keeps the TD(0) settings the Acrobot SOM cells ran with (the same settings)."""
+
+
 def cell_spec(task: str, value: str) -> tuple[Path, list[str]] | str:
     """(config, overrides) of the (task, value) row's base, or why the value function does not fit the task.
 
-    The SOM rows read the task's own config (configs/<task>.yaml); the tiles rows of a control task read
-    configs/<task>_tiles.yaml with the SOM config's budget (``BUDGET_KEYS``); the gridworld's tiles row is
-    configs/gridworld.yaml with ``agent.value=tiles``; the table fits the gridworld only.
+    The SOM rows read the task's own config (configs/<task>.yaml, or ``SOM_CONFIGS``); the tiles rows of a
+    control task read configs/<task>_tiles.yaml with the SOM config's budget (``BUDGET_KEYS``); the gridworld's
+    tiles row is configs/gridworld.yaml with ``agent.value=tiles``; the table fits the gridworld only.
     """
     from somtd.config import load_config
 
     base = ROOT / "configs" / f"{task}.yaml"
     if value == "som":
-        return base, []
+        return ROOT / "configs" / SOM_CONFIGS.get(task, f"{task}.yaml"), []
     if task == "gridworld":
         if value == "table":
             return ROOT / "configs" / "gridworld_table.yaml", []
@@ -447,15 +452,17 @@ def _settings(text: str) -> dict:
 
 
 def _stale(c: dict) -> bool:
-    """Whether a cell ran on a config whose settings have changed since (comment edits do not count; cells
-    from before blobs were recorded: no). A blob git no longer has counts as changed unless it is the same."""
+    """Whether a cell ran on settings other than those of the config its row reads now (``cell_spec``; comment
+    edits do not count; cells from before blobs were recorded: no). A blob git no longer has counts as changed."""
     blob = c.get("config_blob")
-    if not blob or blob == _blob(c["config"]):
+    spec = cell_spec(c["task"], c["value"])
+    now = str(spec[0].relative_to(ROOT)) if isinstance(spec, tuple) else c["config"]
+    if not blob or blob == _blob(now):
         return False
     old = subprocess.run(["git", "cat-file", "blob", blob], cwd=ROOT, capture_output=True, text=True)
     if old.returncode != 0:
         return True
-    return _settings(old.stdout) != _settings((ROOT / c["config"]).read_text())
+    return _settings(old.stdout) != _settings((ROOT / now).read_text())
 
 
 def _fair(c: dict) -> bool:
@@ -744,7 +751,9 @@ def grid_section(g: dict) -> list[str]:
         lines += ["Cells that did not run:", "", *notes, ""]
     lines += [
         "*n/a*: a look-up table needs discrete states, which the control tasks do not have. Base configs: "
-        "SOM rows `configs/<task>.yaml` (MountainCar, CartPole, Acrobot, gridworld), tiles rows "
+        "SOM rows `configs/<task>.yaml` (MountainCar, CartPole, gridworld; Acrobot `configs/acrobot_td0.yaml`, "
+        "the TD(0) settings acrobot.yaml had when these cells ran: acrobot.yaml ships Sarsa(lambda) since, "
+        "[control.md](control.md)), tiles rows "
         "`configs/<task>_tiles.yaml` with the SOM config's budget (`steps`, `episodes`, `env.num_envs`, "
         "`env.max_steps`, `logging.eval_episodes`), the gridworld's tiles row `configs/gridworld.yaml` with "
         "`agent.value=tiles agent.tiles.per_dim=17` (its cells come out equal to the table's: at 17 tiles per "

@@ -103,12 +103,12 @@ def test_mountaincar_som_td0_climbs():
 
 @pytest.mark.slow
 def test_acrobot_som_td0_swings_up():
-    """configs/acrobot.yaml, 10,000 steps (a fifth of its budget), 3 agents, 10 greedy episodes each.
+    """configs/acrobot_td0.yaml, 10,000 steps (a fifth of its budget), 3 agents, 10 greedy episodes each.
 
     Measured (2026-12-15, this test's setting): greedy means -300.9, -262.5, -448.7 (mean -337.4). A random
     policy scores about -480 (Gymnasium's figure; most of its episodes hit the 500-step cap).
     """
-    pop, _ = _train("acrobot.yaml", "steps=10000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    pop, _ = _train("acrobot_td0.yaml", "steps=10000", "agents=3", "logging.eval_episodes=10", base=LEARN)
     means = _eval_means(pop)
     assert sum(means) / 3 > -380 and max(means) > -300
 
