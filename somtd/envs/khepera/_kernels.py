@@ -36,6 +36,73 @@ def _remainder(a, b):
     return mod
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _pose_hits(q, x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg_ids, seg_sensor, circ_off,
+               circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, out, col0):  # fmt: skip
+    """Pose q's first hits into ``out`` [J, *] columns col0 + k (inf where nothing); False if it has no candidate.
+
+    The arithmetic of ``ArenaGeometry._first_hits_numpy``, per (pose, sensor, candidate) triple and ray.
+    """
+    jj = dirs.shape[1]
+    twopi = 2.0 * math.pi
+    hb = min(np.int64(_remainder(th[q], twopi) * bin_scale), nbin - 1)
+    ix = min(max(np.int64(x[q] * inv_cell), 0), gnx - 1)
+    iy = min(max(np.int64(y[q] * inv_cell), 0), gny - 1)
+    key = (iy * gnx + ix) * nbin + hb
+    if seg_off[key] == seg_off[key + 1] and circ_off[key] == circ_off[key + 1]:
+        return False
+    cq, sq, xq, yq = c[q], s[q], x[q], y[q]
+    for e in range(seg_off[key], seg_off[key + 1]):
+        k = seg_sensor[e]
+        p = seg_ids[e]
+        ox, oy = org[0, k], org[1, k]
+        nx, ny, cn = seg_tab[0, p], seg_tab[1, p], seg_tab[2, p]
+        tx, ty, ct, ln = seg_tab[3, p], seg_tab[4, p], seg_tab[5, p], seg_tab[6, p]
+        nbx = cq * nx + sq * ny  # edge normal, body frame
+        nby = cq * ny - sq * nx
+        tbx = cq * tx + sq * ty  # edge tangent, body frame
+        tby = cq * ty - sq * tx
+        dn = ox * nbx + oy * nby - (cn - (nx * xq + ny * yq))  # origin's height over the edge
+        if not dn >= 0.0:
+            continue  # one-sided: behind the edge never hits (numpy: nan, never ok)
+        da = ox * tbx + oy * tby - (ct - (tx * xq + ty * yq))  # origin's place along it
+        col = col0 + k
+        for j in range(jj):
+            ux, uy = dirs[0, j, k], dirs[1, j, k]
+            un = ux * nbx
+            un += uy * nby
+            tt = -(dn / un)  # distance to the edge's line
+            along = ux * tbx
+            along += uy * tby
+            along *= tt
+            along += da
+            if tt >= 0.0 and along >= 0.0 and along <= ln and tt < out[j, col]:
+                out[j, col] = tt
+    for e in range(circ_off[key], circ_off[key + 1]):
+        k = circ_sensor[e]
+        p = circ_ids[e]
+        ox, oy = org[0, k], org[1, k]
+        dx0 = circ_tab[0, p] - xq
+        dy0 = circ_tab[1, p] - yq
+        dx = ox - (cq * dx0 + sq * dy0)  # ray origin minus centre, body frame
+        dy = oy - (cq * dy0 - sq * dx0)
+        cc = dx * dx + dy * dy - circ_tab[2, p]
+        if not cc >= 0.0:
+            continue  # from inside: no hit
+        col = col0 + k
+        for j in range(jj):
+            b = dirs[0, j, k] * dx
+            b += dirs[1, j, k] * dy
+            disc = b * b
+            disc -= cc
+            if not disc >= 0.0:
+                continue  # numpy: sqrt gives nan, never ok
+            tt = -(math.sqrt(disc) + b)  # the entry point
+            if tt >= 0.0 and tt < out[j, col]:
+                out[j, col] = tt
+    return True
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def first_hits(x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg_ids, seg_sensor, circ_off,
                circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, out):  # fmt: skip
@@ -45,88 +112,41 @@ def first_hits(x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg
     key is ``ArenaGeometry._pose_keys``' (``bin_scale`` = bins / 2 pi, ``inv_cell`` = 1 / cell, a grid of
     ``gnx`` x ``gny`` cells); ``*_off`` [n_keys + 1], ``*_ids`` [nnz], ``*_sensor`` [nnz] the ``_PoseCSR``
     tables of the segments and circles; ``seg_tab`` [7, S+1], ``circ_tab`` [3, C] the packed primitives,
-    ``org`` [2, K] the sensor origins, ``dirs`` [2, J, K] the ray directions (body frame). The arithmetic of
-    ``ArenaGeometry._first_hits_numpy``, per triple and ray.
+    ``org`` [2, K] the sensor origins, ``dirs`` [2, J, K] the ray directions (body frame).
     """
-    jj = dirs.shape[1]
     kk = org.shape[1]
-    twopi = 2.0 * math.pi
     for q in range(x.shape[0]):
-        hb = min(np.int64(_remainder(th[q], twopi) * bin_scale), nbin - 1)
-        ix = min(max(np.int64(x[q] * inv_cell), 0), gnx - 1)
-        iy = min(max(np.int64(y[q] * inv_cell), 0), gny - 1)
-        key = (iy * gnx + ix) * nbin + hb
-        cq, sq, xq, yq = c[q], s[q], x[q], y[q]
-        for e in range(seg_off[key], seg_off[key + 1]):
-            k = seg_sensor[e]
-            p = seg_ids[e]
-            ox, oy = org[0, k], org[1, k]
-            nx, ny, cn = seg_tab[0, p], seg_tab[1, p], seg_tab[2, p]
-            tx, ty, ct, ln = seg_tab[3, p], seg_tab[4, p], seg_tab[5, p], seg_tab[6, p]
-            nbx = cq * nx + sq * ny  # edge normal, body frame
-            nby = cq * ny - sq * nx
-            tbx = cq * tx + sq * ty  # edge tangent, body frame
-            tby = cq * ty - sq * tx
-            dn = ox * nbx + oy * nby - (cn - (nx * xq + ny * yq))  # origin's height over the edge
-            if not dn >= 0.0:
-                continue  # one-sided: behind the edge never hits (numpy: nan, never ok)
-            da = ox * tbx + oy * tby - (ct - (tx * xq + ty * yq))  # origin's place along it
-            col = q * kk + k
-            for j in range(jj):
-                ux, uy = dirs[0, j, k], dirs[1, j, k]
-                un = ux * nbx
-                un += uy * nby
-                tt = -(dn / un)  # distance to the edge's line
-                along = ux * tbx
-                along += uy * tby
-                along *= tt
-                along += da
-                if tt >= 0.0 and along >= 0.0 and along <= ln and tt < out[j, col]:
-                    out[j, col] = tt
-        for e in range(circ_off[key], circ_off[key + 1]):
-            k = circ_sensor[e]
-            p = circ_ids[e]
-            ox, oy = org[0, k], org[1, k]
-            dx0 = circ_tab[0, p] - xq
-            dy0 = circ_tab[1, p] - yq
-            dx = ox - (cq * dx0 + sq * dy0)  # ray origin minus centre, body frame
-            dy = oy - (cq * dy0 - sq * dx0)
-            cc = dx * dx + dy * dy - circ_tab[2, p]
-            if not cc >= 0.0:
-                continue  # from inside: no hit
-            col = q * kk + k
-            for j in range(jj):
-                b = dirs[0, j, k] * dx
-                b += dirs[1, j, k] * dy
-                disc = b * b
-                disc -= cc
-                if not disc >= 0.0:
-                    continue  # numpy: sqrt gives nan, never ok
-                tt = -(math.sqrt(disc) + b)  # the entry point
-                if tt >= 0.0 and tt < out[j, col]:
-                    out[j, col] = tt
+        _pose_hits(q, x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg_ids, seg_sensor, circ_off,
+                   circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, out, q * kk)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def linear_readings(hits, lim, scale, top, inv_j, vals):
-    """Readings ``vals`` [Q*K] = mean over j of clip((lim[j, k] - hits[j, q*K + k]) * scale, 0, top).
+def linear_values(x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg_ids, seg_sensor, circ_off,
+                  circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, lim, scale, top, inv_j, vals):  # fmt: skip
+    """Readings ``vals`` [Q, K] (zeros from the caller) for ``sensor_exponent == 1``, pose by pose.
 
-    ``hits`` [J, Q*K], ``lim`` [J, K]: ``sensor_values``' numpy arithmetic for ``sensor_exponent == 1`` (the
-    sum over rays in order from ray 0, then times ``inv_j``).
+    ``first_hits``' arguments, then ``lim`` [J, K] (rim + range), ``scale`` (1023 / range), ``top`` (1023) and
+    ``inv_j`` (1 / J): ``sensor_values``' numpy arithmetic, mean over j of clip((lim - hit) * scale, 0, top)
+    summed from ray 0. A pose with no candidate keeps its zeros (the numpy value of rays hitting nothing:
+    clip(-inf) = 0, summed and scaled).
     """
-    jj, qk = hits.shape
-    kk = lim.shape[1]
-    for i in range(qk):
-        k = i % kk
-        acc = 0.0
-        for j in range(jj):
-            v = (lim[j, k] - hits[j, i]) * scale
-            if v < 0.0:
-                v = 0.0
-            elif v > top:
-                v = top
-            acc = v if j == 0 else acc + v
-        vals[i] = acc * inv_j
+    jj, kk = dirs.shape[1], org.shape[1]
+    buf = np.empty((jj, kk))  # [J, K] one pose's hits
+    for q in range(x.shape[0]):
+        buf[:] = np.inf
+        if not _pose_hits(q, x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg_ids, seg_sensor,
+                          circ_off, circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, buf, 0):  # fmt: skip
+            continue
+        for k in range(kk):
+            acc = 0.0
+            for j in range(jj):
+                v = (lim[j, k] - buf[j, k]) * scale
+                if v < 0.0:
+                    v = 0.0
+                elif v > top:
+                    v = top
+                acc = v if j == 0 else acc + v
+            vals[q, k] = acc * inv_j
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -246,3 +266,51 @@ def push_out(p, iterations, r, width, height, inv_cell, nx, ny, box_off, box_ids
             py += uy
         p[q, 0] = min(max(px, r), width - r)
         p[q, 1] = min(max(py, r), height - r)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def drive_rows(pose, c, s, actions, v_act, worlds, offsets, rob_rows, ctrl_rows, chord0, arr):
+    """Write the bulk-access rows ``arr`` [NB, 6] of one agent's simulated worlds ``worlds`` [Ea].
+
+    ``PhysicsWorlds.step``'s numpy writes: robot and control body at the world-offset centre (``pose`` [E, 3] +
+    ``offsets`` [E, 2]), angles and velocities 0, the control body's velocity the first chord: ``chord0``
+    [Ea, 2] where given (arcs), else v cos, v sin of the heading (``c``/``s`` [E], v = ``v_act``[actions]).
+    """
+    own = chord0.shape[0] == 0
+    for i in range(worlds.shape[0]):
+        e = worlds[i]
+        gx = pose[e, 0] + offsets[e, 0]
+        gy = pose[e, 1] + offsets[e, 1]
+        r = rob_rows[e]
+        arr[r, 0], arr[r, 1] = gx, gy
+        arr[r, 2], arr[r, 3], arr[r, 4], arr[r, 5] = 0.0, 0.0, 0.0, 0.0
+        r = ctrl_rows[e]
+        arr[r, 0], arr[r, 1] = gx, gy
+        arr[r, 2], arr[r, 5] = 0.0, 0.0
+        if own:
+            v = v_act[actions[e]]
+            arr[r, 3], arr[r, 4] = v * c[e], v * s[e]
+        else:
+            arr[r, 3], arr[r, 4] = chord0[i, 0], chord0[i, 1]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def take_moved(res, worlds, offsets, rob_rows, snap, out, kinematic):
+    """Read back one agent's simulated robots from the positions ``res`` [NB, 2]: ``PhysicsWorlds.step``'s rule.
+
+    A robot whose pymunk centre (minus its world offset) differs from the kinematic one in ``out`` [E, 3] by
+    more than ``snap`` in x or y takes it, and ``kinematic`` [E] turns False (numpy's max over the two gaps:
+    a nan gap never moves it).
+    """
+    for i in range(worlds.shape[0]):
+        e = worlds[i]
+        r = rob_rows[e]
+        gx = res[r, 0] - offsets[e, 0]
+        gy = res[r, 1] - offsets[e, 1]
+        d0 = abs(gx - out[e, 0])
+        d1 = abs(gy - out[e, 1])
+        if d0 != d0 or d1 != d1:
+            continue
+        if max(d0, d1) > snap:
+            out[e, 0], out[e, 1] = gx, gy
+            kinematic[e] = False

@@ -442,13 +442,19 @@ class ArenaGeometry:
         """Noise-free IR readings [Q, K] in [0, 1023] at poses [Q, 3]: mean over each sensor's rays."""
         q = pose.shape[0]
         kk, jj = self.rays.t_rim.shape
-        hits = self._first_hits(pose)  # [J, Q*K]
         if self.params.sensor_exponent == 1.0 and self.use_kernels:
-            vals = np.empty(q * kk)  # [Q*K]
-            _kernels.linear_readings(
-                hits, self._len_jk, SENSOR_MAX / self.params.sensor_range, SENSOR_MAX, 1.0 / jj, vals
-            )
-            return vals.reshape(q, kk)  # [Q, K]: the numpy branch's floats
+            vals = np.zeros((q, kk))  # [Q, K]
+            th = pose[:, 2]  # [Q]
+            c, s = np.cos(th), np.sin(th)  # [Q] by numpy, as in the numpy path
+            rs, rc, nbin = self.ray_seg, self.ray_circ, self.params.heading_bins
+            _kernels.linear_values(
+                np.ascontiguousarray(pose[:, 0]), np.ascontiguousarray(pose[:, 1]), np.ascontiguousarray(th), c, s,
+                nbin / (2.0 * math.pi), nbin, 1.0 / self.cell, self.nx, self.ny, rs.offsets, rs.ids, rs.sensor,
+                rc.offsets, rc.ids, rc.sensor, self._seg_tab, self._circ_tab, self._org, self._dir, self._len_jk,
+                SENSOR_MAX / self.params.sensor_range, SENSOR_MAX, 1.0 / jj, vals,
+            )  # fmt: skip
+            return vals  # [Q, K]: the numpy branch's floats, one pass per pose
+        hits = self._first_hits(pose)  # [J, Q*K]
         if self.params.sensor_exponent == 1.0:
             # 1023 (1 - (t - t_rim) / range), clipped to [0, 1023]: beyond the cast length (or inf) gives 0
             np.subtract(self._lim_jk, hits.reshape(jj, q, kk), out=hits.reshape(jj, q, kk))  # [J, Q, K]

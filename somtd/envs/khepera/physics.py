@@ -73,6 +73,7 @@ import pymunk
 import pymunk.batch as pb
 from pymunk._chipmunk_cffi import lib as _lib
 
+from somtd.envs.khepera import _kernels
 from somtd.envs.khepera.arena import Arena
 from somtd.envs.khepera.robot import KheperaParams, action_deltas, action_poses, kinematic_pose
 
@@ -88,6 +89,7 @@ WORLD_GAP = 1.0
 _BF = pb.BodyFields
 _FIELDS = _BF.POSITION | _BF.ANGLE | _BF.VELOCITY | _BF.ANGULAR_VELOCITY
 _VEL_FIELDS = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
+_NO_CHORD = np.zeros((0, 2))  # [0, 2]: drive_rows computes the chord itself
 
 
 def add_static_arena(space: pymunk.Space, arena: Arena, offset: tuple[float, float]) -> None:
@@ -148,6 +150,8 @@ class PhysicsWorlds:
         self._get_buf = pb.Buffer()
         self.query_filter = pymunk.ShapeFilter(mask=CAT_STATIC)
         self.deltas = action_deltas(params)  # [K, 3]
+        self._twist = params.action_twist()  # [K], [K] linear and angular speed of each action
+        self._arcs = bool(np.any((self._twist[0] != 0.0) & (self._twist[1] != 0.0)))  # some action drives an arc
         p = params
         moment = pymunk.moment_for_circle(p.mass, 0.0, p.body_radius)
         max_force = p.drive_force()
@@ -228,35 +232,36 @@ class PhysicsWorlds:
         p = self.params
         n = p.physics_substeps
         dt = p.step_duration / n
-        out = action_poses(pose, self.deltas, actions)  # [A, E, 3] kinematic successor of every world
+        pose = np.ascontiguousarray(pose, dtype=np.float64)  # [A, E, 3]
+        act = np.ascontiguousarray(actions, dtype=np.int64)  # [A, E]
+        c_all, s_all = np.cos(pose[..., 2]), np.sin(pose[..., 2])  # [A, E] each (numpy's, as everywhere)
+        out = action_poses(pose, self.deltas, act, (c_all, s_all))  # [A, E, 3] kinematic successor of every world
         kinematic = np.ones(actions.shape, dtype=bool)  # [A, E]
         if active is None:
             active = np.ones(actions.shape, dtype=bool)  # [A, E]
-        v_act, w_act = p.action_twist()  # [K], [K]
+        v_act, w_act = self._twist  # [K], [K]
         for a, space in enumerate(self.spaces):
             self._sync_joints(a, active[a])
             worlds = np.flatnonzero(active[a])  # [Ea]
             if worlds.shape[0] == 0:
                 continue  # nothing to simulate: the parked robots need no step
-            rr, cr = self._rob_rows[a][worlds], self._ctrl_rows[a][worlds]  # [Ea], [Ea]
             arr, sbuf = self._arr[a], self._buf[a]
-            pw = pose[a, worlds]  # [Ea, 3]
-            v = v_act[actions[a, worlds]]  # [Ea]
-            w = w_act[actions[a, worlds]]  # [Ea]
-            arcs = bool(np.any((v != 0.0) & (w != 0.0)))
+            arcs = False
+            if self._arcs:
+                pw = pose[a, worlds]  # [Ea, 3]
+                v = v_act[act[a, worlds]]  # [Ea]
+                w = w_act[act[a, worlds]]  # [Ea]
+                arcs = bool(np.any((v != 0.0) & (w != 0.0)))
             if arcs:  # chord velocities of the exact arc, per substep
                 path = np.stack([kinematic_pose(pw, v, w, i * dt) for i in range(n + 1)])  # [n+1, Ea, 3]
                 chord = (path[1:, :, :2] - path[:-1, :, :2]) / dt  # [n, Ea, 2]
-            else:
-                c, s = np.cos(pw[:, 2]), np.sin(pw[:, 2])  # [Ea]
-                chord = np.stack([v * c, v * s], axis=-1)[None]  # [1, Ea, 2]
-            gx = pw[:, 0] + self.offsets[worlds, 0]  # [Ea]
-            gy = pw[:, 1] + self.offsets[worlds, 1]  # [Ea]
-            arr[rr, 0], arr[rr, 1] = gx, gy  # the robot's angle stays 0 in pymunk: the heading is kinematic
-            arr[rr, 2:6] = 0.0
-            arr[cr, 0], arr[cr, 1] = gx, gy
-            arr[cr, 2:6] = 0.0
-            arr[cr, 3], arr[cr, 4] = chord[0, :, 0], chord[0, :, 1]
+                cr = self._ctrl_rows[a][worlds]  # [Ea]
+            # robot and control body at the world's centre (the robot's angle stays 0 in pymunk: the heading is
+            # kinematic), velocities 0 but the control body's first chord (v cos, v sin of the heading without arcs)
+            _kernels.drive_rows(
+                pose[a], c_all[a], s_all[a], act[a], v_act, worlds, self.offsets, self._rob_rows[a],
+                self._ctrl_rows[a], np.ascontiguousarray(chord[0]) if arcs else _NO_CHORD, arr,
+            )  # fmt: skip
             pb.set_space_bodies(space, _FIELDS, sbuf)
             space.step(dt)  # priming: the robot (velocity 0) stays put; joints + contacts are solved
             for i in range(n):
@@ -275,12 +280,9 @@ class PhysicsWorlds:
             self._get_buf.clear()
             pb.get_space_bodies(space, pb.BodyFields.POSITION, self._get_buf)
             res = np.frombuffer(self._get_buf.float_buf(), dtype=np.float64).reshape(-1, 2)  # [NB, 2]
-            got = np.stack(
-                [res[rr, 0] - self.offsets[worlds, 0], res[rr, 1] - self.offsets[worlds, 1]], axis=1
-            )  # [Ea, 2]
-            moved = np.abs(got - out[a, worlds, :2]).max(axis=1) > SNAP  # [Ea] the physics did something
-            out[a, worlds[moved], :2] = got[moved]  # (the heading stays the exact kinematic one)
-            kinematic[a, worlds[moved]] = False
+            # a robot the physics moved off the kinematic pose (beyond SNAP) takes pymunk's centre; the heading
+            # stays the exact kinematic one
+            _kernels.take_moved(res, worlds, self.offsets, self._rob_rows[a], SNAP, out[a], kinematic[a])
         return out, kinematic  # [A, E, 3], [A, E]
 
     def reference_ray_hits(self, agent: int, world: int, pose: np.ndarray, rays) -> np.ndarray:

@@ -113,15 +113,24 @@ def apply_deltas(pose: np.ndarray, deltas: np.ndarray) -> np.ndarray:
     return out  # [..., 3]
 
 
-def action_poses(pose: np.ndarray, deltas: np.ndarray, actions: np.ndarray | None = None) -> np.ndarray:
+def action_poses(
+    pose: np.ndarray,
+    deltas: np.ndarray,
+    actions: np.ndarray | None = None,
+    cos_sin: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """Kinematic successors of poses [..., 3] under the body-frame moves ``deltas`` [K, 3], in one numba pass.
 
     Without ``actions``: every action, [..., K, 3] (``apply_deltas(pose[..., None, :], deltas)``); with
     ``actions`` [...] (ints): the chosen one, [..., 3] (``apply_deltas(pose, deltas[actions])``). The same
-    floats as ``apply_deltas`` (``_kernels.pose_table`` / ``pose_actions``; cos/sin still by numpy).
+    floats as ``apply_deltas`` (``_kernels.pose_table`` / ``pose_actions``; cos/sin still by numpy, or
+    ``cos_sin`` [...] each: numpy's cos and sin of ``pose[..., 2]`` already computed).
     """
     flat = pose.reshape(-1, 3)  # [M, 3]
-    c, s = np.cos(flat[:, 2]), np.sin(flat[:, 2])  # [M] each
+    if cos_sin is None:
+        c, s = np.cos(flat[:, 2]), np.sin(flat[:, 2])  # [M] each
+    else:
+        c, s = (np.ascontiguousarray(v, dtype=np.float64).reshape(-1) for v in cos_sin)  # [M] each
     flat = np.ascontiguousarray(flat, dtype=np.float64)  # [M, 3]
     d = np.ascontiguousarray(deltas, dtype=np.float64)  # [K, 3]
     if actions is None:
