@@ -14,7 +14,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+import numpy as np
 import torch
+from numba import njit
 
 from somtd.population import Population
 from somtd.run.faults import fault_point
@@ -249,15 +251,9 @@ def train_steps(
         ls.agent_steps += running.long() * e  # [A]
         hist.append(ls.agent_steps.clone())  # [A]
         ls.td_abs_sum += td.abs().sum(dim=1)  # [A]
-        ls.ep_return += res.reward  # [A, E]
-        ls.ep_length += 1  # [A, E]
-        if "collision" in res.info:
-            ls.ep_collisions += res.info["collision"].to(ls.ep_collisions.dtype)  # [A, E]
-        if "distance" in res.info:
-            ls.ep_distance += res.info["distance"].to(ls.ep_distance.dtype)  # [A, E]
-        done = res.terminated | res.truncated  # [A, E]
+        done, any_done = _accumulate(ls, res)  # [A, E]
         ls.step += 1
-        if bool(done.any()):
+        if any_done:
             apply_failures()
             open_budget = torch.where(running, budget, ls.episodes_done)  # [A]: no rows for agents already done
             new_rows = _finish_episodes(ls, done, open_budget)
@@ -269,6 +265,47 @@ def train_steps(
             on_step_end(ls)
     apply_failures()
     return ls
+
+
+@njit(cache=True, nogil=True)
+def _accumulate_kernel(ret, length, reward, terminated, truncated, done) -> int:  # noqa: ANN001
+    """``_accumulate``'s CPU pass over the A*E envs (flat arrays): the same float32 additions; finished count."""
+    n = 0
+    for i in range(ret.shape[0]):
+        ret[i] = ret[i] + reward[i]
+        length[i] += 1
+        d = terminated[i] or truncated[i]
+        done[i] = d
+        n += d
+    return n
+
+
+def _accumulate(ls: LoopState, res: Any) -> tuple[torch.Tensor, bool]:
+    """Add a step to the running episodes (return, length, Khepera's collisions and distance); (done [A, E], any).
+
+    On CPU with float32 returns and rewards one numba pass (float32 adds are exact: the torch ops' floats) that
+    also counts the finished envs; elsewhere the torch ops.
+    """
+    flat = (ls.ep_return, ls.ep_length, res.reward, res.terminated, res.truncated)
+    if all(t.device.type == "cpu" and t.is_contiguous() for t in flat) and (
+        ls.ep_return.dtype == res.reward.dtype == torch.float32
+        and ls.ep_length.dtype == torch.int64
+        and res.terminated.dtype == res.truncated.dtype == torch.bool
+        and res.reward.shape == ls.ep_return.shape == res.terminated.shape == res.truncated.shape
+    ):
+        done_np = np.empty(ls.ep_return.numel(), dtype=np.bool_)  # [A*E]
+        n = _accumulate_kernel(*(t.view(-1).numpy() for t in flat), done_np)
+        done = torch.from_numpy(done_np).view(ls.ep_return.shape)  # [A, E]
+    else:
+        ls.ep_return += res.reward  # [A, E]
+        ls.ep_length += 1  # [A, E]
+        done = res.terminated | res.truncated  # [A, E]
+        n = -1
+    if "collision" in res.info:
+        ls.ep_collisions += res.info["collision"].to(ls.ep_collisions.dtype)  # [A, E]
+    if "distance" in res.info:
+        ls.ep_distance += res.info["distance"].to(ls.ep_distance.dtype)  # [A, E]
+    return done, (n > 0 if n >= 0 else bool(done.any()))
 
 
 def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
@@ -288,25 +325,26 @@ def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
 
 def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) -> list[EpisodeRow]:
     """Record finished episodes (completion order: by agent, then env index) and reset their accumulators."""
-    idx = done.nonzero().tolist()  # [[a, e], ...] row-major
-    ret = ls.ep_return.tolist()
-    length = ls.ep_length.tolist()
-    col = ls.ep_collisions.tolist()
-    dist = ls.ep_distance.tolist()
+    pos = done.view(-1).nonzero().view(-1)  # [R] flat indices a * E + e, row-major
+    e_n = int(done.shape[1])  # E
+    idx = [divmod(i, e_n) for i in pos.tolist()]  # [(a, e), ...]
+    ret = ls.ep_return.view(-1).index_select(0, pos).tolist()  # [R]: only the finished envs' values
+    length = ls.ep_length.view(-1).index_select(0, pos).tolist()
+    col = ls.ep_collisions.view(-1).index_select(0, pos).tolist()
+    dist = ls.ep_distance.view(-1).index_select(0, pos).tolist()
     steps = ls.agent_steps.tolist() if ls.agent_steps is not None else [0] * int(done.shape[0])
     new_rows = []
-    for a, e in idx:
-        if int(ls.episodes_done[a]) >= int(budget[a]):
+    count, cap = ls.episodes_done.tolist(), budget.tolist()  # [A] each
+    for j, (a, e) in enumerate(idx):
+        if count[a] >= cap[a]:
             continue
-        ls.episodes_done[a] += 1
-        row = EpisodeRow(a, e, int(ls.episodes_done[a]), ret[a][e], length[a][e], col[a][e], round(dist[a][e], 6))
-        new_rows.append(row)
+        count[a] += 1
+        new_rows.append(EpisodeRow(a, e, count[a], ret[j], length[j], col[j], round(dist[j], 6)))
         ls.row_steps.append(steps[a])
+    ls.episodes_done.copy_(torch.tensor(count, dtype=ls.episodes_done.dtype))  # [A]
     ls.rows.extend(new_rows)
-    ls.ep_return[done] = 0.0
-    ls.ep_length[done] = 0
-    ls.ep_collisions[done] = 0.0
-    ls.ep_distance[done] = 0.0
+    for t in (ls.ep_return, ls.ep_length, ls.ep_collisions, ls.ep_distance):
+        t.masked_fill_(done, 0)  # [A, E]
     return new_rows
 
 

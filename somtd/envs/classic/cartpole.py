@@ -94,6 +94,22 @@ class CartPole(ClassicControlEnv):
             theta_dot + TAU * thetaacc,  # [...]
         )
 
+    def _cos_sin(self, s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The cosines and sines [A*E] of the pole angles of state ``s`` [A, E, 4], as the torch path has them.
+
+        The last pair is kept for the same tensor at the same version: the training loop's ``model`` and
+        ``step`` of one state share it (the same floats; one pair of vectorised calls per step instead of two).
+        """
+        key = (id(s), s._version, s.data_ptr())
+        kept = getattr(self, "_trig", None)
+        if kept is not None and kept[0] == key and kept[1] is s:
+            return kept[2], kept[3]
+        theta = s.unbind(-1)[2]  # [A, E], the view the torch path takes cos/sin of
+        cos_t = torch.cos(theta).reshape(-1)  # [A*E]
+        sin_t = torch.sin(theta).reshape(-1)  # [A*E]
+        self._trig = (key, s, cos_t, sin_t)
+        return cos_t, sin_t
+
     def step(self, state: ClassicState, actions: torch.Tensor) -> StepResult:
         """``ClassicControlEnv.step``; on CPU with integer actions one fused pass (``kernels.cartpole_step``).
 
@@ -102,9 +118,7 @@ class CartPole(ClassicControlEnv):
         """
         if self.device.type != "cpu" or actions.dtype not in (torch.int64, torch.int32) or self.state_dim != 4:
             return super().step(state, actions)
-        theta = state.s.unbind(-1)[2]  # [A, E], the view the torch path takes cos/sin of
-        cos_t = torch.cos(theta).reshape(-1)  # [A*E]
-        sin_t = torch.sin(theta).reshape(-1)  # [A*E]
+        cos_t, sin_t = self._cos_sin(state.s)  # [A*E] each
         a_n, e_n = state.t.shape
         s_cm = state.s.movedim(-1, 0).reshape(4, -1)  # [n, A*E] (a view when component-major)
         f64 = {"dtype": torch.float64}
@@ -150,9 +164,7 @@ class CartPole(ClassicControlEnv):
         """``ClassicControlEnv.model``; on CPU one fused pass (``kernels.cartpole_model``), the same floats."""
         if self.device.type != "cpu" or self.num_actions != 2:
             return super().model(state)
-        theta = state.s.unbind(-1)[2]  # [A, E]
-        cos_t = torch.cos(theta).reshape(-1)  # [A*E]
-        sin_t = torch.sin(theta).reshape(-1)  # [A*E]
+        cos_t, sin_t = self._cos_sin(state.s)  # [A*E] each
         a_n, e_n = state.s.shape[:-1]
         next_obs = torch.empty((a_n, e_n, 2, 4), dtype=torch.float32)  # [A, E, K, D]
         term = torch.empty((a_n, e_n, 2), dtype=torch.bool)  # [A, E, K]
