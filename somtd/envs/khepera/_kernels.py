@@ -76,8 +76,10 @@ def _pose_hits(q, x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, 
             along += uy * tby
             along *= tt
             along += da
-            if tt >= 0.0 and along >= 0.0 and along <= ln and tt < out[j, col]:
-                out[j, col] = tt
+            ok = (tt >= 0.0) & (along >= 0.0) & (along <= ln)  # no short-circuit: selects, not branches
+            v = tt if ok else np.inf
+            o = out[j, col]
+            out[j, col] = v if v < o else o
     for e in range(circ_off[key], circ_off[key + 1]):
         k = circ_sensor[e]
         p = circ_ids[e]
@@ -98,8 +100,9 @@ def _pose_hits(q, x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, 
             if not disc >= 0.0:
                 continue  # numpy: sqrt gives nan, never ok
             tt = -(math.sqrt(disc) + b)  # the entry point
-            if tt >= 0.0 and tt < out[j, col]:
-                out[j, col] = tt
+            v = tt if tt >= 0.0 else np.inf
+            o = out[j, col]
+            out[j, col] = v if v < o else o
     return True
 
 
@@ -133,7 +136,9 @@ def linear_values(x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, 
     jj, kk = dirs.shape[1], org.shape[1]
     buf = np.empty((jj, kk))  # [J, K] one pose's hits
     for q in range(x.shape[0]):
-        buf[:] = np.inf
+        for j in range(jj):  # (a loop: numba's slice fill cost more than the casting)
+            for k in range(kk):
+                buf[j, k] = np.inf
         if not _pose_hits(q, x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, seg_ids, seg_sensor,
                           circ_off, circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, buf, 0):  # fmt: skip
             continue
