@@ -81,6 +81,17 @@ def _explore_kernel(q, valid, eps, seeds, key, mode, out):  # noqa: PLR0912 - on
             out[a, e] = bi
 
 
+@njit(cache=True, nogil=True)
+def _targets_kernel(reward, v_next, terminated, truncated, gamma, boot_truncated, y):  # noqa: ANN001
+    """``TD0Model.targets``' torch ops in one pass over [A, E] float32: r + gamma * (V(s') or 0), in their order."""
+    zero = np.float32(0.0)
+    for a in range(y.shape[0]):
+        g = gamma[a]
+        for e in range(y.shape[1]):
+            boot = not terminated[a, e] and (boot_truncated or not truncated[a, e])
+            y[a, e] = reward[a, e] + g * (v_next[a, e] if boot else zero)
+
+
 _FUSED_EXPLORE = True
 """Whether ``epsilon_greedy`` runs ``_explore_kernel`` on CPU (private switch: off gives the torch ops, for the
 paired benchmark and the tests)."""
@@ -241,6 +252,15 @@ class TD0Model(LearnerBase):
         """
         if v_next is None:
             v_next = self.value.value(result.next_obs)  # [A, E]
+        parts = (result.reward, v_next, self.gamma)
+        if all(t.dtype == torch.float32 and t.device.type == "cpu" and t.is_contiguous() for t in parts) and (
+            result.reward.shape == v_next.shape == result.terminated.shape == result.truncated.shape
+        ):
+            y = np.empty(v_next.shape, dtype=np.float32)  # [A, E]
+            flags = (result.terminated.contiguous().numpy(), result.truncated.contiguous().numpy())  # [A, E] each
+            boot_trunc = self.bootstrap_truncated
+            _targets_kernel(result.reward.numpy(), v_next.numpy(), *flags, self.gamma.numpy(), boot_trunc, y)
+            return torch.from_numpy(y)  # [A, E]
         boot = ~result.terminated  # [A, E]
         if not self.bootstrap_truncated:
             boot = boot & ~result.truncated  # [A, E]

@@ -84,6 +84,46 @@ def _soft_logits_kernel(d2: np.ndarray, bits: np.ndarray, coef: np.ndarray, log_
                 row[:] = np.float32(np.nan)
 
 
+_XA_MAX_D = 4
+"""Largest D whose ``(x * x).sum(-1)`` torch adds up left to right (checked against torch in the tests), so that
+``_x_operand_kernel`` gives its floats; larger D keep the torch ops."""
+
+
+@njit(cache=True, nogil=True)
+def _x_operand_kernel(x: np.ndarray, out: np.ndarray) -> None:
+    """``features``' input operand [x, 1, ||x||^2] [A, M, D+2] of x [A, M, D] (float32, the squares added in order)."""
+    d_n = x.shape[2]
+    one = np.float32(1.0)
+    for a in range(x.shape[0]):
+        for m in range(x.shape[1]):
+            sq = x[a, m, 0] * x[a, m, 0]
+            out[a, m, 0] = x[a, m, 0]
+            for d in range(1, d_n):
+                v = x[a, m, d]
+                out[a, m, d] = v
+                sq = sq + v * v
+            out[a, m, d_n] = one
+            out[a, m, d_n + 1] = sq
+
+
+@njit(cache=True, nogil=True)
+def _dv_kernel(eta2: np.ndarray, num: np.ndarray, den: np.ndarray) -> None:
+    """``update_from``'s increment eta2 * num / den.clamp_min(1) in place in ``num`` [A, N, 1], float32 in order."""
+    one = np.float32(1.0)
+    for a in range(num.shape[0]):
+        e2 = eta2[a]
+        for n in range(num.shape[1]):
+            d = den[a, n]
+            if d < one:  # clamp_min: NaN stays NaN
+                d = one
+            num[a, n, 0] = (e2 * num[a, n, 0]) / d
+
+
+def _all_f32(*ts: torch.Tensor) -> bool:
+    """Whether the tensors are contiguous float32 CPU tensors (numpy views of them alias their memory)."""
+    return all(t.dtype == torch.float32 and t.device.type == "cpu" and t.is_contiguous() for t in ts)
+
+
 @njit(cache=True, nogil=True)
 def _miss_rows_kernel(obs: np.ndarray, known: np.ndarray, miss: np.ndarray) -> int:
     """``miss`` [A, M] = the rows of ``obs`` [A, M, D] (int32 bits) that differ from ``known``'s; returns how many."""
@@ -210,6 +250,7 @@ class SomMapBase:
         self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
         self._reuse_probe: dict[tuple[int, int, int], bool] = {}  # (E, K, threads) -> ``reusable_features``
         self._w_side: tuple[tuple[int, int], torch.Tensor] | None = None  # ``features``' prototype operand
+        self._coef: tuple[torch.Tensor, int, torch.Tensor] | None = None  # (tau, its version, the logits' scale)
 
     # -- readout ---------------------------------------------------------------------------------------------
     def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
@@ -227,7 +268,10 @@ class SomMapBase:
         The same floats as ``softmax(_soft_logits(d2))``, without the [A, M, N] temporary (``d2`` is consumed).
         ``clamp``: ``d2`` is ``sq_distances`` before its clamp at 0, which the CPU kernel applies (its only path).
         """
-        coef = -0.5 / self.tau.view(-1, 1, 1) ** 2  # [A, 1, 1]
+        kept = self._coef
+        if kept is None or kept[0] is not self.tau or kept[1] != self.tau._version:  # kept while tau is unchanged
+            kept = self._coef = (self.tau, self.tau._version, -0.5 / self.tau.view(-1, 1, 1) ** 2)  # [A, 1, 1]
+        coef = kept[2]  # [A, 1, 1]: the same floats as computing it anew
         if d2.device.type == "cpu" and d2.dtype == torch.float32 and d2.is_contiguous() and d2.shape[2] > 0:
             # CPU: the clamp, the scaling, the shift by the row max and the threshold in one pass (the same floats)
             d2_np = d2.numpy()
@@ -283,7 +327,13 @@ class SomValueMap(SomMapBase):
             w = self.w
             wa = torch.cat((-2.0 * w, sq_norms(w).unsqueeze(-1).to(w.dtype), w.new_ones((*w.shape[:-1], 1))), dim=-1)
             self._w_side = (key, wa.transpose(1, 2))  # [A, D+2, N]
-        xa = torch.cat((x_operand(obs), (obs * obs).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]
+        a, m, d = obs.shape  # A, M, D
+        if 1 <= d <= _XA_MAX_D and m > 0:
+            xa_np = np.empty((a, m, d + 2), dtype=np.float32)  # [A, M, D+2]
+            _x_operand_kernel(obs.contiguous().numpy(), xa_np)
+            xa = torch.from_numpy(xa_np)  # [A, M, D+2]: the torch ops' floats
+        else:
+            xa = torch.cat((x_operand(obs), (obs * obs).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]
         return self._soft_weights_(torch.bmm(xa, self._w_side[1]), clamp=True)  # [A, M, N]
 
     def reusable_features(self, e: int, k: int) -> bool:
@@ -396,8 +446,17 @@ class SomValueMap(SomMapBase):
         floats wherever ``mask`` holds (a row of ``feat * mask`` is the row of ``feat`` there, and each row of a
         batched product depends on its own row only), and masked-out rows contribute exact zeros either way.
         """
-        m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         every = self.w.device.type == "cpu" and bool(mask.all())  # then x * m is x: skip the [A, M, N] product
+        if every and self.readout == "soft" and _all_f32(feat, target, self.eta2):
+            if before is None:
+                before = torch.bmm(feat, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+            err = (target - before).unsqueeze(-1)  # [A, M, 1]: also the TD error returned (every row active)
+            num = torch.bmm(feat.transpose(1, 2), err)  # [A, N, 1]
+            # eta2 * num / max(1, sum_m g) elementwise in numba: the torch ops' float32 arithmetic
+            _dv_kernel(self.eta2.numpy(), num.numpy(), feat.sum(dim=1).numpy())
+            self.v += num.squeeze(-1)  # [A, N] (in torch: v's version moves, as the feature reuse checks)
+            return err.squeeze(-1)  # [A, M]
+        m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         if self.readout == "winner":
             h = self._h_rows(feat).mul_(m)  # [A, M, N]
             if before is None:

@@ -188,3 +188,18 @@ def test_fused_cpu_features_keep_nan_and_inf_rows_like_the_torch_ops():
     got = som.features(x)  # [A, M, N]
     assert bool(got[0, 3].isnan().all()) and bool(got[1, 5].isnan().all())
     torch.testing.assert_close(got, want, rtol=0, atol=0, equal_nan=True)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 4])
+def test_x_operand_kernel_equals_the_torch_ops(d):
+    # features' CPU input operand [x, 1, ||x||^2] for D <= 4 adds the squares left to right, as torch's sum does
+    import numpy as np
+
+    from somtd.som.distance import x_operand
+    from somtd.values import som_value
+
+    x = torch.rand(2, 200_000, d, generator=torch.Generator().manual_seed(d)) * 3 - 1  # [A, M, D]
+    want = torch.cat((x_operand(x), (x * x).sum(-1, keepdim=True)), dim=-1)  # [A, M, D+2]
+    got = np.empty((2, 200_000, d + 2), dtype=np.float32)
+    som_value._x_operand_kernel(x.numpy(), got)
+    assert d <= som_value._XA_MAX_D and torch.equal(torch.from_numpy(got), want)
