@@ -15,7 +15,9 @@ For each world count W (A=1 agent x E=W worlds), in one process with one torch t
 and prints robot-steps/s (worlds x steps / seconds), both by CPU time of this process (robust on a shared
 machine) and by wall-clock time. ``--policy random`` (uniform actions: robots soon pile up at walls, the
 costly case) or ``avoid`` (a hand-made wall avoider: turn when the front sensors see something, like a
-trained agent).
+trained agent). ``--paired`` also times step+model with the geometry's numpy reference path
+(``ArenaGeometry.use_kernels = False``, the kernels' floats), interleaved with the kernel path over ``--repeats``
+rounds on the same trajectory, and reports the median of the per-round speed-ups.
 
 Figures: docs/benchmarks/bench_khepera_env.json (the raw output of the last full run) and BENCHMARKS.md.
 """
@@ -23,6 +25,7 @@ Figures: docs/benchmarks/bench_khepera_env.json (the raw output of the last full
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -34,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _bench_util as bu  # noqa: E402
 
 from somtd.envs.khepera import KheperaEnv, KheperaParams  # noqa: E402
+from somtd.envs.khepera.geometry import ArenaGeometry  # noqa: E402
 
 
 def _policy(name: str, gen: torch.Generator):
@@ -48,7 +52,9 @@ def _policy(name: str, gen: torch.Generator):
     return {"random": random, "avoid": avoid}[name]
 
 
-def bench(arena: str, worlds: int, steps: int, ref_steps: int, policy: str) -> dict[str, float]:
+def bench(
+    arena: str, worlds: int, steps: int, ref_steps: int, policy: str, paired: bool = False, repeats: int = 3
+) -> dict[str, float]:
     env = KheperaEnv(arena, KheperaParams(), num_agents=1, num_envs=worlds, max_steps=50, seeds=torch.tensor([0]))
     act_fn = _policy(policy, torch.Generator().manual_seed(0))
     state, obs = env.reset()
@@ -74,6 +80,23 @@ def bench(arena: str, worlds: int, steps: int, ref_steps: int, policy: str) -> d
                 env.step(s, a)
         out[name + " cpu"] = rs / (time.process_time() - c0)
         out[name + " wall"] = rs / (time.perf_counter() - w0)
+    if paired:  # step+model with the kernels and with the numpy geometry, interleaved per round
+        cpu: dict[bool, list[float]] = {True: [], False: []}
+        for _ in range(repeats):
+            for kernels in (True, False):
+                ArenaGeometry.use_kernels = kernels
+                try:
+                    c0 = time.process_time()
+                    for s, a in zip(states, acts, strict=True):
+                        env.model(s)
+                        env.step(s, a)
+                    cpu[kernels].append(time.process_time() - c0)
+                finally:
+                    ArenaGeometry.use_kernels = True
+        out["step+model numpy geometry cpu"] = rs / statistics.median(cpu[False])
+        out["kernels over numpy geometry"] = statistics.median(
+            n / k for n, k in zip(cpu[False], cpu[True], strict=True)
+        )
     n_ref = min(ref_steps, steps)
     c0, w0 = time.process_time(), time.perf_counter()
     for s, a in zip(states[:n_ref], acts[:n_ref], strict=True):
@@ -95,6 +118,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--ref-steps", type=int, default=20, help="steps timed for the (slow) reference")
     ap.add_argument("--policy", choices=["random", "avoid"], default="random")
+    ap.add_argument("--paired", action="store_true", help="also step+model with the numpy geometry, interleaved")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds of --paired")
     ap.add_argument("--quick", action="store_true", help="1 and 16 worlds, 20 steps (CI smoke)")
     bu.add_json_arg(ap, "bench_khepera_env")
     args = ap.parse_args()
@@ -109,11 +134,25 @@ def main() -> None:
     )
     print(f"{'worlds':>7} {'step':>17} {'model':>17} {'step+model':>17} {'reference':>15} {'speed-up':>9}")
     for w in args.worlds:
-        r = rows[w] = bench(args.arena, w, args.steps, args.ref_steps, args.policy)
+        r = rows[w] = bench(args.arena, w, args.steps, args.ref_steps, args.policy, args.paired, args.repeats)
         cells = [f"{r[k + ' cpu']:>8.0f}|{r[k + ' wall']:<8.0f}" for k in ("step", "model", "step+model")]
         ref = f"{r['reference cpu']:>7.0f}|{r['reference wall']:<7.0f}"
-        print(f"{w:>7} {cells[0]} {cells[1]} {cells[2]} {ref} {r['step+model cpu'] / r['reference cpu']:>8.1f}x")
-    rec.add("config", {"arena": args.arena, "policy": args.policy, "steps": args.steps, "ref_steps": args.ref_steps})
+        line = f"{w:>7} {cells[0]} {cells[1]} {cells[2]} {ref} {r['step+model cpu'] / r['reference cpu']:>8.1f}x"
+        if args.paired:
+            line += f"  numpy geometry {r['step+model numpy geometry cpu']:.0f}, kernels "
+            line += f"{r['kernels over numpy geometry']:.2f}x (paired)"
+        print(line)
+    rec.add(
+        "config",
+        {
+            "arena": args.arena,
+            "policy": args.policy,
+            "steps": args.steps,
+            "ref_steps": args.ref_steps,
+            "paired": args.paired,
+            "repeats": args.repeats if args.paired else 0,
+        },
+    )
     rec.add("by_worlds", rows)
     rec.write()
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env python
-"""The issue-17, Khepera-env and sweep tables of BENCHMARKS.md, from the committed raw output (docs/benchmarks).
+"""The issue-17, Khepera-loop, Khepera-env and sweep tables of BENCHMARKS.md, from the raw output (docs/benchmarks).
 
 Each row names the JSON file (and the command that wrote it, recorded inside); nothing here is typed by hand.
-Usage: .venv/bin/python scripts/bench_tables.py [--table issue17|khepera_env|sweep] [--dir docs/benchmarks]
+Usage: .venv/bin/python scripts/bench_tables.py [--table issue17|khepera_loop|khepera_env|sweep] [--dir docs/benchmarks]
 (prints Markdown)
 """
 
@@ -122,6 +122,67 @@ def issue17_rows(d: Path) -> list[list[str]]:
     return rows
 
 
+def khepera_loop_table(d: Path) -> list[str] | None:
+    """The whole-loop table (issue 3 / 17) from bench_khepera.json (+ the driving robot's file), or None."""
+    doc = _load(d, "bench_khepera")
+    if doc is None:
+        return None
+    c = doc["results"]["config"]
+    rows = doc["results"]["by_worlds"]
+    paired = any("numpy geometry cpu" in r for r in rows.values())
+    head = "| worlds | loop robot-steps/s (CPU / wall) | env share of the loop | reference (CPU / wall) | speed-up |"
+    if paired:
+        head += " numpy geometry (CPU) | kernels / numpy geometry (paired) |"
+    out = [
+        f"{_src(doc, 'bench_khepera')}; `{c['file']}`, {c['steps']} steps x {c.get('repeats', 1)} repeats "
+        "(medians), robot-steps/s by CPU time / wall clock:",
+        "",
+        head + " target |",
+        "|---" * (head.count("|")) + "|",
+    ]
+    for w, r in rows.items():
+        cells = [
+            w,
+            f"{r['loop cpu']:,.0f} / {r['loop wall']:,.0f}",
+            f"{r['env share']:.0%}",
+            f"{r['reference cpu']:,.0f} / {r['reference wall']:,.0f}",
+            f"{r['loop cpu'] / r['reference cpu']:.1f}x",
+        ]
+        if paired:
+            cells += [f"{r['numpy geometry cpu']:,.0f}", f"{r['kernels over numpy geometry']:.2f}x"]
+        cells.append(">= 100k/s (issue 17)" if w == "256" else "")
+        out.append("| " + " | ".join(cells) + " |")
+    drv = _load(d, "bench_khepera_driving")
+    if drv is not None:
+        for w, r in drv["results"]["by_worlds"].items():
+            out += [
+                "",
+                f"The driving robot: {_src(drv, 'bench_khepera_driving')}; "
+                f"`{drv['results']['config']['file']}` at {w} worlds: **{r['loop cpu']:,.0f}** robot-steps/s by CPU "
+                f"time ({r['loop wall']:,.0f} wall), env share {r['env share']:.0%}, "
+                f"{r['loop cpu'] / r['reference cpu']:.1f}x the reference"
+                + (
+                    f"; numpy geometry {r['numpy geometry cpu']:,.0f}, kernels {r['kernels over numpy geometry']:.2f}x "
+                    "(paired)."
+                    if "numpy geometry cpu" in r
+                    else "."
+                ),
+            ]
+    st = doc["results"].get("stages")
+    if st is not None:
+        out += [
+            "",
+            f"Where a robot-step goes at {st['worlds']} worlds (`--stages`, same run; CPU us per robot-step, "
+            "inclusive of the calls below a stage / exclusive):",
+            "",
+            "| stage | calls | inclusive | exclusive |",
+            "|---|---|---|---|",
+        ]
+        for k, v in sorted(st["us_per_robot_step"].items(), key=lambda kv: -kv[1]["incl us"]):
+            out.append(f"| {k} | {v['calls']} | {v['incl us']:.2f} | {v['excl us']:.2f} |")
+    return out
+
+
 def khepera_env_table(d: Path) -> list[str] | None:
     """The env-alone table (issue 3) from bench_khepera_env.json, or None."""
     doc = _load(d, "bench_khepera_env")
@@ -135,9 +196,16 @@ def khepera_env_table(d: Path) -> list[str] | None:
         "| worlds | step | model | step+model | reference (segment queries) | speed-up (cpu) |",
         "|---|---|---|---|---|---|",
     ]
+    paired = bool(c.get("paired"))
+    if paired:
+        out[2] += " step+model, numpy geometry | kernels / numpy geometry (paired) |"
+        out[3] += "---|---|"
     for w, r in doc["results"]["by_worlds"].items():
         cells = [f"{r[k + ' cpu']:,.0f} / {r[k + ' wall']:,.0f}" for k in ("step", "model", "step+model", "reference")]
-        out.append(f"| {w} | " + " | ".join(cells) + f" | {r['step+model cpu'] / r['reference cpu']:.1f}x |")
+        line = f"| {w} | " + " | ".join(cells) + f" | {r['step+model cpu'] / r['reference cpu']:.1f}x |"
+        if paired:
+            line += f" {r['step+model numpy geometry cpu']:,.0f} | {r['kernels over numpy geometry']:.2f}x |"
+        out.append(line)
     return out
 
 
@@ -169,10 +237,11 @@ def sweep_table(d: Path) -> list[str] | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", default=str(ROOT / "docs" / "benchmarks"))
-    ap.add_argument("--table", default="issue17", choices=("issue17", "khepera_env", "sweep"))
+    ap.add_argument("--table", default="issue17", choices=("issue17", "khepera_loop", "khepera_env", "sweep"))
     args = ap.parse_args()
     if args.table != "issue17":
-        lines = {"khepera_env": khepera_env_table, "sweep": sweep_table}[args.table](Path(args.dir))
+        tables = {"khepera_loop": khepera_loop_table, "khepera_env": khepera_env_table, "sweep": sweep_table}
+        lines = tables[args.table](Path(args.dir))
         if lines is None:
             print(f"no raw output for {args.table} under {args.dir}", file=sys.stderr)
             return 2
