@@ -4,7 +4,10 @@ Every task x method runs its 20 seeds (from 1000, held out: the configs were tun
 batched population with the method's ``steps`` budget, then the evaluation protocol of summary.json (100
 greedy episodes per agent on fresh seeds, ``eval_return100``). Methods:
 
-- ``som_td0``: SOM TD(0) with the env's exact model, ``configs/<task>.yaml`` (the paper's learner);
+- ``som``: the task's shipped SOM config, ``configs/<task>.yaml``, where it ships another learner than TD(0)
+  (Acrobot: Sarsa(lambda)); elsewhere the ``som_td0`` row is the shipped config and this one is not run;
+- ``som_td0``: SOM TD(0) with the env's exact model (the paper's learner), ``configs/<task>_td0.yaml`` where that
+  exists, else ``configs/<task>.yaml``;
 - ``qsom``: model-free Q-learning on a Q-SOM, ``configs/gym_qsom.yaml``, 100,000 steps, on the native env
   (``env.name: <task>``, Gymnasium's dynamics, parity-tested; it never calls the model) or with ``--qsom-env gym``
   on Gymnasium's own env (``gym:<ID>``, one Python vector env per agent: several times the CPU per step);
@@ -92,14 +95,31 @@ the issue quotes (published final evaluations); ``goal``: eval_return100 on at l
 QSOM_STEPS = 100_000
 CLEANRL_STEPS = 500_000
 WALL_GOAL_S = 120.0
-METHODS = ("som_td0", "qsom", "table", "random")
+METHODS = ("som", "som_td0", "qsom", "table", "random")
 LABELS = {
+    "som": "SOM, the shipped learner",
     "som_td0": "SOM TD(0) with the model",
     "qsom": "Q-SOM (model-free)",
     "table": "look-up table",
     "random": "random policy",
 }
 TABLE_NA = "not applicable: continuous observations (agent.value: table needs discrete states)"
+LEARNER_NAMES = {"td0_model": "TD(0) with the model", "sarsa": "Sarsa(lambda)", "qlearning": "Q-learning"}
+
+
+def td0_config(task: str) -> str:
+    """The SOM TD(0) row's config: ``<task>_td0.yaml`` where the task's own config ships another learner."""
+    return f"{task}_td0.yaml" if (ROOT / "configs" / f"{task}_td0.yaml").exists() else f"{task}.yaml"
+
+
+def shipped_som(res: dict[str, Any], task: str) -> dict[str, Any] | None:
+    """The block of the task's shipped SOM config (``configs/<task>.yaml``): ``som`` if it ran, else ``som_td0``
+    when that row ran the same file (the task ships TD(0) with the model)."""
+    block = res.get(task, {}).get("som")
+    if block and block.get("status") == "ok":
+        return block
+    td0 = res.get(task, {}).get("som_td0")
+    return td0 if td0 and td0.get("config") == f"configs/{task}.yaml" else None
 
 
 def method_config(
@@ -116,7 +136,7 @@ def method_config(
         return "gym_qsom.yaml", [f"env.name={env}", f"steps={steps}", *common]
     steps = 200 if quick else spec["steps"]
     extra = ["agent.learner=random"] if method == "random" else []
-    return f"{task}.yaml", [*extra, f"steps={steps}", *common]
+    return td0_config(task) if method == "som_td0" else f"{task}.yaml", [*extra, f"steps={steps}", *common]
 
 
 def binned_curve(rets: list[float], ends: list[int], budget: int) -> list[float | None]:
@@ -138,6 +158,8 @@ def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool, qsom
     """Train one population, evaluate it, and return its raw block."""
     if method == "table":
         return {"label": LABELS[method], "status": TABLE_NA}
+    if method == "som" and td0_config(task) == f"{task}.yaml":
+        return {"label": LABELS[method], "status": f"the SOM TD(0) row: configs/{task}.yaml ships TD(0)"}
     from somtd.config import load_config
     from somtd.population import build_population, solo_configs
     from somtd.run.loop import initial_loop_state, train_steps
@@ -182,9 +204,12 @@ def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool, qsom
         f"{statistics.median(a['eval_return100'] for a in agents):8.2f}",
         flush=True,
     )
+    learner = pop.cfgs[0].agent.learner
     return {
-        "label": LABELS[method],
+        "label": f"SOM {LEARNER_NAMES.get(learner, learner)} (shipped)" if method == "som" else LABELS[method],
         "status": "ok",
+        "learner": learner,
+        "run": {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_end": _load()},
         "config": f"configs/{config}",
         "overrides": overrides,
         "steps": budget,
@@ -208,6 +233,11 @@ def _evals(block: dict[str, Any]) -> list[float]:
 def _q(xs: list[float]) -> str:
     lo, med, hi = quartiles(xs)
     return f"{med:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
+def _learner(block: dict[str, Any] | None) -> str:
+    """The learner of a SOM block (blocks from before it was recorded ran TD(0) with the model)."""
+    return LEARNER_NAMES.get((block or {}).get("learner", "td0_model"), "?").replace(" with the model", "")
 
 
 def _yes(ok: bool) -> str:
@@ -239,20 +269,27 @@ def tables(raw: dict[str, Any], tuning: dict[str, Any] | None = None) -> str:
     ]
     res = raw["results"]
     for task, spec in TASKS.items():
-        block = res.get(task, {}).get("som_td0")
+        shipped = shipped_som(res, task)
+        td0 = res.get(task, {}).get("som_td0")
+        rows = [(shipped, f"SOM {_learner(shipped)} (`{task}.yaml`)")] if shipped else []
+        if td0 is not shipped or not shipped:
+            rows.append((td0, f"SOM TD(0) (`{td0_config(task)}`)"))
         zoo, zoo_steps = spec["zoo"]
         need = math.ceil(spec["goal_seeds"] * n / 20)
-        goal = f"{spec['gym']}: SOM TD(0) eval >= {spec['goal']:g} on >= {need}/{n} seeds after {spec['steps']:,} steps"
         anchor = f"RL Zoo DQN {zoo:g} after {zoo_steps:,}; CleanRL DQN {spec['cleanrl']:g} after 500k"
-        if not block or block.get("status") != "ok":
-            lines.append(f"| {goal} | {anchor} | not run | **not measured** |")
-            continue
-        ev = _evals(block)
-        hit = sum(e >= spec["goal"] for e in ev)
-        lines.append(
-            f"| {goal} | {anchor} | {hit}/{len(ev)} seeds; median {_q(ev)}; mean {statistics.mean(ev):.1f} | "
-            f"{_yes(hit >= need)} |"
-        )
+        for block, name in rows:
+            goal = (
+                f"{spec['gym']}: {name} eval >= {spec['goal']:g} on >= {need}/{n} seeds after {spec['steps']:,} steps"
+            )
+            if not block or block.get("status") != "ok":
+                lines.append(f"| {goal} | {anchor} | not run | **not measured** |")
+                continue
+            ev = _evals(block)
+            hit = sum(e >= spec["goal"] for e in ev)
+            lines.append(
+                f"| {goal} | {anchor} | {hit}/{len(ev)} seeds; median {_q(ev)}; mean {statistics.mean(ev):.1f} | "
+                f"{_yes(hit >= need)} |"
+            )
     for task, spec in TASKS.items():
         block = res.get(task, {}).get("qsom")
         goal = f"{spec['gym']}: Q-SOM mean eval > CleanRL DQN after {QSOM_STEPS:,} steps"
@@ -264,8 +301,8 @@ def tables(raw: dict[str, Any], tuning: dict[str, Any] | None = None) -> str:
         m = statistics.mean(ev)
         lines.append(f"| {goal} | {anchor} | mean {m:.1f}; median {_q(ev)} | {_yes(m > spec['cleanrl'])} |")
     for task, spec in TASKS.items():
-        block = res.get(task, {}).get("som_td0")
-        goal = f"{spec['gym']}: all {n} seeds of SOM TD(0) as one population in < {WALL_GOAL_S:.0f} s"
+        block = shipped_som(res, task)
+        goal = f"{spec['gym']}: all {n} seeds of SOM {_learner(block)} as one population in < {WALL_GOAL_S:.0f} s"
         if not block or block.get("status") != "ok":
             lines.append(f"| {goal} | one DQN seed takes minutes | not run | **not measured** |")
             continue
@@ -298,7 +335,7 @@ def tables(raw: dict[str, Any], tuning: dict[str, Any] | None = None) -> str:
     for task, spec in TASKS.items():
         for method in METHODS:
             block = res.get(task, {}).get(method)
-            if block is None:
+            if block is None or (method == "som" and block.get("status") != "ok"):
                 continue
             if block.get("status") != "ok":
                 lines.append(f"| {spec['gym']} | {LABELS[method]} | - | - | {block['status']} | | | | | |")
@@ -394,7 +431,7 @@ def plot(raw: dict[str, Any], task: str, path: Path) -> None:
     spec = TASKS[task]
     fig = new_figure(6.0, 3.6, dpi=100)
     ax = fig.add_subplot(1, 1, 1)
-    colours = {"som_td0": "tab:blue", "qsom": "tab:orange", "random": "tab:grey"}
+    colours = {"som": "tab:purple", "som_td0": "tab:blue", "qsom": "tab:orange", "random": "tab:grey"}
     for method, colour in colours.items():
         block = raw["results"].get(task, {}).get(method)
         if not block or block.get("status") != "ok":
@@ -481,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
     elif args.merge:
         parts = [json.loads((Path(d) / RAW).read_text()) for d in args.merge]
         raw = {"meta": dict(parts[0]["meta"]), "anchors": parts[0]["anchors"], "results": {}}
-        raw["meta"]["parts"] = [x["meta"] for x in parts]
+        raw["meta"]["parts"] = [m for x in parts for m in x["meta"].get("parts", [x["meta"]])]  # flat
         raw["meta"]["command"] = " ; ".join(x["meta"]["command"] for x in parts)
         raw["meta"]["seconds"] = sum(x["meta"]["seconds"] for x in parts)
         for x in parts:
