@@ -84,6 +84,11 @@ def _soft_logits_kernel(d2: np.ndarray, bits: np.ndarray, coef: np.ndarray, log_
                 row[:] = np.float32(np.nan)
 
 
+_INPLACE_SOFTMAX_MAX_N = 20_000
+"""Largest N for which the CPU soft readout runs torch's softmax in place (``out=`` its input): torch's row-wise
+CPU kernel reads each row's inputs before it writes them, so the floats equal the allocating call's (checked for
+every N up to 300 and a few up to this bound in the tests); it saves a fresh [A, M, N] buffer per call."""
+
 _XA_MAX_D = 4
 """Largest D whose ``(x * x).sum(-1)`` torch adds up left to right (checked against torch in the tests), so that
 ``_x_operand_kernel`` gives its floats; larger D keep the torch ops."""
@@ -265,7 +270,8 @@ class SomMapBase:
     def _soft_weights_(self, d2: torch.Tensor, clamp: bool = False) -> torch.Tensor:
         """Soft readout weights (softmax of ``_soft_logits``) [A, M, N], computed in place in ``d2`` [A, M, N].
 
-        The same floats as ``softmax(_soft_logits(d2))``, without the [A, M, N] temporary (``d2`` is consumed).
+        The same floats as ``softmax(_soft_logits(d2))``, without the [A, M, N] temporary (``d2`` is consumed; on
+        CPU the result is ``d2`` itself, the softmax run in place).
         ``clamp``: ``d2`` is ``sq_distances`` before its clamp at 0, which the CPU kernel applies (its only path).
         """
         kept = self._coef
@@ -276,6 +282,8 @@ class SomMapBase:
             # CPU: the clamp, the scaling, the shift by the row max and the threshold in one pass (the same floats)
             d2_np = d2.numpy()
             _soft_logits_kernel(d2_np, d2_np.view(np.int32), coef.reshape(-1).numpy(), np.float32(_LOG_H_TINY))
+            if d2.shape[2] <= _INPLACE_SOFTMAX_MAX_N:
+                return torch.softmax(d2, dim=-1, out=d2)  # [A, M, N]: in place, the same floats (tested)
             return torch.softmax(d2, dim=-1)  # [A, M, N]
         if clamp:
             d2.clamp_(min=0.0)  # [A, M, N]

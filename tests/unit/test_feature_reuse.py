@@ -203,3 +203,18 @@ def test_x_operand_kernel_equals_the_torch_ops(d):
     got = np.empty((2, 200_000, d + 2), dtype=np.float32)
     som_value._x_operand_kernel(x.numpy(), got)
     assert d <= som_value._XA_MAX_D and torch.equal(torch.from_numpy(got), want)
+
+
+def test_in_place_softmax_equals_the_allocating_one():
+    # the CPU soft readout runs torch.softmax(out=its input) for N <= _INPLACE_SOFTMAX_MAX_N
+    from somtd.values import som_value
+
+    g = torch.Generator().manual_seed(0)
+    for n in [*range(1, 300, 7), 511, 1024, 4097, som_value._INPLACE_SOFTMAX_MAX_N]:
+        x = torch.randn(2, 9, n, generator=g) * 5  # [A, M, N]
+        x -= x.amax(-1, keepdim=True)
+        x[x < -30] = -torch.inf
+        x[1, 3] = -torch.inf  # an all -inf row (NaN either way)
+        want = torch.softmax(x, -1)  # [A, M, N]
+        torch.softmax(x, -1, out=x)
+        torch.testing.assert_close(x, want, rtol=0, atol=0, equal_nan=True)
