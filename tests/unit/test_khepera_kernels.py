@@ -106,3 +106,16 @@ def test_action_poses_equal_apply_deltas():
     np.testing.assert_array_equal(action_poses(pose, deltas), apply_deltas(pose[..., None, :], deltas))  # [2,300,K,3]
     act = rng.integers(0, deltas.shape[0], (2, 300))  # [2, 300]
     np.testing.assert_array_equal(action_poses(pose, deltas, act), apply_deltas(pose, deltas[act]))  # [2, 300, 3]
+
+
+@pytest.mark.parametrize("arena", ["office", CIRCLES])
+@pytest.mark.parametrize("turn_forward", [0.0, 0.02])
+def test_predict_equals_numpy(arena, turn_forward):
+    geom = _geometry(arena, KheperaParams(turn_forward_speed=turn_forward))
+    pose = _poses(geom, 3000, seed=6)  # [M, 3]
+    deltas = action_deltas(geom.params) * 3.0  # [K, 3] longer moves: more of them end in an overlap
+    clear = geom.clearance(pose[:, :2])  # [M]
+    a, b = _both(geom, lambda g: g.predict(pose, deltas, clear))  # ([M, K, 3], [M, K], [M, K]) each
+    assert a[2].any() and not a[2].all()  # some predictions were pushed out, not all
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(y, x)

@@ -1,6 +1,6 @@
 """numba kernels for the Khepera geometry: IR ray casting over the CSR culling tables, and robot clearance.
 
-Why: the numpy path (``ArenaGeometry._first_hits_numpy``) expands the (pose, sensor, candidate) triples into
+Why: the numpy path (``_numpy.first_hits``) expands the (pose, sensor, candidate) triples into
 [T] and [J, T] temporaries, ~25 array passes plus gathers and a ``reduceat`` per table; at 256 worlds x 4 poses
 that was ~16 us per robot-step, a quarter of the whole agent loop. These kernels walk each pose's CSR rows
 once and keep everything in registers. numba is somtd's hard dependency (see ``somtd.som.kernels``); the
@@ -41,7 +41,7 @@ def _pose_hits(q, x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, 
                circ_ids, circ_sensor, seg_tab, circ_tab, org, dirs, out, col0):  # fmt: skip
     """Pose q's first hits into ``out`` [J, *] columns col0 + k (inf where nothing); False if it has no candidate.
 
-    The arithmetic of ``ArenaGeometry._first_hits_numpy``, per (pose, sensor, candidate) triple and ray.
+    The arithmetic of ``_numpy.first_hits``, per (pose, sensor, candidate) triple and ray.
     """
     jj = dirs.shape[1]
     twopi = 2.0 * math.pi
@@ -154,43 +154,48 @@ def linear_values(x, y, th, c, s, bin_scale, nbin, inv_cell, gnx, gny, seg_off, 
             vals[q, k] = acc * inv_j
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _clearance1(xq, yq, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin, box_half,
+                circ_off, circ_ids, circ_c, circ_r, body_radius):  # fmt: skip
+    """One robot's clearance at (``xq``, ``yq``): ``_numpy.clearance``'s arithmetic."""
+    d = min(min(xq, width - xq), min(yq, height - yq))
+    ix = min(max(np.int64(xq * inv_cell), 0), nx - 1)
+    iy = min(max(np.int64(yq * inv_cell), 0), ny - 1)
+    cell = iy * nx + ix
+    lo, hi = box_off[cell], box_off[cell + 1]
+    if hi > lo:
+        g = np.inf
+        for e in range(lo, hi):
+            b = box_ids[e]
+            rx, ry = xq - box_c[b, 0], yq - box_c[b, 1]
+            cb, sb = box_cos[b], box_sin[b]
+            ex = abs(rx * cb + ry * sb) - box_half[b, 0]
+            ey = abs(-rx * sb + ry * cb) - box_half[b, 1]
+            sd = math.hypot(max(ex, 0.0), max(ey, 0.0)) + min(max(ex, ey), 0.0)
+            g = sd if e == lo else min(g, sd)
+        d = min(d, g)
+    lo, hi = circ_off[cell], circ_off[cell + 1]
+    if hi > lo:
+        g = np.inf
+        for e in range(lo, hi):
+            i = circ_ids[e]
+            sd = math.hypot(xq - circ_c[i, 0], yq - circ_c[i, 1])
+            sd -= circ_r[i]
+            g = sd if e == lo else min(g, sd)
+        d = min(d, g)
+    return d - body_radius
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def clearance(x, y, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin, box_half,
               circ_off, circ_ids, circ_c, circ_r, body_radius, out):  # fmt: skip
-    """Clearances ``out`` [Q] of robots at (``x``, ``y``) [Q]: ``ArenaGeometry._clearance_numpy``'s arithmetic.
+    """Clearances ``out`` [Q] of robots at (``x``, ``y``) [Q]: ``_numpy.clearance``'s arithmetic.
 
     ``box_*`` / ``circ_*``: the near tables (CSR over cells) and the primitives' parameters.
     """
     for q in range(x.shape[0]):
-        xq, yq = x[q], y[q]
-        d = min(min(xq, width - xq), min(yq, height - yq))
-        ix = np.int64(xq * inv_cell)
-        iy = np.int64(yq * inv_cell)
-        ix = min(max(ix, 0), nx - 1)
-        iy = min(max(iy, 0), ny - 1)
-        cell = iy * nx + ix
-        lo, hi = box_off[cell], box_off[cell + 1]
-        if hi > lo:
-            g = np.inf
-            for e in range(lo, hi):
-                b = box_ids[e]
-                rx, ry = xq - box_c[b, 0], yq - box_c[b, 1]
-                cb, sb = box_cos[b], box_sin[b]
-                ex = abs(rx * cb + ry * sb) - box_half[b, 0]
-                ey = abs(-rx * sb + ry * cb) - box_half[b, 1]
-                sd = math.hypot(max(ex, 0.0), max(ey, 0.0)) + min(max(ex, ey), 0.0)
-                g = sd if e == lo else min(g, sd)
-            d = min(d, g)
-        lo, hi = circ_off[cell], circ_off[cell + 1]
-        if hi > lo:
-            g = np.inf
-            for e in range(lo, hi):
-                i = circ_ids[e]
-                sd = math.hypot(xq - circ_c[i, 0], yq - circ_c[i, 1])
-                sd -= circ_r[i]
-                g = sd if e == lo else min(g, sd)
-            d = min(d, g)
-        out[q] = d - body_radius
+        out[q] = _clearance1(x[q], y[q], width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin,
+                             box_half, circ_off, circ_ids, circ_c, circ_r, body_radius)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -221,56 +226,94 @@ def pose_actions(pose, c, s, deltas, actions, out):
         out[m, 2] = _remainder(pose[m, 2] + d + math.pi, twopi) - math.pi
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _push_out1(px, py, iterations, r, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin,
+               box_half, circ_off, circ_ids, circ_c, circ_r):  # fmt: skip
+    """One robot centre moved out of overlaps: ``_numpy.push_out``'s arithmetic, as (x, y)."""
+    for _ in range(iterations):
+        px = min(max(px, r), width - r)
+        py = min(max(py, r), height - r)
+        ix = min(max(np.int64(px * inv_cell), 0), nx - 1)
+        iy = min(max(np.int64(py * inv_cell), 0), ny - 1)
+        cell = iy * nx + ix
+        ux, uy = 0.0, 0.0
+        for e in range(box_off[cell], box_off[cell + 1]):
+            b = box_ids[e]
+            cb, sb = box_cos[b], box_sin[b]
+            rx, ry = px - box_c[b, 0], py - box_c[b, 1]
+            lx, ly = rx * cb + ry * sb, -rx * sb + ry * cb  # box frame
+            ex = abs(lx) - box_half[b, 0]
+            ey = abs(ly) - box_half[b, 1]
+            ox, oy = max(ex, 0.0), max(ey, 0.0)
+            out_d = math.hypot(ox, oy)
+            inside = out_d == 0.0
+            sd = max(ex, ey) if inside else out_d  # signed distance
+            safe = 1.0 if inside else out_d
+            gx = (1.0 if ex >= ey else 0.0) if inside else ox / safe
+            gx = gx * (-1.0 if lx < 0 else 1.0)
+            gy = (1.0 if ex < ey else 0.0) if inside else oy / safe
+            gy = gy * (-1.0 if ly < 0 else 1.0)
+            pen = max(r - sd, 0.0)
+            ux += pen * (gx * cb - gy * sb)
+            uy += pen * (gx * sb + gy * cb)
+        for e in range(circ_off[cell], circ_off[cell + 1]):
+            i = circ_ids[e]
+            dx, dy = px - circ_c[i, 0], py - circ_c[i, 1]
+            dist = math.hypot(dx, dy)
+            safe = dist if dist > 0.0 else 1.0
+            pen = max(r + circ_r[i] - dist, 0.0) / safe
+            ux += pen * (dx if dist > 0 else 1.0)
+            uy += pen * dy
+        if ux == 0.0 and uy == 0.0:
+            break
+        px += ux
+        py += uy
+    return min(max(px, r), width - r), min(max(py, r), height - r)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def push_out(p, iterations, r, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin, box_half,
              circ_off, circ_ids, circ_c, circ_r):  # fmt: skip
-    """``ArenaGeometry._push_out_numpy`` in place on robot centres ``p`` [Q, 2], one robot at a time.
+    """``_numpy.push_out`` in place on robot centres ``p`` [Q, 2], one robot at a time.
 
     Robots are independent there too: a robot whose push is zero in one pass gets zero in every later pass (its
     clamped centre does not move), so stopping it alone equals numpy's stop when every push is zero.
     """
     for q in range(p.shape[0]):
-        px, py = p[q, 0], p[q, 1]
-        for _ in range(iterations):
-            px = min(max(px, r), width - r)
-            py = min(max(py, r), height - r)
-            ix = min(max(np.int64(px * inv_cell), 0), nx - 1)
-            iy = min(max(np.int64(py * inv_cell), 0), ny - 1)
-            cell = iy * nx + ix
-            ux, uy = 0.0, 0.0
-            for e in range(box_off[cell], box_off[cell + 1]):
-                b = box_ids[e]
-                cb, sb = box_cos[b], box_sin[b]
-                rx, ry = px - box_c[b, 0], py - box_c[b, 1]
-                lx, ly = rx * cb + ry * sb, -rx * sb + ry * cb  # box frame
-                ex = abs(lx) - box_half[b, 0]
-                ey = abs(ly) - box_half[b, 1]
-                ox, oy = max(ex, 0.0), max(ey, 0.0)
-                out_d = math.hypot(ox, oy)
-                inside = out_d == 0.0
-                sd = max(ex, ey) if inside else out_d  # signed distance
-                safe = 1.0 if inside else out_d
-                gx = (1.0 if ex >= ey else 0.0) if inside else ox / safe
-                gx = gx * (-1.0 if lx < 0 else 1.0)
-                gy = (1.0 if ex < ey else 0.0) if inside else oy / safe
-                gy = gy * (-1.0 if ly < 0 else 1.0)
-                pen = max(r - sd, 0.0)
-                ux += pen * (gx * cb - gy * sb)
-                uy += pen * (gx * sb + gy * cb)
-            for e in range(circ_off[cell], circ_off[cell + 1]):
-                i = circ_ids[e]
-                dx, dy = px - circ_c[i, 0], py - circ_c[i, 1]
-                dist = math.hypot(dx, dy)
-                safe = dist if dist > 0.0 else 1.0
-                pen = max(r + circ_r[i] - dist, 0.0) / safe
-                ux += pen * (dx if dist > 0 else 1.0)
-                uy += pen * dy
-            if ux == 0.0 and uy == 0.0:
-                break
-            px += ux
-            py += uy
-        p[q, 0] = min(max(px, r), width - r)
-        p[q, 1] = min(max(py, r), height - r)
+        p[q, 0], p[q, 1] = _push_out1(p[q, 0], p[q, 1], iterations, r, width, height, inv_cell, nx, ny, box_off,
+                                      box_ids, box_c, box_cos, box_sin, box_half, circ_off, circ_ids, circ_c,
+                                      circ_r)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def predict(pose, c, s, deltas, moving, clear0, r, width, height, inv_cell, nx, ny, box_off, box_ids, box_c,
+            box_cos, box_sin, box_half, circ_off, circ_ids, circ_c, circ_r, pred, clear, over):  # fmt: skip
+    """The look-ahead of poses [M, 3] for every action: ``_numpy.predict``'s floats.
+
+    Into ``pred`` [M, K, 3], ``clear`` [M, K], ``over`` [M, K]: the kinematic successor (``pose_table``), its
+    clearance (``clear0`` [M], the pose's own, for an action that does not translate: ``moving`` [K] False),
+    and where that is negative (overlap) the centre pushed out (one pass) and the clearance 0 (touching).
+    """
+    twopi = 2.0 * math.pi
+    for m in range(pose.shape[0]):
+        x, y, th, cm, sm = pose[m, 0], pose[m, 1], pose[m, 2], c[m], s[m]
+        for k in range(deltas.shape[0]):
+            f, l_, d = deltas[k, 0], deltas[k, 1], deltas[k, 2]
+            px = x + cm * f - sm * l_
+            py = y + sm * f + cm * l_
+            pred[m, k, 2] = _remainder(th + d + math.pi, twopi) - math.pi
+            cl = clear0[m]
+            if moving[k]:
+                cl = _clearance1(px, py, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos, box_sin,
+                                 box_half, circ_off, circ_ids, circ_c, circ_r, r)  # fmt: skip
+            ov = cl < 0.0
+            if ov:
+                px, py = _push_out1(px, py, 1, r, width, height, inv_cell, nx, ny, box_off, box_ids, box_c, box_cos,
+                                    box_sin, box_half, circ_off, circ_ids, circ_c, circ_r)  # fmt: skip
+                cl = 0.0  # pushed out to touching: a contact
+            pred[m, k, 0], pred[m, k, 1] = px, py
+            clear[m, k] = cl
+            over[m, k] = ov
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

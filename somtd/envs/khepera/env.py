@@ -42,7 +42,6 @@ from somtd.envs.khepera.robot import (
     SENSOR_MAX,
     KheperaParams,
     action_deltas,
-    action_poses,
     active_reach,
     response,
 )
@@ -365,17 +364,11 @@ class KheperaEnv(base.EnvBase):
 
     def _predict(self, pose: np.ndarray, clearance: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """``predict_poses`` plus ``pushed`` [..., K]: which predictions were pushed out of an overlap."""
-        pred = action_poses(pose, self._deltas)  # [..., K, 3]
         if clearance is None:
             clearance = self._clearance(pose)  # [...]
-        clear = np.repeat(clearance[..., None], NUM_ACTIONS, axis=-1)  # [..., K]
-        if self._moving.size:
-            clear[..., self._moving] = self._clearance(pred[..., self._moving, :])  # [..., Km]
-        over = clear < 0.0  # [..., K]
-        if over.any():
-            pred[over, :2] = self.geometry.push_out(pred[over, :2])  # [n_over, 2]
-            clear[over] = 0.0  # pushed out to touching: a contact
-        return pred, clear, over  # [..., K, 3], [..., K], [..., K]
+        lead, k = pose.shape[:-1], NUM_ACTIONS
+        pred, clear, over = self.geometry.predict(pose.reshape(-1, 3), self._deltas, clearance.reshape(-1))  # [M, K]
+        return pred.reshape(*lead, k, 3), clear.reshape(*lead, k), over.reshape(*lead, k)  # [..., K, 3], [..., K] x2
 
     def model(self, state: KheperaState) -> KheperaModelPrediction:
         """Look-ahead for all 3 actions of every world without stepping pymunk.

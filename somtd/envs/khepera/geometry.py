@@ -39,9 +39,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from somtd.envs.khepera import _kernels
+from somtd.envs.khepera import _kernels, _numpy
 from somtd.envs.khepera.arena import Arena
-from somtd.envs.khepera.robot import SENSOR_MAX, KheperaParams, SensorRays, active_reach, response, sensor_rays
+from somtd.envs.khepera.robot import (
+    SENSOR_MAX,
+    KheperaParams,
+    SensorRays,
+    active_reach,
+    response,
+    sensor_rays,
+)
 
 NEAR_MARGIN = 0.03
 """Minimum clearance (body surface to obstacle) below which ``clearance`` is exact; beyond, a lower bound."""
@@ -359,10 +366,10 @@ class ArenaGeometry:
         """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length): the numba kernel.
 
         ``_kernels.first_hits`` walks each pose's table rows with the numpy path's arithmetic (the same floats,
-        ``tests/unit/test_khepera_kernels.py``); ``use_kernels = False`` selects ``_first_hits_numpy``.
+        ``tests/unit/test_khepera_kernels.py``); ``use_kernels = False`` selects ``_numpy.first_hits``.
         """
         if not self.use_kernels:
-            return self._first_hits_numpy(pose)
+            return _numpy.first_hits(self, pose)
         q = pose.shape[0]
         kk, jj = self.rays.t_rim.shape
         out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
@@ -376,66 +383,6 @@ class ArenaGeometry:
             nbin / (2.0 * math.pi), nbin, 1.0 / self.cell, self.nx, self.ny, rs.offsets, rs.ids, rs.sensor,
             rc.offsets, rc.ids, rc.sensor, self._seg_tab, self._circ_tab, self._org, self._dir, out,
         )  # fmt: skip
-        return out  # [J, Q*K]
-
-    def _first_hits_numpy(self, pose: np.ndarray) -> np.ndarray:
-        """First-hit distances [J, Q*K] of every ray (possibly beyond its cast length), in numpy.
-
-        Candidate primitives are moved into each pose's body frame (per triple), where a sensor's rays share one origin:
-        the origin terms are per triple [T], only the direction terms per ray [J, T]. The range check is done once after
-        the min-reduction. Arrays are laid out [J, T] so numpy's loops run over the long axis.
-        """
-        q = pose.shape[0]
-        kk, jj = self.rays.t_rim.shape
-        out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
-        if q == 0:
-            return out
-        keys, x, y, c, s = self._pose_keys(pose)  # [Q] each
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for table, kind in ((self.ray_seg, 0), (self.ray_circ, 1)):
-                qi, ki, cand, gstart, grow = table.expand(keys)  # [T] x3, [G], [G]
-                if qi.shape[0] == 0:
-                    continue
-                cq, sq, xq, yq = c[qi], s[qi], x[qi], y[qi]  # [T] each
-                ox, oy = self._org.take(ki, axis=1)  # [T] each: the sensor's ray origin, body frame
-                ux, uy = self._dir.take(ki, axis=2)  # [J, T] each: ray directions, body frame
-                if kind == 0:
-                    nx, ny, cn, tx, ty, ct, ln = self._seg_tab.take(cand, axis=1)  # [T] each
-                    nbx, nby = cq * nx + sq * ny, cq * ny - sq * nx  # [T] edge normal, body frame
-                    tbx, tby = cq * tx + sq * ty, cq * ty - sq * tx  # [T] edge tangent, body frame
-                    dn = ox * nbx + oy * nby - (cn - (nx * xq + ny * yq))  # [T] origin's height over the edge
-                    da = ox * tbx + oy * tby - (ct - (tx * xq + ty * yq))  # [T] origin's place along it
-                    dn = np.where(dn >= 0.0, dn, np.nan)  # [T] one-sided: behind the edge never hits
-                    tt = ux * nbx  # [J, T]
-                    tt += uy * nby  # [J, T] u . n
-                    np.divide(dn, tt, out=tt)  # [J, T]
-                    np.negative(tt, out=tt)  # [J, T] distance to the edge's line, dn / -(u . n)
-                    along = ux * tbx  # [J, T]
-                    along += uy * tby  # [J, T] u . t
-                    along *= tt
-                    along += da  # [J, T] where the ray meets the line, along the edge
-                    ok = tt >= 0.0  # [J, T] (u . n < 0: moving against the outward normal)
-                    ok &= along >= 0.0
-                    ok &= along <= ln
-                else:
-                    cx, cy, r2 = self._circ_tab.take(cand, axis=1)  # [T] each
-                    dx0, dy0 = cx - xq, cy - yq  # [T]
-                    dx = ox - (cq * dx0 + sq * dy0)  # [T] ray origin minus centre, body frame
-                    dy = oy - (cq * dy0 - sq * dx0)  # [T]
-                    cc = dx * dx + dy * dy - r2  # [T] > 0: origin outside the circle
-                    b = ux * dx  # [J, T]
-                    b += uy * dy  # [J, T]
-                    disc = b * b  # [J, T]
-                    disc -= np.where(cc >= 0.0, cc, np.inf)  # [J, T] from inside: -inf, no hit
-                    tt = np.sqrt(disc)  # [J, T]
-                    tt += b
-                    np.negative(tt, out=tt)  # [J, T] -b - sqrt(disc): the entry point
-                    ok = tt >= 0.0  # [J, T]
-                tmin = np.minimum.reduceat(np.where(ok, tt, np.inf), gstart, axis=1)  # [J, G]
-                if kind == 0:
-                    out[:, grow] = tmin
-                else:
-                    out[:, grow] = np.minimum(out[:, grow], tmin)  # [J, G]
         return out  # [J, Q*K]
 
     def sensor_values(self, pose: np.ndarray) -> np.ndarray:
@@ -479,28 +426,37 @@ class ArenaGeometry:
                 1.0 / self.cell, self.nx, self.ny, nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin,
                 self.box_half, nc.offsets, nc.ids, self.circ_c, self.circ_r, float(self.params.body_radius), out,
             )  # fmt: skip
-            return out  # [Q]: ``_clearance_numpy``'s floats
-        return self._clearance_numpy(xy)  # [Q]
+            return out  # [Q]: ``_numpy.clearance``'s floats
+        return _numpy.clearance(self, xy)  # [Q]
 
-    def _clearance_numpy(self, xy: np.ndarray) -> np.ndarray:
-        """``clearance`` in numpy (the reference of ``_kernels.clearance``)."""
-        x, y = xy[:, 0], xy[:, 1]  # [Q]
-        d = np.minimum(np.minimum(x, self.width - x), np.minimum(y, self.height - y))  # [Q]
-        cells = self.cell_index(x, y)  # [Q]
-        row, cand, gstart, grow = self.near_box.expand(cells)  # [T], ...
-        if row.shape[0]:
-            rx, ry = x[row] - self.box_c[cand, 0], y[row] - self.box_c[cand, 1]  # [T]
-            c, s = self.box_cos[cand], self.box_sin[cand]  # [T]
-            ex = np.abs(rx * c + ry * s) - self.box_half[cand, 0]  # [T]
-            ey = np.abs(-rx * s + ry * c) - self.box_half[cand, 1]  # [T]
-            sd = np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0)) + np.minimum(np.maximum(ex, ey), 0)  # [T]
-            d[grow] = np.minimum(d[grow], np.minimum.reduceat(sd, gstart))  # [G]
-        row, cand, gstart, grow = self.near_circ.expand(cells)  # [T], ...
-        if row.shape[0]:
-            sd = np.hypot(x[row] - self.circ_c[cand, 0], y[row] - self.circ_c[cand, 1])  # [T]
-            sd -= self.circ_r[cand]  # [T]
-            d[grow] = np.minimum(d[grow], np.minimum.reduceat(sd, gstart))  # [G]
-        return d - self.params.body_radius  # [Q]
+    def predict(
+        self, pose: np.ndarray, deltas: np.ndarray, clearance: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The look-ahead of poses [M, 3] (clearances [M]) under each body-frame move ``deltas`` [K, 3].
+
+        Returns the successor poses [M, K, 3], their clearances [M, K] and ``over`` [M, K]: the exact kinematic
+        pose (``robot.apply_deltas``), where it would overlap a wall or block pushed out (``push_out``, one
+        pass) with its clearance reported as 0 (touching); an action that does not translate keeps the pose's
+        ``clearance``. One numba pass (``_kernels.predict``) unless ``use_kernels`` is off: the same floats as
+        ``_numpy.predict``.
+        """
+        if not self.use_kernels:
+            return _numpy.predict(self, pose, deltas, clearance)
+        m, k = pose.shape[0], deltas.shape[0]
+        pred = np.empty((m, k, 3))  # [M, K, 3]
+        clear = np.empty((m, k))  # [M, K]
+        over = np.empty((m, k), dtype=bool)  # [M, K]
+        moving = np.abs(deltas[:, :2]).max(axis=1) > 0.0  # [K] actions that translate
+        th = pose[:, 2]  # [M]
+        nb, nc = self.near_box, self.near_circ
+        _kernels.predict(
+            np.ascontiguousarray(pose, dtype=np.float64), np.cos(th), np.sin(th),
+            np.ascontiguousarray(deltas, dtype=np.float64), moving, np.ascontiguousarray(clearance, dtype=np.float64),
+            float(self.params.body_radius), float(self.width), float(self.height), 1.0 / self.cell, self.nx, self.ny,
+            nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin, self.box_half, nc.offsets, nc.ids,
+            self.circ_c, self.circ_r, pred, clear, over,
+        )  # fmt: skip
+        return pred, clear, over  # [M, K, 3], [M, K], [M, K]
 
     def push_out(self, xy: np.ndarray, iterations: int = 1) -> np.ndarray:
         """Move overlapping robot centres [Q, 2] out of the walls and blocks.
@@ -510,10 +466,10 @@ class ArenaGeometry:
         clamps the centre into the desk (exact for the walls) and moves it out of every overlapping block or
         circle along that primitive's surface normal (summed, Jacobi style). One pass by default: a robot
         wedged between two blocks may keep a small overlap (it is a collision either way). The numba kernel
-        (``_kernels.push_out``) unless ``use_kernels`` is off: the same floats as ``_push_out_numpy``.
+        (``_kernels.push_out``) unless ``use_kernels`` is off: the same floats as ``_numpy.push_out``.
         """
         if not self.use_kernels:
-            return self._push_out_numpy(xy, iterations)
+            return _numpy.push_out(self, xy, iterations)
         p = np.array(xy, dtype=np.float64, order="C")  # [Q, 2] a copy, moved in place
         nb, nc = self.near_box, self.near_circ
         _kernels.push_out(
@@ -521,45 +477,6 @@ class ArenaGeometry:
             self.nx, self.ny, nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin, self.box_half,
             nc.offsets, nc.ids, self.circ_c, self.circ_r,
         )  # fmt: skip
-        return p  # [Q, 2]
-
-    def _push_out_numpy(self, xy: np.ndarray, iterations: int = 1) -> np.ndarray:
-        """``push_out`` in numpy (the reference of ``_kernels.push_out``)."""
-        p = xy.copy()  # [Q, 2]
-        r = self.params.body_radius
-        for _ in range(iterations):
-            np.clip(p[:, 0], r, self.width - r, out=p[:, 0])  # [Q]
-            np.clip(p[:, 1], r, self.height - r, out=p[:, 1])  # [Q]
-            push = np.zeros_like(p)  # [Q, 2]
-            cells = self.cell_index(p[:, 0], p[:, 1])  # [Q]
-            row, cand, _, _ = self.near_box.expand(cells)  # [T], [T]
-            if row.shape[0]:
-                c, s = self.box_cos[cand], self.box_sin[cand]  # [T]
-                rx, ry = p[row, 0] - self.box_c[cand, 0], p[row, 1] - self.box_c[cand, 1]  # [T]
-                lx, ly = rx * c + ry * s, -rx * s + ry * c  # [T] box frame
-                ex = np.abs(lx) - self.box_half[cand, 0]  # [T]
-                ey = np.abs(ly) - self.box_half[cand, 1]  # [T]
-                ox, oy = np.maximum(ex, 0.0), np.maximum(ey, 0.0)  # [T]
-                out_d = np.hypot(ox, oy)  # [T]
-                inside = out_d == 0.0  # [T]
-                sd = np.where(inside, np.maximum(ex, ey), out_d)  # [T] signed distance
-                safe = np.where(inside, 1.0, out_d)  # [T]
-                gx = np.where(inside, (ex >= ey) * 1.0, ox / safe) * np.where(lx < 0, -1.0, 1.0)  # [T]
-                gy = np.where(inside, (ex < ey) * 1.0, oy / safe) * np.where(ly < 0, -1.0, 1.0)  # [T]
-                pen = np.maximum(r - sd, 0.0)  # [T]
-                np.add.at(push, row, np.stack([pen * (gx * c - gy * s), pen * (gx * s + gy * c)], axis=1))  # [Q, 2]
-            row, cand, _, _ = self.near_circ.expand(cells)  # [T], [T]
-            if row.shape[0]:
-                dx, dy = p[row, 0] - self.circ_c[cand, 0], p[row, 1] - self.circ_c[cand, 1]  # [T]
-                dist = np.hypot(dx, dy)  # [T]
-                safe = np.where(dist > 0.0, dist, 1.0)  # [T]
-                pen = np.maximum(r + self.circ_r[cand] - dist, 0.0) / safe  # [T]
-                np.add.at(push, row, np.stack([pen * np.where(dist > 0, dx, 1.0), pen * dy], axis=1))  # [Q, 2]
-            if not push.any():
-                break
-            p += push
-        np.clip(p[:, 0], r, self.width - r, out=p[:, 0])  # [Q]
-        np.clip(p[:, 1], r, self.height - r, out=p[:, 1])  # [Q]
         return p  # [Q, 2]
 
     def sample_free_poses(
