@@ -22,7 +22,9 @@ REPO = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory, train_tiny: Callable[..., Path]) -> Path:
     logdir = tmp_path_factory.mktemp("kh")
-    return train_tiny(logdir, "kh", config="khepera")
+    # the winner readout: test_export_khepera checks the exported V by its nearest-prototype lookup
+    # (configs/khepera.yaml ships the soft readout since issue 16's V robot)
+    return train_tiny(logdir, "kh", "agent.som.readout=winner", config="khepera")
 
 
 def test_eval_with_training_seed_reproduces_summary(run: Path) -> None:
