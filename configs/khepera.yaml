@@ -1,12 +1,14 @@
-# The driving Khepera (issue 16): obstacle avoidance that goes somewhere. The paper's robot (section 5.2: 8 IR
-# sensors, 3 actions, a SOM value function, 50-step episodes, epsilon 0.01) with a reward for forward progress
-# that the look-ahead sees: the model predicts each action's pose, so r(s, a) + gamma * V(f(s, a)) includes the
-# predicted progress and the predicted contact. At gamma 0 the score is r(s, a) alone: the SOM learns V, but V
-# chooses no action (a model-predictive avoider). Every setting with gamma > 0 tried (docs/results/khepera.md:
-# the V rows and the diagnosis table) drove less far than this robot and than the Braitenberg avoider in the
-# unseen arenas, or collided more; the diagnosis says why (the greedy turns rock left-right at walls).
-# Tuned on office and cluttered with seeds below 1000; reported in docs/results/khepera.md (driving section) on
-# seeds 1000-1019 in office, cluttered and two arenas never used for tuning (corridor, random).
+# The driving Khepera (issue 16): obstacle avoidance that goes somewhere, with a learned V that chooses. The
+# paper's robot (section 5.2: 8 IR sensors, 3 actions, a SOM value function, 50-step episodes, epsilon 0.01)
+# with a reward for forward progress (50 per metre) that the look-ahead sees: the model predicts each action's
+# pose, so r(s, a) + gamma * V(f(s, a)) includes the predicted progress and contact, and gamma 0.7 lets the
+# learned V of the predicted sensor readings choose too (which way to turn at a wall: toward open space).
+# A turn that undoes the previous step's turn costs 0.3 (env.khepera.turn_reversal_cost): without it the
+# greedy look-ahead rocks left-right at walls (docs/results/khepera.md, diagnosis). What V does shows in the
+# ablation row of docs/results/khepera.md: this config at gamma 0 (V out of the score) drives less far.
+# Soft readout, half the pre-classification sample near obstacles, prototypes frozen after pre-classification.
+# Tuned in office with seeds below 1000; reported in docs/results/khepera.md (driving section) on seeds
+# 1000-1019 in office, cluttered and two arenas never used for tuning (corridor, random).
 # khepera_paper.yaml is the paper as written, khepera_fig6.yaml the setting of figure 6's learning curve.
 # Run: somtd-train --config khepera.yaml
 seed: 0
@@ -19,19 +21,21 @@ env:
   max_steps: 50          # the paper's episode length
   khepera:
     arena: office        # built-in arena (empty, office, cluttered, corridor, random) or a path to an arena YAML
-    forward_reward: 5.0  # reward per metre driven forward (0.05 per 1 cm forward step); -1 per step in contact
+    forward_reward: 50.0 # reward per metre driven forward (0.5 per 1 cm forward step); -1 per step in contact
+    turn_reversal_cost: 0.3   # a turn undoing the previous step's turn costs 0.3 (the look-ahead sees it)
+    pretrain_near: 0.5   # half the pre-classification sample within 5 cm of a wall or block
     collision_ends_episode: false
 
 agent:
   learner: td0_model
   value: som
-  gamma: 0.0
+  gamma: 0.7
   epsilon: 0.01
   value_init: 0.0
   model_reward: true     # the look-ahead is r(s, a) + gamma * V(f(s, a)): it sees the predicted progress and contact
   bootstrap_truncated: false   # the 50-step limit is the end of the return
   som:
-    readout: winner      # the paper's readout
+    readout: soft        # V from all neurons, weighted by closeness (smoother near walls than the winner)
     rows: 10
     cols: 10
     neighbourhood: gaussian
@@ -48,7 +52,7 @@ online:                  # phase 2
   sigma: 0.1             # the paper's values
   eta: 0.3
   eta2: 0.5
-  refine: true
+  refine: false          # prototypes frozen after pre-classification: V's values keep their states
 
 logging:
   checkpoint_every: 50

@@ -17,7 +17,8 @@ batch``); the ``som_online_pretrain`` row uses the paper's sequential rule inste
 
 ``khepera.md`` is the written discussion around the table.
 
-``--part diagnosis`` (``khepera_diagnosis.py``) logs the look-ahead's terms of robots whose V takes part.
+``--part diagnosis`` (``khepera_diagnosis.py``) logs the look-ahead's terms of robots whose V takes part;
+``--part reversal`` (``khepera_reversal.py``) tunes the turn-reversal cost on seeds below 1000.
 
 Usage: python scripts/reproduce_khepera.py [--seeds 20] [--seed0 1000] [--episodes 100] [--out docs/results]
                                            [--runs DIR] [--methods som,table,...]
@@ -29,6 +30,7 @@ import argparse
 import json
 import shutil
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -40,6 +42,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import khepera_diagnosis  # noqa: E402
+import khepera_reversal  # noqa: E402
 from results_tables import khepera_table, make_meta  # noqa: E402
 
 from somtd.config import load_config  # noqa: E402
@@ -82,10 +85,6 @@ def _mean(xs: list[float]) -> float:
 DRIVING_ARENAS = ("office", "cluttered", "corridor", "random")
 """Evaluation arenas: office and cluttered were used for tuning (seeds < 1000); corridor and random never were."""
 TUNING_ARENAS = ("office", "cluttered")
-SOM_V = ["agent.gamma=0.7", "agent.som.readout=soft", "env.khepera.pretrain_near=0.5", "online.refine=false"]
-"""The best setting found whose learned V takes part in the choice (tuned in office on seeds below 1000; see the
-diagnosis section of khepera.md): gamma 0.7, soft readout, half the pre-classification sample near obstacles,
-prototypes frozen after pre-classification."""
 DRIVING_METHODS = {
     "random": ("khepera.yaml", ["agent.learner=random"], "random policy"),
     "braitenberg": (
@@ -93,26 +92,25 @@ DRIVING_METHODS = {
         ["agent.learner=braitenberg", f"agent.braitenberg.threshold={BRAITENBERG}"],
         f"Braitenberg avoider (threshold {BRAITENBERG:g})",
     ),
-    "table": ("khepera.yaml", ["agent.value=table"], "look-up table, 256 states, the driving setting"),
     "khepera_paper": ("khepera_paper.yaml", [], "khepera_paper.yaml (the paper as written)"),
     "khepera_fig6": ("khepera_fig6.yaml", [], "khepera_fig6.yaml (look-ahead over V only)"),
-    "som": ("khepera.yaml", [], "driving SOM, khepera.yaml (default: gamma 0, forward reward 5/m)"),
-    "som_v": (
+    "som": (
         "khepera.yaml",
-        [*SOM_V, "env.khepera.forward_reward=50"],
-        "driving SOM with V in the look-ahead (gamma 0.7, forward reward 50/m, soft readout, near-obstacle sample, "
-        "frozen prototypes)",
+        [],
+        "driving SOM, khepera.yaml (gamma 0.7: V in the look-ahead, forward reward 50/m, turn-reversal cost 0.3)",
     ),
-    "som_v_gamma0": (
+    "som_gamma0": ("khepera.yaml", ["agent.gamma=0.0"], "ablation: khepera.yaml at gamma 0 (V out of the score)"),
+    "som_no_reversal_cost": (
         "khepera.yaml",
-        [*SOM_V, "env.khepera.forward_reward=50", "agent.gamma=0.0"],
-        "ablation: the V row above at gamma 0 (V out of the score)",
+        ["env.khepera.turn_reversal_cost=0.0"],
+        "khepera.yaml without the turn-reversal cost (the previous V row)",
     ),
-    "som_v_contact": (
+    "som_contact": (
         "khepera.yaml",
-        [*SOM_V, "env.khepera.forward_reward=50", "env.khepera.model_contact=false"],
-        "the V row's setting, contact learned by V (the model predicts the progress only)",
+        ["env.khepera.model_contact=false"],
+        "khepera.yaml, contact learned by V (the model predicts the progress and the reversal cost only)",
     ),
+    "table": ("khepera.yaml", ["agent.value=table"], "look-up table, 256 states, khepera.yaml's setting"),
     "braitenberg_noise": (
         "khepera.yaml",
         [
@@ -125,12 +123,12 @@ DRIVING_METHODS = {
     "som_noise": (
         "khepera.yaml",
         [f"env.khepera.noise_std={NOISE_STD}"],
-        f"driving SOM, sensor noise std {NOISE_STD:g}",
+        f"driving SOM, khepera.yaml, sensor noise std {NOISE_STD:g}",
     ),
-    "som_v_noise": (
+    "som_gamma0_noise": (
         "khepera.yaml",
-        [*SOM_V, "env.khepera.forward_reward=50", f"env.khepera.noise_std={NOISE_STD}"],
-        f"driving SOM with V in the look-ahead (as above), sensor noise std {NOISE_STD:g}",
+        ["agent.gamma=0.0", f"env.khepera.noise_std={NOISE_STD}"],
+        f"ablation at gamma 0, sensor noise std {NOISE_STD:g}",
     ),
 }
 """name -> (config, overrides, label). Every method trains in the config's arena (office) for --episodes."""
@@ -144,6 +142,32 @@ def _median(xs: list[float]) -> float:
     return float(np.median(np.asarray(xs, dtype=np.float64)))
 
 
+class _ActionLog:
+    """A learner wrapper for ``greedy_episodes``: acts like ``learner`` and keeps every step's actions."""
+
+    def __init__(self, learner) -> None:
+        self.learner = learner
+        self.actions: list[torch.Tensor] = []  # T x [A, E]
+
+    def act(self, env, state, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
+        actions = self.learner.act(env, state, obs, step, greedy)  # [A, E]
+        self.actions.append(actions.clone())
+        return actions
+
+
+def _turn_figures(actions: list[torch.Tensor], length: torch.Tensor) -> tuple[list[float], list[float]]:
+    """Per agent: the share of turn pairs (two turns in a row) whose second undoes the first (left-right or
+    right-left: rocking), and the share of steps driven forward; over the steps before each episode's end."""
+    act = torch.stack(actions, 2)  # [A, E, T]
+    live = torch.arange(act.shape[2]).view(1, 1, -1) < length.view(*length.shape, 1)  # [A, E, T]
+    turn = (act < 2) & live  # [A, E, T]
+    pair = turn[..., 1:] & turn[..., :-1]  # [A, E, T-1]
+    flip = pair & (act[..., 1:] != act[..., :-1])  # [A, E, T-1]
+    rev = (flip.sum((1, 2)).double() / pair.sum((1, 2)).clamp(min=1).double()).tolist()  # [A]
+    fwd = (((act == 2) & live).sum((1, 2)).double() / live.sum((1, 2)).clamp(min=1).double()).tolist()  # [A]
+    return rev, fwd
+
+
 def _eval_arena(pop, cfg, arena: str, episodes: int) -> dict:
     """Greedy episodes of every agent in ``arena`` on fresh seeds (seed + EVAL_SEED_OFFSET): per-agent means."""
     c = load_config(
@@ -151,11 +175,15 @@ def _eval_arena(pop, cfg, arena: str, episodes: int) -> dict:
     )  # the same settings, another arena, one env per episode
     seeds = pop.seeds + EVAL_SEED_OFFSET  # [A]
     env = build_env(c, pop.num_agents, seeds, pop.seeds.device)
-    ev = greedy_episodes(pop.learner, env, seeds)
+    log = _ActionLog(pop.learner)
+    ev = greedy_episodes(log, env, seeds)
+    rev, fwd = _turn_figures(log.actions, torch.as_tensor(ev.length))
     out = {
         "collisions": ev.collisions.mean(1).tolist(),  # [A]
         "distance": ev.distance.mean(1).tolist(),  # [A]
         "displacement": ev.displacement().mean(1).tolist(),  # [A]
+        "reversals": rev,  # [A]
+        "forward_share": fwd,  # [A]
     }
     n = min(3, episodes)
     out["drawn"] = {
@@ -219,7 +247,7 @@ def _draw(raw: dict, out: Path) -> list[str]:
         drawn = [m for m in DRAWN if m in methods and arena_name in methods[m]["eval"]]
         if not drawn:
             continue
-        fig, axes = plt.subplots(1, len(drawn), figsize=(4.6 * len(drawn), 3.9), squeeze=False)
+        fig, axes = plt.subplots(1, len(drawn), figsize=(4.6 * len(drawn), 4.1), squeeze=False)
         for ax, m in zip(axes[0], drawn, strict=True):
             d = methods[m]["eval"][arena_name]["drawn"]
             arena = load_arena(arena_name)
@@ -241,9 +269,9 @@ def _draw(raw: dict, out: Path) -> list[str]:
                 ax.plot(p[-1, 0], p[-1, 1], "o", color=colour, ms=5, zorder=4)
                 if c.any():
                     ax.plot(p[c, 0], p[c, 1], "x", color="#d62728", ms=6, mew=1.5, zorder=5)
+            label = "\n".join(textwrap.wrap(methods[m]["label"], 64))  # long labels: two lines, not clipped
             ax.set_title(
-                f"{methods[m]['label']}\n{arena.name}, seed {raw['meta']['seed0']}: {len(eps)} greedy episodes, "
-                f"{n_col} collisions",
+                f"{label}\n{arena.name}, seed {raw['meta']['seed0']}: {len(eps)} greedy episodes, {n_col} collisions",
                 fontsize=8,
             )
         fig.tight_layout()
@@ -309,7 +337,27 @@ def driving_section(raw: dict) -> str:
                 f"drives at least as far | collisions <= and distance >= Braitenberg's ({cell(br, arena)}) "
                 f"| {cell(som, arena)} | {_verdict(c_ok and d_ok)} |"
             )
-        for mv in ("som_v", "som_v_contact"):
+        abl = "som_gamma0"
+        for arena in arenas if abl in methods else []:
+            if arena not in methods[abl]["eval"] or "reversals" not in methods[som]["eval"].get(arena, {}):
+                continue
+            worse = [
+                w
+                for w, bad in (
+                    ("drives less far", med(abl, arena, "distance") < med(som, arena, "distance")),
+                    ("collides more", med(abl, arena, "collisions") > med(som, arena, "collisions")),
+                    ("rocks more", med(abl, arena, "reversals") > med(som, arena, "reversals")),
+                )
+                if bad
+            ]
+            lines.append(
+                f"| {arena}: the learned V matters (the ablation, the same config at gamma 0, drives less far, "
+                f"collides more or rocks more) | ablation worse than the driving SOM ({cell(abl, arena)}, "
+                f"reversals {med(abl, arena, 'reversals'):.2f}) | {cell(som, arena)}, reversals "
+                f"{med(som, arena, 'reversals'):.2f} | {_verdict(bool(worse))}"
+                f"{' (it ' + ', '.join(worse) + ')' if worse else ''} |"
+            )
+        for mv in ("som_contact",):
             if mv not in methods:
                 continue
             for arena in arenas:
@@ -330,7 +378,7 @@ def driving_section(raw: dict) -> str:
                 f"collisions per episode (office) | {0.8 * fwd:.2f} m, < 0.1 | {c:.2f} / {d:.3f} m "
                 f"| {_verdict(d >= 0.8 * fwd and c < 0.1)} |"
             )
-    for mn, base in (("som_noise", som), ("som_v_noise", "som_v")):
+    for mn, base in (("som_noise", som),):
         if mn not in methods or "braitenberg_noise" not in methods:
             continue
         n = meta["noise_std"]
@@ -374,6 +422,19 @@ def driving_section(raw: dict) -> str:
             else:
                 cells.append("-")
         lines.append(f"| {r['label']} | " + " | ".join(cells) + f" | {sum(r['failed'])}/{len(r['failed'])} |")
+    turned = [m for m, r in methods.items() if all("reversals" in r["eval"].get(a, {}) for a in arenas)]
+    if turned:
+        lines += [
+            "",
+            "Turn reversals (of two turns in a row, the share where the second undoes the first: the robot rocks on "
+            "the spot) / share of steps driven forward, medians over seeds of the greedy episodes above:",
+            "",
+            "| method | " + " | ".join(arenas) + " |",
+            "| --- | " + " | ".join("---" for _ in arenas) + " |",
+        ]
+        for m in turned:
+            cells = [f"{med(m, a, 'reversals'):.2f} / {med(m, a, 'forward_share'):.2f}" for a in arenas]
+            lines.append(f"| {methods[m]['label']} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "Training (office, all seeds): collisions per episode, mean over seeds of the first and last 10 of "
@@ -660,9 +721,38 @@ def diagnosis(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def reversal(args: argparse.Namespace, argv: list[str]) -> int:
+    """``--part reversal``: the turn-reversal cost x gamma on khepera.yaml (``khepera_reversal.py``), seeds < 1000."""
+    out = Path(args.out)
+    seed0 = args.seed0 if args.seed0 < 1000 else 0
+    seeds = min(args.seeds, 1000 - seed0)
+    t0 = time.perf_counter()
+    meta = make_meta(
+        "reproduce_khepera.py",
+        "khepera_reversal_raw.json",
+        argv,
+        seed0,
+        seeds,
+        episodes=args.episodes,
+        eval_episodes=args.eval_episodes,
+    )
+    costs = []
+    for cost in khepera_reversal.COSTS:
+        costs.append(khepera_reversal.run_cost(cost, seed0, seeds, args.episodes, args.eval_episodes))
+        print(f"cost {cost:g}: {costs[-1]['seconds']:.0f} s", flush=True)
+    meta["seconds"] = time.perf_counter() - t0
+    raw = {"meta": meta, "costs": costs}
+    (out / "khepera_reversal_raw.json").write_text(json.dumps(raw, indent=1))
+    section = khepera_reversal.reversal_section(raw)
+    start, end = khepera_reversal.REVERSAL_START, khepera_reversal.REVERSAL_END
+    _put_section(out / "khepera.md", section, start, end, after=khepera_diagnosis.DIAGNOSIS_END)
+    print(section)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("driving", "figure6", "threshold", "diagnosis"), default="driving")
+    p.add_argument("--part", choices=("driving", "figure6", "threshold", "diagnosis", "reversal"), default="driving")
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--seed0", type=int, default=1000, help="first seed (held out: tuning used seeds < 1000)")
     p.add_argument("--episodes", type=int, default=100)
@@ -685,6 +775,8 @@ def main(argv: list[str] | None = None) -> int:
         return threshold(args, argv)
     if args.part == "diagnosis":
         return diagnosis(args, argv)
+    if args.part == "reversal":
+        return reversal(args, argv)
     return driving(args, argv)
 
 

@@ -1,5 +1,6 @@
 """The driving robot (issue 16): in a short run the default config's greedy robot drives farther than the random
-policy and collides at most as often as the Braitenberg reference policy, both as documented in
+policy and than the Braitenberg reference policy, collides at most as often as the latter, and drives farther than
+the same config at gamma 0 (V out of the score: the learned V is what adds the distance), all as documented in
 docs/results/khepera_driving_raw.json (``scripts/reproduce_khepera.py``, office, seeds from 1000)."""
 
 import json
@@ -25,17 +26,25 @@ def _documented(method: str, key: str) -> float:
 
 
 @pytest.mark.slow
-def test_default_robot_drives_farther_than_random_and_collides_no_more_than_braitenberg():
-    cfg = load_config(ROOT / "configs" / "khepera.yaml", SHORT)
-    pop = build_population(solo_configs(cfg))
+def test_default_robot_drives_farther_than_braitenberg_and_than_without_v():
+    """khepera.yaml (gamma 0.7) and the documented ablation (the same at gamma 0) in one population, 3 seeds x
+    50 training episodes (~20 s): measured 0.439 m against 0.421 m per episode, 0 collisions (documented over
+    100 episodes and 20 seeds: 0.433 m against 0.412 m). Without the turn-reversal cost the V robot rocks at
+    walls and drives 0.285 m after 10 episodes (tests/unit/test_khepera_env_reversal.py checks the cost)."""
+    over = [o for o in SHORT if not o.startswith("episodes=")] + ["episodes=50"]
+    path = ROOT / "configs" / "khepera.yaml"
+    cfgs = [c for g in ("0.7", "0.0") for c in solo_configs(load_config(path, [*over, f"agent.gamma={g}"]))]
+    pop = build_population(cfgs)
     train_steps(pop, initial_loop_state(pop))
     ev = evaluation_episodes(pop)
     assert ev is not None and ev.distance is not None
-    collisions, distance = float(ev.collisions.mean()), float(ev.distance.mean())
-    # the random policy's documented distance, and within 10% of the documented driving SOM's figure (0.42 m
-    # in this short run against 0.41 documented; robots whose V takes part drive less: khepera.md's diagnosis)
-    assert distance > _documented("random", "distance"), distance
-    assert distance >= 0.9 * _documented("som", "distance"), (distance, _documented("som", "distance"))
+    v_dist, abl_dist = float(ev.distance[:3].mean()), float(ev.distance[3:].mean())  # V robots, ablation
+    collisions = float(ev.collisions[:3].mean())
+    assert v_dist > _documented("random", "distance"), v_dist
+    assert v_dist >= _documented("braitenberg", "distance"), (v_dist, _documented("braitenberg", "distance"))
+    assert v_dist >= 0.95 * _documented("som", "distance"), (v_dist, _documented("som", "distance"))
+    # the learned V matters: V out of the score (gamma 0, the same config and seeds) drives less far
+    assert abl_dist < v_dist - 0.01, (abl_dist, v_dist)
     # at most the Braitenberg avoider's documented collisions per episode (0 there: one collision in the 24
     # episodes is allowed, for the short run)
     assert collisions <= _documented("braitenberg", "collisions") + 1 / 24 + 1e-9, collisions
@@ -61,9 +70,9 @@ def test_khepera_md_sections_are_generated_from_the_committed_raw_json():
 @pytest.mark.slow
 def test_with_contact_left_to_v_the_learned_v_is_what_avoids():
     """``env.khepera.model_contact: false`` (the model predicts the progress only): the V-using robot (the
-    documented ``som_v_contact`` row, gamma 0.7) collides far less than the same config with V out of the score
-    (gamma 0: it drives into walls, 25.4 per episode in khepera_diagnosis_raw.json), in a short run (~15 s)."""
-    raw = json.loads(RAW.read_text())["methods"]["som_v_contact"]
+    documented ``som_contact`` row, gamma 0.7) collides far less than the same config with V out of the score
+    (gamma 0: it drives into walls, 25.4 per episode in khepera_diagnosis_raw.json), in a short run (~10 s)."""
+    raw = json.loads(RAW.read_text())["methods"]["som_contact"]
     over = [o for o in raw["overrides"] if not o.startswith(("agents=", "episodes=", "seed="))]
     got = {}
     for gamma in ("0.0", "0.7"):
@@ -72,8 +81,8 @@ def test_with_contact_left_to_v_the_learned_v_is_what_avoids():
         train_steps(pop, initial_loop_state(pop))
         ev = evaluation_episodes(pop)
         got[gamma] = float(ev.collisions.mean())
-    # measured: 25.1 collisions per episode at gamma 0 (always forward), 5.4 at gamma 0.7 after these 10
-    # episodes (the documented 100-episode row: 1.40 in office, median over seeds 1000-1019)
+    # measured: 25.1 collisions per episode at gamma 0 (always forward), 4.0 at gamma 0.7 after these 10
+    # episodes (the documented 100-episode row: 1.27 in office, median over seeds 1000-1019)
     diagnosis = json.loads((RAW.parent / "khepera_diagnosis_raw.json").read_text())["settings"]
     v_zeroed = [r for r in diagnosis["soft_near_v_contact"]["rows"] if r["gamma"] == 0.0][0]
     assert got["0.0"] >= 0.5 * statistics.mean(v_zeroed["collisions"]), got  # no avoidance without V
