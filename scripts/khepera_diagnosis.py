@@ -34,6 +34,13 @@ SETTINGS = {
     ),
 }
 """name -> (overrides of khepera.yaml, label). Every setting: forward reward ``FORWARD`` per metre."""
+PREVIOUS = [
+    "agent.som.readout=winner",
+    "env.khepera.pretrain_near=0.0",
+    "online.refine=true",
+    "env.khepera.turn_reversal_cost=0.0",
+]
+"""The khepera.yaml the diagnosis was made with (before issue 16's V robot): every setting starts from it."""
 GAMMAS = (0.0, 0.5, 0.7, 0.9)
 FORWARD = 50.0
 """Forward reward per metre of the diagnosis (0.5 per 1 cm forward step, half the contact penalty)."""
@@ -108,6 +115,7 @@ def run_setting(name: str, seed0: int, seeds: int, episodes: int, eval_episodes:
     """Train one population (GAMMAS x seeds) of setting ``name`` and record its greedy look-ahead terms."""
     extra, label = SETTINGS[name]
     base = [
+        *PREVIOUS,
         *extra,
         f"env.khepera.forward_reward={FORWARD}",
         f"episodes={episodes}",
