@@ -162,7 +162,8 @@ def _take_rows_kernel(obs, chosen, src_feat, src_v, act, k, out_feat, out_v, mis
                 n += 1
                 continue
             r = m * k + act[a, m]
-            out_feat[a, m] = src_feat[a, r]
+            for i in range(out_feat.shape[2]):
+                out_feat[a, m, i] = src_feat[a, r, i]
             out_v[a, m] = src_v[a, r]
     return n
 
@@ -185,7 +186,8 @@ def _put_rows_kernel(sub: np.ndarray, rows: np.ndarray, miss: np.ndarray, feat: 
         j = 0
         for m in range(miss.shape[1]):
             if miss[a, m]:
-                feat[a, m] = sub[a, j]
+                for i in range(feat.shape[2]):
+                    feat[a, m, i] = sub[a, j, i]
                 j += 1
 
 

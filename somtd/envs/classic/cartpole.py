@@ -120,16 +120,14 @@ class CartPole(ClassicControlEnv):
             return super().step(state, actions)
         cos_t, sin_t = self._cos_sin(state.s)  # [A*E] each
         a_n, e_n = state.t.shape
+        n = a_n * e_n  # A*E
         s_cm = state.s.movedim(-1, 0).reshape(4, -1)  # [n, A*E] (a view when component-major)
-        f64 = {"dtype": torch.float64}
-        s_new = torch.empty((4, a_n, e_n), **f64)  # [n, A, E]
-        next_obs = torch.empty((a_n, e_n, 4), dtype=torch.float32)  # [A, E, D]
-        obs = torch.empty((a_n, e_n, 4), dtype=torch.float32)  # [A, E, D]
-        terminated = torch.empty((a_n, e_n), dtype=torch.bool)  # [A, E]
-        truncated = torch.empty((a_n, e_n), dtype=torch.bool)  # [A, E]
-        t_info = torch.empty((a_n, e_n), dtype=torch.int64)  # [A, E]
-        t_out = torch.empty((a_n, e_n), dtype=torch.int64)  # [A, E]
-        episode_out = torch.empty((a_n, e_n), dtype=torch.int64)  # [A, E]
+        seeds, start_low, start_span, obs_low, obs_inv_span = self._kernel_arrays()
+        # outputs allocated by numpy and handed to torch without a copy
+        s_new = np.empty((4, n))  # [n, A*E]
+        next_obs, obs = np.empty((n, 4), dtype=np.float32), np.empty((n, 4), dtype=np.float32)  # [A*E, D] each
+        terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)  # [A*E] each
+        t_info, t_out, episode_out = (np.empty(n, dtype=np.int64) for _ in range(3))  # [A*E] each
         kernels.cartpole_step(
             s_cm.numpy(),
             cos_t.numpy(),
@@ -137,28 +135,44 @@ class CartPole(ClassicControlEnv):
             actions.to(torch.int64).reshape(-1).numpy(),
             state.t.reshape(-1).numpy(),
             state.episode.reshape(-1).numpy(),
-            self.seeds.numpy(),
+            seeds,
             e_n,
             self.max_steps,
             _RESET_KEY,
             ENV_INDEX_BITS,
             _KERNEL_CONSTS,
-            self._start_low.numpy(),
-            self._start_span.numpy(),
-            self._obs_low.numpy(),
-            self._obs_inv_span.numpy(),
-            s_new.view(4, -1).numpy(),
-            next_obs.view(-1, 4).numpy(),
-            obs.view(-1, 4).numpy(),
-            terminated.view(-1).numpy(),
-            truncated.view(-1).numpy(),
-            t_info.view(-1).numpy(),
-            t_out.view(-1).numpy(),
-            episode_out.view(-1).numpy(),
+            start_low,
+            start_span,
+            obs_low,
+            obs_inv_span,
+            s_new,
+            next_obs,
+            obs,
+            terminated,
+            truncated,
+            t_info,
+            t_out,
+            episode_out,
         )
-        reward = torch.ones((a_n, e_n), dtype=torch.float32)  # [A, E]
-        new = ClassicState(s=s_new.movedim(0, -1), t=t_out, episode=episode_out)
-        return StepResult(new, obs, next_obs, reward, terminated, truncated, {"t": t_info})
+
+        ae, aed = (a_n, e_n), (a_n, e_n, 4)
+        reward = torch.ones(ae, dtype=torch.float32)  # [A, E]
+        t_info_t, t_out_t, episode_t = (torch.from_numpy(x).view(ae) for x in (t_info, t_out, episode_out))  # [A, E]
+        terminated_t, truncated_t = (
+            torch.from_numpy(terminated).view(ae),
+            torch.from_numpy(truncated).view(ae),
+        )  # [A, E]
+        new = ClassicState(s=torch.from_numpy(s_new).view(4, a_n, e_n).movedim(0, -1), t=t_out_t, episode=episode_t)
+        obs_t, next_obs_t = torch.from_numpy(obs).view(aed), torch.from_numpy(next_obs).view(aed)  # [A, E, D] each
+        return StepResult(new, obs_t, next_obs_t, reward, terminated_t, truncated_t, {"t": t_info_t})
+
+    def _kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """The numpy views of the constant tensors the CPU kernels read (seeds, start box, observation bounds)."""
+        kept = getattr(self, "_np_arrays", None)
+        if kept is None or kept[0] is not self.seeds:
+            arrays = (self.seeds, self._start_low, self._start_span, self._obs_low, self._obs_inv_span)
+            kept = self._np_arrays = (self.seeds, tuple(t.numpy() for t in arrays))
+        return kept[1]
 
     def model(self, state: ClassicState) -> ModelPrediction:
         """``ClassicControlEnv.model``; on CPU one fused pass (``kernels.cartpole_model``), the same floats."""
@@ -166,22 +180,17 @@ class CartPole(ClassicControlEnv):
             return super().model(state)
         cos_t, sin_t = self._cos_sin(state.s)  # [A*E] each
         a_n, e_n = state.s.shape[:-1]
-        next_obs = torch.empty((a_n, e_n, 2, 4), dtype=torch.float32)  # [A, E, K, D]
-        term = torch.empty((a_n, e_n, 2), dtype=torch.bool)  # [A, E, K]
+        next_obs = np.empty((a_n * e_n, 2, 4), dtype=np.float32)  # [A*E, K, D]
+        term = np.empty((a_n * e_n, 2), dtype=np.bool_)  # [A*E, K]
+        obs_low, obs_inv_span = self._kernel_arrays()[3:]
+        s_cm = state.s.movedim(-1, 0).reshape(4, -1).numpy()  # [n, A*E]
         kernels.cartpole_model(
-            state.s.movedim(-1, 0).reshape(4, -1).numpy(),
-            cos_t.numpy(),
-            sin_t.numpy(),
-            _KERNEL_CONSTS,
-            self._obs_low.numpy(),
-            self._obs_inv_span.numpy(),
-            next_obs.view(-1, 2, 4).numpy(),
-            term.view(-1, 2).numpy(),
+            s_cm, cos_t.numpy(), sin_t.numpy(), _KERNEL_CONSTS, obs_low, obs_inv_span, next_obs, term
         )
         return ModelPrediction(
-            next_obs=next_obs,  # [A, E, K, D]
+            next_obs=torch.from_numpy(next_obs).view(a_n, e_n, 2, 4),  # [A, E, K, D]
             reward=torch.ones((a_n, e_n, 2), dtype=torch.float32),  # [A, E, K]
-            terminated=term,  # [A, E, K]
+            terminated=torch.from_numpy(term).view(a_n, e_n, 2),  # [A, E, K]
             valid=torch.ones((a_n, e_n, 2), dtype=torch.bool),  # [A, E, K]
         )
 
