@@ -3,6 +3,7 @@
 Usage: .venv/bin/python scripts/bench_classic.py [--envs 16384] [--sync-envs 256] [--steps 200] [--repeats 7]
                                                    [--device cpu] [--quick] [--json PATH]
        .venv/bin/python scripts/bench_classic.py --loop [--agents 16] [--loop-envs 64] [--loop-steps 100]
+                                                   [--pair-reuse] [--pair-explore]
        .venv/bin/python scripts/bench_classic.py --all [--loop-configs 1x1024,16x64] --json PATH
        .venv/bin/python scripts/bench_classic.py --table PATH    (BENCHMARKS.md's tables from a JSON)
 
@@ -29,7 +30,8 @@ per loop step), after a warm-up, CPU time of this process, median of --repeats. 
 comparison and then the loop at each A x E of ``--loop-configs``, with the shipped config and with
 ``online.refine=true`` (the prototype refinement the config had before issue 14), the shipped config paired
 with TD(0)'s soft-feature reuse turned off (``--pair-reuse`` in ``--loop``: the same floats, every V
-recomputed); ``--loop-set KEY=VALUE`` overrides a key of the ``--loop`` run; ``--threads N`` sets torch's
+recomputed) and with ``epsilon_greedy``'s torch ops instead of its fused CPU kernel (``--pair-explore``: the
+same actions); ``--loop-set KEY=VALUE`` overrides a key of the ``--loop`` run; ``--threads N`` sets torch's
 threads (default 1). ``--json PATH`` writes the figures with the
 machine (CPU, torch, load average before and after) as raw JSON; ``--table PATH`` prints the markdown tables
 that BENCHMARKS.md quotes from such a JSON.
@@ -65,54 +67,80 @@ def _timed(fn: Callable[[], None]) -> tuple[float, float]:
     return time.process_time() - c0, time.perf_counter() - w0
 
 
+VARIANTS = {
+    "shipped": "shipped: feature reuse, fused epsilon-greedy",
+    "reuse-off": "feature reuse off",
+    "explore-torch": "epsilon-greedy by the torch ops",
+}
+"""The loop variants ``bench_loop`` pairs (the same floats each; only the code path differs)."""
+
+
 def bench_loop(
-    agents: int, envs: int, steps: int, repeats: int, device: str, sets: tuple[str, ...] = (), pair_reuse: bool = False
+    agents: int,
+    envs: int,
+    steps: int,
+    repeats: int,
+    device: str,
+    sets: tuple[str, ...] = (),
+    pair_reuse: bool = False,
+    pair_explore: bool = False,
 ) -> list[dict[str, Any]]:
     """Print and return the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``), one row per variant.
 
     ``pair_reuse``: also the same run with TD(0)'s soft-feature reuse turned off (``reusable_features`` False:
-    every V recomputed, the same floats), interleaved with it repeat by repeat; each row then has the paired
-    ratio of its rate to the reuse-on rate.
+    every V recomputed, the same floats); ``pair_explore``: also the same run with ``epsilon_greedy``'s torch ops
+    instead of its fused CPU kernel (``td0._FUSED_EXPLORE`` off while that run steps: the same actions). The
+    variants are interleaved repeat by repeat; each row has the paired ratio of its rate to the shipped rate.
     """
     from somtd.config import load_config
+    from somtd.learners import td0
     from somtd.population import build_population, solo_configs
     from somtd.run.loop import initial_loop_state, train_steps
 
     cfg = load_config("cartpole.yaml", [*sets, f"agents={agents}", f"env.num_envs={envs}", "logging.tensorboard=false"])
-    variants = [True, False] if pair_reuse else [True]
+    variants = ["shipped", *(["reuse-off"] if pair_reuse else []), *(["explore-torch"] if pair_explore else [])]
     runs = []
-    for reuse in variants:
+    for variant in variants:
         pop = build_population(solo_configs(cfg), device=device)
-        if not reuse:
+        if variant == "reuse-off":
             pop.value.reusable_features = lambda e, k: False
         runs.append((pop, initial_loop_state(pop)))
+
+    def timed_run(variant: str, pop: Any, ls: Any) -> tuple[float, float]:
+        fused = td0._FUSED_EXPLORE
+        td0._FUSED_EXPLORE = variant != "explore-torch"
+        try:
+            return _timed(lambda: train_steps(pop, ls))
+        finally:
+            td0._FUSED_EXPLORE = fused
+
     som, refine = runs[0][0].cfgs[0].agent.som, runs[0][0].cfgs[0].online.refine
     cpu: list[list[float]] = [[] for _ in runs]
     wall: list[list[float]] = [[] for _ in runs]
     for r in range(repeats + 1):  # the first is a warm-up
         for i, (pop, ls) in enumerate(runs):
             pop.steps = ls.agent_steps + steps * envs  # [A]: run exactly `steps` more loop steps
-            c, w = _timed(lambda pop=pop, ls=ls: train_steps(pop, ls))
+            c, w = timed_run(variants[i], pop, ls)
             if r:
                 cpu[i].append(c)
                 wall[i].append(w)
     n = agents * envs * steps
+    same = all(ls.rows == runs[0][1].rows and torch.equal(pop.value.v, runs[0][0].value.v) for pop, ls in runs)
     print(
         f"SOM-TD(0) CartPole loop (configs/cartpole.yaml {' '.join(sets)}, {som.rows}x{som.cols} map, "
         f"{som.readout} readout, refine {refine}), "
         f"torch {torch.__version__} ({device}), {torch.get_num_threads()} thread(s), A={agents} x E={envs}, "
-        f"{steps} steps x {repeats} repeats"
+        f"{steps} steps x {repeats} repeats; variants give the same rows and values: {same}"
     )
     rows = []
-    for i in range(len(variants)):
+    for i, variant in enumerate(variants):
         reused = bool(getattr(runs[i][0].learner, "_next", None) is not None)  # the reuse path ran
-        ratio = statistics.median(c0 / c for c0, c in zip(cpu[0], cpu[i], strict=True))  # rate / reuse-on rate
+        ratio = statistics.median(c0 / c for c0, c in zip(cpu[0], cpu[i], strict=True))  # rate / shipped rate
         print(
-            f"{'feature reuse ' + ('on' if reused else 'off'):<18} agent-steps/s (cpu) "
-            f"{n / statistics.median(cpu[i]):,.0f}   (wall) {n / statistics.median(wall[i]):,.0f}   "
-            f"(reused: {reused}; paired rate / reuse-on rate {ratio:.2f})"
+            f"{VARIANTS[variant]:<46} agent-steps/s (cpu) {n / statistics.median(cpu[i]):,.0f}   "
+            f"(wall) {n / statistics.median(wall[i]):,.0f}   (reused: {reused}; paired rate / shipped {ratio:.2f})"
         )
-        paired = {"rate_over_reuse_on": ratio} if pair_reuse else {}
+        paired = {"rate_over_shipped": ratio} if len(variants) > 1 else {}
         rows.append(
             {
                 "agents": agents,
@@ -123,7 +151,10 @@ def bench_loop(
                 "readout": som.readout,
                 "refine": bool(refine),
                 "sets": list(sets),
+                "variant": variant,
                 "feature_reuse": reused,
+                "fused_explore": variant != "explore-torch",
+                "same_results": same,
                 **paired,
                 "agent_steps_per_s_cpu": n / statistics.median(cpu[i]),
                 "agent_steps_per_s_wall": n / statistics.median(wall[i]),
@@ -150,6 +181,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--loop-configs", default="1x1024,16x64", help="--all: A x E of the loop timings")
     p.add_argument("--loop-set", action="append", default=[], metavar="KEY=VALUE", help="a config override")
     p.add_argument("--pair-reuse", action="store_true", help="--loop: also time TD(0)'s feature reuse off, paired")
+    p.add_argument("--pair-explore", action="store_true", help="--loop: also time the torch epsilon-greedy, paired")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--json", metavar="PATH", help="write the figures and the machine as raw JSON")
     p.add_argument("--table", metavar="PATH", help="print BENCHMARKS.md's tables from a --json file and exit")
@@ -173,17 +205,25 @@ def main(argv: list[str] | None = None) -> None:
     if args.loop:
         sets = tuple(args.loop_set)
         out["loop"] = bench_loop(
-            args.agents, args.loop_envs, args.loop_steps, args.repeats, args.device, sets, args.pair_reuse
+            args.agents,
+            args.loop_envs,
+            args.loop_steps,
+            args.repeats,
+            args.device,
+            sets,
+            args.pair_reuse,
+            args.pair_explore,
         )
     else:
         out["env"] = bench_env(args)
         if args.all:
-            # the shipped config paired with its feature reuse off; refinement on (no reuse possible) alone
+            # the shipped config paired with its feature reuse off and with the torch epsilon-greedy; refinement on
+            # (no reuse possible) alone
             out["loop"] = [
                 row
                 for sets in ((), ("online.refine=true",))
                 for a, e in configs
-                for row in bench_loop(a, e, args.loop_steps, args.repeats, args.device, sets, not sets)
+                for row in bench_loop(a, e, args.loop_steps, args.repeats, args.device, sets, not sets, not sets)
             ]
     out["loadavg_after"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
     if args.json:
@@ -318,17 +358,22 @@ def tables(data: dict[str, Any]) -> str:
             [
                 f"{r['agents']} x {r['envs']}",
                 f"{r['map']}, {r['readout']}, refine {str(r['refine']).lower()}",
+                VARIANTS[r["variant"]] if "variant" in r else "",
                 {True: "on", False: "off"}.get(r.get("feature_reuse"), "n/a"),
                 fmt_rate(r["agent_steps_per_s_cpu"]),
-                f"{r['rate_over_reuse_on']:.2f}x" if "rate_over_reuse_on" in r else "",
+                f"{r['rate_over_shipped']:.2f}x" if "rate_over_shipped" in r else "",
             ]
             for r in data["loop"]
         ]
         steps = {r["steps"] for r in data["loop"]}
+        same = all(r.get("same_results", True) for r in data["loop"])
         parts.append(
             f"SOM-TD(0) CartPole loop, {'/'.join(map(str, sorted(steps)))} loop steps x {data['loop'][0]['repeats']} "
-            "repeats after a warm-up (feature reuse on and off interleaved, paired ratio):\n\n"
-            + markdown_table(["A x E", "map", "feature reuse", "agent-steps/s (cpu)", "rate / reuse on (paired)"], rows)
+            "repeats after a warm-up (the variants of one A x E interleaved, paired ratio; they end with the same "
+            f"episode rows and output weights: {'yes' if same else 'NO'}):\n\n"
+            + markdown_table(
+                ["A x E", "map", "variant", "feature reuse", "agent-steps/s (cpu)", "rate / shipped (paired)"], rows
+            )
         )
     return "\n\n".join(parts)
 
