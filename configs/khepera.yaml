@@ -5,7 +5,8 @@
 # learned V of the predicted sensor readings choose too (which way to turn at a wall: toward open space).
 # A turn that undoes the previous step's turn costs 0.3 (env.khepera.turn_reversal_cost): without it the
 # greedy look-ahead rocks left-right at walls (docs/results/khepera.md, diagnosis). What V does shows in the
-# ablation row of docs/results/khepera.md: this config at gamma 0 (V out of the score) drives less far.
+# ablation row of docs/results/khepera.md: this config at gamma 0 (V out of the score, always turning left at a
+# wall) ends nearer its start in all four arenas and drives less far in office, cluttered and corridor.
 # Soft readout, half the pre-classification sample near obstacles, prototypes frozen after pre-classification.
 # Tuned in office with seeds below 1000; reported in docs/results/khepera.md (driving section) on seeds
 # 1000-1019 in office, cluttered and two arenas never used for tuning (corridor, random).
