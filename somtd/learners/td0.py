@@ -82,6 +82,31 @@ def _explore_kernel(q, valid, eps, seeds, key, mode, out):  # noqa: PLR0912 - on
 
 
 @njit(cache=True, nogil=True)
+def _act_kernel(v_next, reward, terminated, valid, gamma, model_reward, eps, seeds, key, next_obs, q, out, chosen):  # noqa: ANN001, PLR0913
+    """A training act of ``TD0Model`` after the look-ahead's values, in numba: q, the choice, the chosen successors.
+
+    ``q`` [A, E, K] is ``q_from``'s float32 arithmetic (gamma * V, V = 0 at terminal successors, + r with
+    ``model_reward``), ``out`` [A, E] the choice of ``_explore_kernel`` (training mode) on it, ``chosen`` [A, E, D]
+    the observations of the chosen successors (``next_obs`` [A, E, K, D]): the same floats and actions as the
+    torch ops.
+    """
+    a_n, e_n, k_n = q.shape
+    zero = np.float32(0.0)
+    for a in range(a_n):
+        g = gamma[a]
+        for e in range(e_n):
+            for k in range(k_n):
+                x = g * (zero if terminated[a, e, k] else v_next[a, e, k])
+                q[a, e, k] = x + reward[a, e, k] if model_reward else x
+    _explore_kernel(q, valid, eps, seeds, key, 0, out)
+    for a in range(a_n):
+        for e in range(e_n):
+            k = out[a, e]
+            for d in range(chosen.shape[2]):
+                chosen[a, e, d] = next_obs[a, e, k, d]
+
+
+@njit(cache=True, nogil=True)
 def _targets_kernel(reward, v_next, terminated, truncated, gamma, boot_truncated, y):  # noqa: ANN001
     """``TD0Model.targets``' torch ops in one pass over [A, E] float32: r + gamma * (V(s') or 0), in their order."""
     zero = np.float32(0.0)
@@ -236,14 +261,49 @@ class TD0Model(LearnerBase):
             return epsilon_greedy(q, pred.valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
         feat = self.value.features(pred.next_obs.reshape(a, e * k, d))  # [A, E*K, N]
         v_next = self.value.value_from(feat).view(a, e, k)  # [A, E, K]: score's values, the same floats
-        q = self.q_from(v_next, pred.reward, pred.terminated)  # [A, E, K]
-        actions = epsilon_greedy(q, pred.valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
-        # the chosen successors' observations (a copy: an env may reuse its buffers); their features and values
-        # stay in the look-ahead's tensors, which are this learner's own, and ``learn`` takes their rows
-        rows = (torch.arange(a * e, device=actions.device) * k).view(a, e) + actions  # [A, E]
-        chosen_obs = pred.next_obs.reshape(a * e * k, d).index_select(0, rows.view(-1)).view(a, e, d)  # [A, E, D]
+        fused = self._fused_act(pred, v_next, step)
+        if fused is not None:
+            actions, chosen_obs = fused  # [A, E], [A, E, D]
+        else:
+            q = self.q_from(v_next, pred.reward, pred.terminated)  # [A, E, K]
+            actions = epsilon_greedy(q, pred.valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
+            # the chosen successors' observations (a copy: an env may reuse its buffers); their features and
+            # values stay in the look-ahead's tensors, which are this learner's own, and ``learn`` takes their rows
+            rows = (torch.arange(a * e, device=actions.device) * k).view(a, e) + actions  # [A, E]
+            chosen_obs = pred.next_obs.reshape(a * e * k, d).index_select(0, rows.view(-1)).view(a, e, d)  # [A, E, D]
         self._succ = (chosen_obs, feat, v_next.view(a, e * k), actions, self.value.w._version, self.value.v._version)
         return actions
+
+    def _fused_act(self, pred: Any, v_next: torch.Tensor, step: int) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """(actions [A, E], chosen successors [A, E, D]) by ``_act_kernel``, or None where it does not apply.
+
+        It applies to a training act on CPU with float32 values, rewards and gamma, where ``q_from`` is this
+        class's (a subclass's own scoring keeps the torch path) and the fused epsilon-greedy is on.
+        """
+        parts = (v_next, pred.reward, pred.next_obs, self.gamma)
+        if not (
+            _FUSED_EXPLORE
+            and type(self).q_from is TD0Model.q_from
+            and isinstance(step, int)
+            and all(t.dtype == torch.float32 and t.device.type == "cpu" and t.is_contiguous() for t in parts)
+            and pred.terminated.dtype == pred.valid.dtype == torch.bool
+            and pred.reward.shape == pred.terminated.shape == pred.valid.shape == v_next.shape
+            and self.seeds.shape == self.epsilon.shape == (v_next.shape[0],)
+        ):
+            return None
+        a, e, k, d = pred.next_obs.shape  # A, E, K, D
+        q = np.empty((a, e, k), dtype=np.float32)  # [A, E, K]
+        out = np.empty((a, e), dtype=np.int64)  # [A, E]
+        chosen = np.empty((a, e, d), dtype=np.float32)  # [A, E, D]
+        eps = self.epsilon.detach().cpu().numpy().astype(np.float64)  # [A]
+        seeds = self.seeds.numpy() if self.seeds.dtype == torch.int64 else self.seeds.to(torch.int64).numpy()  # [A]
+        flags = (pred.terminated.contiguous().numpy(), pred.valid.contiguous().numpy())  # [A, E, K] each
+        key = np.uint64(rng.draw_key(rng.STREAM_EXPLORE, step))
+        _act_kernel(
+            v_next.numpy(), pred.reward.numpy(), *flags, self.gamma.numpy(), self.model_reward, eps, seeds, key,
+            pred.next_obs.numpy(), q, out, chosen
+        )  # fmt: skip
+        return torch.from_numpy(out), torch.from_numpy(chosen)  # [A, E], [A, E, D]
 
     def targets(self, result: StepResult, v_next: torch.Tensor | None = None) -> torch.Tensor:
         """Y = r + gamma * V(s'), V(s') = 0 at terminal states (and at truncation unless bootstrapping).

@@ -89,3 +89,30 @@ def _uniform_at(seed: int, key: np.uint64, i: int) -> np.float32:
 @td0.njit(cache=False)
 def _uniform_kernel(seed, key, i):
     return rng.uniform_u64(rng.agent_state_u64(seed, key), i)
+
+
+@pytest.mark.parametrize("epsilon", ["0.01", "0.5"])
+def test_fused_act_trains_like_the_torch_ops(epsilon):
+    # TD0Model's fused training act (q_from, epsilon-greedy and the chosen successors in one numba pass) against
+    # the torch ops (the switch off), on CartPole with the feature reuse: the same episodes, weights and TD sums
+    from somtd.config import load_config
+    from somtd.population import build_population, solo_configs
+    from somtd.run.loop import initial_loop_state, train_steps
+
+    sets = ["agents=2", "env.num_envs=16", "steps=3200", "pretrain.sample=400", "pretrain.epochs=5"]
+    runs = []
+    for fused in (True, False):
+        old, td0._FUSED_EXPLORE = td0._FUSED_EXPLORE, fused
+        try:
+            cfg = load_config("cartpole.yaml", [*sets, f"agent.epsilon={epsilon}", "logging.tensorboard=false"])
+            pop = build_population(solo_configs(cfg), device="cpu")
+            if fused:
+                v_next = torch.zeros(2, 16, 2)  # [A, E, K]
+                pred = pop.env.model(initial_loop_state(pop).env_state)
+                assert pop.learner._fused_act(pred, v_next, 0) is not None  # the fused path applies here
+            runs.append((pop, train_steps(pop, initial_loop_state(pop))))
+        finally:
+            td0._FUSED_EXPLORE = old
+    (pop_a, a), (pop_b, b) = runs
+    assert a.rows and a.rows == b.rows and a.row_steps == b.row_steps
+    assert torch.equal(pop_a.value.v, pop_b.value.v) and torch.equal(a.td_abs_sum, b.td_abs_sum)
