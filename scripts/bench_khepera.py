@@ -21,14 +21,23 @@ interleaved with them on the same population, segments with the geometry's numpy
 reports the median of the per-repeat speed-ups. ``--stages`` times the stages of one ``train_steps`` step at the
 largest world count (inclusive / exclusive CPU us per robot-step, wrappers around the env, physics, geometry,
 learner and SOM calls; the wrappers add ~1 us per robot-step).
+
+``--versus TREE --rounds N`` compares this checkout with another source tree (e.g. ``git archive`` of an older
+commit, or of this one with some files swapped back): N rounds, each running this script once per tree in
+turn as a fresh subprocess (``--worlds``, ``--steps``, ``--repeats``, ``--config`` as given, no reference), and
+reports every round's loop rates and the median of the per-round ratios (this checkout / TREE). A separate
+process per tree is the only way to run two versions of one package; alternating them pairs the rounds in time.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import json
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -205,6 +214,29 @@ def stages(worlds: int, steps: int, config: str) -> dict[str, dict[str, float]]:
     return out
 
 
+def versus(tree: str, rounds: int, args: argparse.Namespace) -> dict:
+    """Rounds of (this checkout, ``tree``) subprocess runs; per round the loop rates and their ratio."""
+    runs: dict[str, list[dict]] = {"this": [], "versus": []}
+    flags = ["--config", args.config, "--steps", str(args.steps), "--repeats", str(args.repeats), "--ref-steps", "1"]
+    flags += ["--worlds", *map(str, args.worlds)]
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(rounds):
+            for name, root in (("this", ROOT), ("versus", Path(tree).resolve())):
+                out = Path(tmp) / f"{name}{i}.json"
+                cmd = [sys.executable, str(root / "scripts" / "bench_khepera.py"), *flags, "--json", str(out)]
+                subprocess.run(cmd, cwd=root, check=True, stdout=subprocess.DEVNULL)
+                doc = json.loads(out.read_text())
+                runs[name].append({"loadavg": doc["loadavg_start"], "by_worlds": doc["results"]["by_worlds"]})
+    ratios = {
+        w: statistics.median(
+            a["by_worlds"][w]["loop cpu"] / b["by_worlds"][w]["loop cpu"]
+            for a, b in zip(runs["this"], runs["versus"], strict=True)
+        )
+        for w in runs["this"][0]["by_worlds"]
+    }
+    return {"tree": tree, "rounds": rounds, "runs": runs, "median ratio this / versus (loop cpu)": ratios}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--worlds", type=int, nargs="+", default=[1, 16, 256])
@@ -219,12 +251,28 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=1, help="timed segments per world count (medians reported)")
     ap.add_argument("--paired", action="store_true", help="interleave segments with the numpy geometry path")
     ap.add_argument("--stages", action="store_true", help="stage timer at the largest world count")
+    ap.add_argument("--versus", metavar="TREE", help="alternate whole runs with another source tree (see above)")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of --versus")
     bu.add_json_arg(ap, "bench_khepera")
     args = ap.parse_args()
     rec = bu.Recorder("bench_khepera", args.json, args.quick)
     if args.quick:
         args.worlds, args.steps, args.ref_steps, args.repeats = [1, 16], 10, 2, 1
     torch.set_num_threads(1)
+    if args.versus:
+        v = versus(args.versus, args.rounds, args)
+        print(f"# this checkout vs {args.versus}: {args.config}, {args.steps} steps x {args.repeats} repeats per run")
+        print("| round | worlds | this (cpu robot-steps/s) | versus | ratio | load at start (this / versus) |")
+        print("|---|---|---|---|---|---|")
+        for i, (a, b) in enumerate(zip(v["runs"]["this"], v["runs"]["versus"], strict=True)):
+            for w in a["by_worlds"]:
+                ra, rb = a["by_worlds"][w]["loop cpu"], b["by_worlds"][w]["loop cpu"]
+                print(f"| {i} | {w} | {ra:,.0f} | {rb:,.0f} | {ra / rb:.2f}x | {a['loadavg']} / {b['loadavg']} |")
+        for w, r in v["median ratio this / versus (loop cpu)"].items():
+            print(f"median ratio at {w} worlds: {r:.2f}x")
+        rec.add("versus", v)
+        rec.write()
+        return 0
     som = load_config(args.config).agent.som
     print(
         f"# Khepera agent loop ({args.config}: SOM TD(0), {som.rows}x{som.cols}, office arena), "

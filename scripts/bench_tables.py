@@ -104,19 +104,39 @@ def issue17_rows(d: Path) -> list[list[str]]:
                     _verdict(r["ratio_planning_over_none"] <= 2),
                 ]
             )
-    kh = _load(d, "bench_khepera")
-    if kh is not None:
-        r = kh["results"]["by_worlds"].get("256")
-        kh_config = kh["results"].get("config", {}).get("file", "configs/khepera.yaml")
+    for name, goal in (("bench_khepera", True), ("bench_khepera_driving", False)):
+        kh = _load(d, name)
+        r = None if kh is None else kh["results"]["by_worlds"].get("256")
         if r:
+            kh_config = kh["results"].get("config", {}).get("file", "configs/khepera.yaml")
+            paired = (
+                f"; geometry kernels {r['kernels over numpy geometry']:.2f}x its numpy path (paired)"
+                if "kernels over numpy geometry" in r
+                else ""
+            )
             rows.append(
                 [
-                    f"Khepera full loop, 256 worlds (`{kh_config}`)",
-                    _src(kh, "bench_khepera"),
+                    f"Khepera full loop, 256 worlds (`{kh_config}`)"
+                    if goal
+                    else f"same, the driving robot (`{kh_config}`)",
+                    _src(kh, name),
                     f"**{r['loop cpu'] / 1e3:.1f}k robot-steps/s** by CPU time ({r['loop wall'] / 1e3:.1f}k wall), "
-                    f"env share {r['env share']:.0%}, {r['loop cpu'] / r['reference cpu']:.1f}x the reference",
-                    ">= 100k robot-steps/s",
-                    _verdict(r["loop cpu"] >= 100e3),
+                    f"env share {r['env share']:.0%}, {r['loop cpu'] / r['reference cpu']:.1f}x the reference{paired}",
+                    ">= 100k robot-steps/s" if goal else "(reported, not a goal)",
+                    _verdict(r["loop cpu"] >= 100e3) if goal else "",
+                ]
+            )
+    vs = _load(d, "bench_khepera_versus")
+    if vs is not None:
+        v = vs["results"]["versus"]
+        for w, ratio in v["median ratio this / versus (loop cpu)"].items():
+            rows.append(
+                [
+                    f"Khepera full loop, {w} worlds, this round's env kernels vs the env before them",
+                    _src(vs, "bench_khepera_versus"),
+                    f"**{ratio:.2f}x** (median of {v['rounds']} alternating whole runs per tree)",
+                    "(progress toward the 100k goal)",
+                    "",
                 ]
             )
     return rows
