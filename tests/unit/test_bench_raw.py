@@ -39,9 +39,13 @@ def test_issue17_table_is_generated_from_the_committed_json() -> None:
         assert "| " + " | ".join(r) + " |" in text, f"BENCHMARKS.md lacks the generated row for {r[0]!r}"
 
 
-@pytest.mark.parametrize("name", ["khepera_env", "sweep"])
+@pytest.mark.parametrize("name", ["khepera_loop", "khepera_env", "sweep"])
 def test_section_tables_are_generated_from_the_committed_json(name: str) -> None:
-    fn = {"khepera_env": bench_tables.khepera_env_table, "sweep": bench_tables.sweep_table}[name]
+    fn = {
+        "khepera_loop": bench_tables.khepera_loop_table,
+        "khepera_env": bench_tables.khepera_env_table,
+        "sweep": bench_tables.sweep_table,
+    }[name]
     lines = fn(ROOT / "docs" / "benchmarks")
     assert lines, f"no raw output for {name} committed under docs/benchmarks"
     text = (ROOT / "BENCHMARKS.md").read_text()
