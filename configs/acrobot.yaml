@@ -5,8 +5,8 @@
 # Tuned on seeds 2-17 (somtd-sweep --objective eval_return100; sweeps in docs/results/control_tuning.json):
 # Sarsa(lambda) beat the shipped TD(0) on the tuning seeds (seeds 2-5: mean -112.8 against -270.6 for TD(0),
 # r2acD; seeds 6-13: -112.2, every seed -96 to -138, r2acE); trace_decay 0.9 beat 0.5 (r2acD) and tied 0.8
-# (seeds 6-9: -108.3 against -109.0, r3acD), 0.95 was worse (r3acA); eta2 1.0 beat 0.3 and 0.6 (r2acD,
-# r2acE); soft_width 0.6 beat 0.5 and 0.8 (r3acA, r3acD); gamma 1 and epsilon 0.02 were worse (r3acC); a
+# (seeds 6-9: -108.3 against -109.0, r3acD; 18-33, r3acE), 0.95 was worse (r3acA); eta2 1.0 beat 0.3 and 0.6
+# (r2acD, r2acE) and tied 0.8 (seeds 2-33, r3acF, r3acG); soft_width 0.6 beat 0.5 and 0.8 (r3acA, r3acD); gamma 1 and epsilon 0.02 were worse (r3acC); a
 # 447-neuron map (pretrain.sample 8000) with num_envs 4 was within the seed noise (-104.3 against -112.8 on
 # seeds 2-5, r3acB) at several times the CPU, so the 224-neuron map stays.
 seed: 0

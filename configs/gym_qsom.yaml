@@ -4,7 +4,8 @@
 # docs/results/control_tuning.json): a fixed pre-classified map (online.refine: false); on gym:CartPole-v1 seeds
 # 0-1 eta2 0.3 and epsilon 0.1 were best of {0.1, 0.3} x {0.02, 0.1} (qA), then eta2 1.0 better still (500 and
 # 341, qB); round 2 confirmed eta2 1.0 against 0.3 on the native CartPole, MountainCar and Acrobot, seeds 2-3
-# (eval means 362 vs 124, -114 vs -183, -212 vs -314; r2qA).
+# (eval means 362 vs 124, -114 vs -183, -212 vs -314; r2qA). Round 3: Sarsa(lambda) on the same Q-SOM was
+# better on Acrobot (-113 vs -212), level on MountainCar and worse on CartPole (271 vs 362; r3qA), so Q-learning.
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 100000          # env steps per agent, its E envs together
