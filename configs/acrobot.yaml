@@ -2,13 +2,14 @@
 # traces over a Q-SOM (a fixed pre-classified map sized from the data, soft readout, Q per neuron and action).
 # Run: somtd-train --config acrobot.yaml         (results: docs/results/control.md; tuning: docs/control.md)
 # The paper's SOM TD(0) with the model is acrobot_td0.yaml (the "SOM TD(0)" row of control.md).
-# Tuned on seeds 2-17 (somtd-sweep --objective eval_return100; sweeps in docs/results/control_tuning.json):
+# Tuned on seeds 2-33 (somtd-sweep --objective eval_return100; sweeps in docs/results/control_tuning.json):
 # Sarsa(lambda) beat the shipped TD(0) on the tuning seeds (seeds 2-5: mean -112.8 against -270.6 for TD(0),
 # r2acD; seeds 6-13: -112.2, every seed -96 to -138, r2acE); trace_decay 0.9 beat 0.5 (r2acD) and tied 0.8
 # (seeds 6-9: -108.3 against -109.0, r3acD; 18-33, r3acE), 0.95 was worse (r3acA); eta2 1.0 beat 0.3 and 0.6
-# (r2acD, r2acE) and tied 0.8 (seeds 2-33, r3acF, r3acG); soft_width 0.6 beat 0.5 and 0.8 (r3acA, r3acD); gamma 1 and epsilon 0.02 were worse (r3acC); a
-# 447-neuron map (pretrain.sample 8000) with num_envs 4 was within the seed noise (-104.3 against -112.8 on
-# seeds 2-5, r3acB) at several times the CPU, so the 224-neuron map stays.
+# (r2acD, r2acE) and tied 0.8 (seeds 2-33, r3acF, r3acG); soft_width 0.6 beat 0.5 and 0.8 (r3acA, r3acD);
+# gamma 1 and epsilon 0.02 were worse (r3acC); a 447-neuron map (pretrain.sample 8000) with num_envs 4 was
+# within the seed noise (-104.3 against -112.8 on seeds 2-5, r3acB) at several times the CPU, so the
+# 224-neuron map stays.
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
