@@ -30,11 +30,11 @@ per loop step), after a warm-up, CPU time of this process, median of --repeats. 
 comparison and then the loop at each A x E of ``--loop-configs``, with the shipped config and with
 ``online.refine=true`` (the prototype refinement the config had before issue 14), the shipped config paired
 with TD(0)'s soft-feature reuse turned off (``--pair-reuse`` in ``--loop``: the same floats, every V
-recomputed) and with ``epsilon_greedy``'s torch ops instead of its fused CPU kernel (``--pair-explore``: the
-same actions); ``--loop-set KEY=VALUE`` overrides a key of the ``--loop`` run; ``--threads N`` sets torch's
-threads (default 1). ``--json PATH`` writes the figures with the
-machine (CPU, torch, load average before and after) as raw JSON; ``--table PATH`` prints the markdown tables
-that BENCHMARKS.md quotes from such a JSON.
+recomputed) and with the act's torch ops (``q_from``, ``epsilon_greedy``) instead of the fused CPU kernels
+(``--pair-explore``: the same actions); ``--loop-set KEY=VALUE`` overrides a key of the ``--loop`` run;
+``--threads N`` sets torch's threads (default 1). ``--json PATH`` writes the figures with the machine (CPU, torch,
+load average before and after) as raw JSON; ``--table PATH`` prints the markdown tables that BENCHMARKS.md quotes
+from such a JSON.
 """
 
 from __future__ import annotations
@@ -68,9 +68,9 @@ def _timed(fn: Callable[[], None]) -> tuple[float, float]:
 
 
 VARIANTS = {
-    "shipped": "shipped: feature reuse, fused epsilon-greedy",
+    "shipped": "as shipped (every fast path on)",
     "reuse-off": "feature reuse off",
-    "explore-torch": "epsilon-greedy by the torch ops",
+    "explore-torch": "act by the torch ops (q, epsilon-greedy, chosen row)",
 }
 """The loop variants ``bench_loop`` pairs (the same floats each; only the code path differs)."""
 
@@ -88,8 +88,9 @@ def bench_loop(
     """Print and return the SOM-TD(0) CartPole loop's agent-steps/s at A x E (``--loop``), one row per variant.
 
     ``pair_reuse``: also the same run with TD(0)'s soft-feature reuse turned off (``reusable_features`` False:
-    every V recomputed, the same floats); ``pair_explore``: also the same run with ``epsilon_greedy``'s torch ops
-    instead of its fused CPU kernel (``td0._FUSED_EXPLORE`` off while that run steps: the same actions). The
+    every V recomputed, the same floats); ``pair_explore``: also the same run with the act's torch ops (``q_from``,
+    ``epsilon_greedy``, the chosen row's ``index_select``) instead of the fused CPU kernels (``td0._FUSED_EXPLORE``
+    off while that run steps: the same actions). The
     variants are interleaved repeat by repeat; each row has the paired ratio of its rate to the shipped rate.
     """
     from somtd.config import load_config
