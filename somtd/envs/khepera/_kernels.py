@@ -1,8 +1,9 @@
-"""numba kernels for the Khepera geometry: IR ray casting over the CSR culling tables, and robot clearance.
+"""numba kernels for the Khepera env: IR ray casting, clearance, push-out, look-ahead, kinematics, physics rows.
 
-Why: the numpy path (``_numpy.first_hits``) expands the (pose, sensor, candidate) triples into
-[T] and [J, T] temporaries, ~25 array passes plus gathers and a ``reduceat`` per table; at 256 worlds x 4 poses
-that was ~16 us per robot-step, a quarter of the whole agent loop. These kernels walk each pose's CSR rows
+Why: the numpy path (``_numpy.first_hits``) expands the (pose, sensor, candidate) triples into [T] and [J, T]
+temporaries, ~25 array passes plus gathers and a ``reduceat`` per table; at 256 worlds x 4 poses that was 11.5 of
+the agent loop's 45.8 us per robot-step (docs/benchmarks/bench_khepera_before.json, 3.3 us with the kernel), and
+the look-ahead's and the physics' small numpy ops added several more. These kernels walk each pose's CSR rows
 once and keep everything in registers. numba is somtd's hard dependency (see ``somtd.som.kernels``); the
 geometry is numpy on the CPU whatever the torch device, so there is no device gate, and the numpy code stays
 as the reference the tests compare against.

@@ -20,13 +20,14 @@ only from outside, the border walls are hit from inside the arena.
 
 Everything here is float64. Ray casting and clearance run in numba kernels (``_kernels``) that walk each pose's
 table rows once, with the numpy code's arithmetic in its order: the same floats (``use_kernels = False`` runs the
-numpy reference path, which ``tests/unit/test_khepera_kernels.py`` compares bit for bit). Per robot-step of the
-256-world agent loop (``khepera_fig6.yaml``) the kernels cut ray casting from ~16 us to ~5 us and clearance from
-~3.5 us to ~0.5 us (CPU time, this 2-core Xeon). The numpy path, measured on the segment kernel (3 rays x 4500
-triples, this machine): numpy with fresh temporaries 217-259 us, torch float64 176 us, numpy with in-place
-operations 120 us (temporaries of this size hit malloc's mmap path); float32 would be 76 us but rays grazing a
-block's corner then flip between hit and miss within ~1e-7 m, too often for the pymunk agreement test, so it is
-not used.
+numpy reference path in ``_numpy``, which ``tests/unit/test_khepera_kernels.py`` compares bit for bit). Per
+robot-step of the 256-world agent loop (``khepera_fig6.yaml``, stage tables of docs/benchmarks/bench_khepera.json
+and bench_khepera_before.json) ray casting went from 11.5 to 3.3 us, clearance from 2.6 to 0.3 us and the
+look-ahead (``predict``, with its clearance and push-out) from 4.7 to 1.1 us (CPU time, this 2-core Xeon). The
+numpy path, measured on the segment kernel (3 rays x 4500 triples, this machine): numpy with fresh temporaries
+217-259 us, torch float64 176 us, numpy with in-place operations 120 us (temporaries of this size hit malloc's
+mmap path); float32 would be 76 us but rays grazing a block's corner then flip between hit and miss within ~1e-7
+m, too often for the pymunk agreement test, so it is not used.
 Indexing per (cell, heading bin) rather than per (cell, heading bin, sensor) cut the key-level work 8x.
 Candidates per pose (office, wall-avoiding policy): 5.4 (pose, sensor, primitive) triples for ~1.5 sensors
 that see something; finer tables (1 cm cells, 32 bins) would give 3.8 at 8x the memory.
