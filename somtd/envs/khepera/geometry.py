@@ -376,15 +376,29 @@ class ArenaGeometry:
         out = np.full((jj, q * kk), np.inf)  # [J, Q*K]
         if q == 0:
             return out
-        th = pose[:, 2]  # [Q]
-        c, s = np.cos(th), np.sin(th)  # [Q] by numpy, as in the numpy path
-        rs, rc, nbin = self.ray_seg, self.ray_circ, self.params.heading_bins
-        _kernels.first_hits(
-            np.ascontiguousarray(pose[:, 0]), np.ascontiguousarray(pose[:, 1]), np.ascontiguousarray(th), c, s,
-            nbin / (2.0 * math.pi), nbin, 1.0 / self.cell, self.nx, self.ny, rs.offsets, rs.ids, rs.sensor,
-            rc.offsets, rc.ids, rc.sensor, self._seg_tab, self._circ_tab, self._org, self._dir, out,
-        )  # fmt: skip
+        _kernels.first_hits(*self._ray_args(pose), out)
         return out  # [J, Q*K]
+
+    def _ray_args(self, pose: np.ndarray) -> tuple:
+        """The ray kernels' leading arguments for poses [Q, 3].
+
+        The poses, numpy's cos/sin of their headings (as in the numpy path), the key layout and the ray tables.
+        """
+        th = pose[:, 2]  # [Q]
+        rs, rc, nbin = self.ray_seg, self.ray_circ, self.params.heading_bins
+        return (
+            np.ascontiguousarray(pose[:, 0]), np.ascontiguousarray(pose[:, 1]), np.ascontiguousarray(th), np.cos(th),
+            np.sin(th), nbin / (2.0 * math.pi), nbin, 1.0 / self.cell, self.nx, self.ny, rs.offsets, rs.ids,
+            rs.sensor, rc.offsets, rc.ids, rc.sensor, self._seg_tab, self._circ_tab, self._org, self._dir,
+        )  # fmt: skip
+
+    def _near_args(self) -> tuple:
+        """The clearance / push-out kernels' desk and near-table arguments (width, height, grid, boxes, circles)."""
+        nb, nc = self.near_box, self.near_circ
+        return (
+            float(self.width), float(self.height), 1.0 / self.cell, self.nx, self.ny, nb.offsets, nb.ids, self.box_c,
+            self.box_cos, self.box_sin, self.box_half, nc.offsets, nc.ids, self.circ_c, self.circ_r,
+        )  # fmt: skip
 
     def sensor_values(self, pose: np.ndarray) -> np.ndarray:
         """Noise-free IR readings [Q, K] in [0, 1023] at poses [Q, 3]: mean over each sensor's rays."""
@@ -392,15 +406,8 @@ class ArenaGeometry:
         kk, jj = self.rays.t_rim.shape
         if self.params.sensor_exponent == 1.0 and self.use_kernels:
             vals = np.zeros((q, kk))  # [Q, K]
-            th = pose[:, 2]  # [Q]
-            c, s = np.cos(th), np.sin(th)  # [Q] by numpy, as in the numpy path
-            rs, rc, nbin = self.ray_seg, self.ray_circ, self.params.heading_bins
-            _kernels.linear_values(
-                np.ascontiguousarray(pose[:, 0]), np.ascontiguousarray(pose[:, 1]), np.ascontiguousarray(th), c, s,
-                nbin / (2.0 * math.pi), nbin, 1.0 / self.cell, self.nx, self.ny, rs.offsets, rs.ids, rs.sensor,
-                rc.offsets, rc.ids, rc.sensor, self._seg_tab, self._circ_tab, self._org, self._dir, self._len_jk,
-                SENSOR_MAX / self.params.sensor_range, SENSOR_MAX, 1.0 / jj, vals,
-            )  # fmt: skip
+            scale = SENSOR_MAX / self.params.sensor_range
+            _kernels.linear_values(*self._ray_args(pose), self._len_jk, scale, SENSOR_MAX, 1.0 / jj, vals)
             return vals  # [Q, K]: the numpy branch's floats, one pass per pose
         hits = self._first_hits(pose)  # [J, Q*K]
         if self.params.sensor_exponent == 1.0:
@@ -421,12 +428,8 @@ class ArenaGeometry:
         """
         if self.use_kernels:
             out = np.empty(xy.shape[0])  # [Q]
-            nb, nc = self.near_box, self.near_circ
-            _kernels.clearance(
-                np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), float(self.width), float(self.height),
-                1.0 / self.cell, self.nx, self.ny, nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin,
-                self.box_half, nc.offsets, nc.ids, self.circ_c, self.circ_r, float(self.params.body_radius), out,
-            )  # fmt: skip
+            x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])  # [Q] each
+            _kernels.clearance(x, y, *self._near_args(), float(self.params.body_radius), out)
             return out  # [Q]: ``_numpy.clearance``'s floats
         return _numpy.clearance(self, xy)  # [Q]
 
@@ -449,13 +452,10 @@ class ArenaGeometry:
         over = np.empty((m, k), dtype=bool)  # [M, K]
         moving = np.abs(deltas[:, :2]).max(axis=1) > 0.0  # [K] actions that translate
         th = pose[:, 2]  # [M]
-        nb, nc = self.near_box, self.near_circ
         _kernels.predict(
             np.ascontiguousarray(pose, dtype=np.float64), np.cos(th), np.sin(th),
             np.ascontiguousarray(deltas, dtype=np.float64), moving, np.ascontiguousarray(clearance, dtype=np.float64),
-            float(self.params.body_radius), float(self.width), float(self.height), 1.0 / self.cell, self.nx, self.ny,
-            nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin, self.box_half, nc.offsets, nc.ids,
-            self.circ_c, self.circ_r, pred, clear, over,
+            float(self.params.body_radius), *self._near_args(), pred, clear, over,
         )  # fmt: skip
         return pred, clear, over  # [M, K, 3], [M, K], [M, K]
 
@@ -472,12 +472,7 @@ class ArenaGeometry:
         if not self.use_kernels:
             return _numpy.push_out(self, xy, iterations)
         p = np.array(xy, dtype=np.float64, order="C")  # [Q, 2] a copy, moved in place
-        nb, nc = self.near_box, self.near_circ
-        _kernels.push_out(
-            p, iterations, float(self.params.body_radius), float(self.width), float(self.height), 1.0 / self.cell,
-            self.nx, self.ny, nb.offsets, nb.ids, self.box_c, self.box_cos, self.box_sin, self.box_half,
-            nc.offsets, nc.ids, self.circ_c, self.circ_r,
-        )  # fmt: skip
+        _kernels.push_out(p, iterations, float(self.params.body_radius), *self._near_args())
         return p  # [Q, 2]
 
     def sample_free_poses(
