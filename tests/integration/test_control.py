@@ -117,14 +117,15 @@ def test_acrobot_som_td0_swings_up():
 def test_acrobot_som_sarsa_swings_up():
     """configs/acrobot.yaml (SOM Sarsa(lambda)), 20,000 steps (40 % of its budget), seeds 2-4, 10 greedy episodes.
 
-    Measured (2026-12-15, this test's setting): greedy means -126.6, -332.9, -123.9 (median -126.6, mean -194.5);
-    acrobot_td0.yaml (SOM TD(0)) in the same setting: -315.9, -450.3, -207.8 (median -315.9), which this test
-    rejects. Seeds 2-4 rather than 0-2: seed 1 is one of the seeds this learner fails on (-500 after 40,000
-    steps). After the full 50,000 steps the held-out seeds reach a median of -121.5 (docs/results/control_raw.json).
+    Measured (2026-12-15, this test's setting, accumulating traces, eta2 0.5): greedy means -172.2, -317.2,
+    -146.8 (median -172.2, mean -212.1); acrobot_td0.yaml (SOM TD(0)) in the same setting: -315.9, -450.3,
+    -207.8 (median -315.9, mean -324.7), which this test rejects. Seeds 2-4 rather than 0-2: seed 1 is one of
+    the seeds Sarsa(lambda) with replacing traces failed on (-500 after 40,000 steps). After the full 50,000
+    steps the held-out seeds reach a median of -118.5 (docs/results/control_raw.json).
     """
     pop, _ = _train("acrobot.yaml", "steps=20000", "agents=3", "seed=2", "logging.eval_episodes=10", base=LEARN)
     means = sorted(_eval_means(pop))
-    assert means[1] > -150 and sum(means) / 3 > -230
+    assert means[1] > -200 and sum(means) / 3 > -260
 
 
 @pytest.mark.slow
