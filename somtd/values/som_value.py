@@ -151,15 +151,10 @@ def _take_rows_kernel(obs, chosen, src_feat, src_v, act, k, out_feat, out_v, mis
     ``src_v`` [A, M*K] where ``obs`` [A, M, D] equals ``chosen`` bit for bit (int32 views), else ``miss``; returns
     the number of misses (their rows are left unset). Plain copies: the same floats as ``index_select``.
     """
-    n = 0
+    n = _miss_rows_kernel(obs, chosen, miss)
     for a in range(obs.shape[0]):
         for m in range(obs.shape[1]):
-            differ = False
-            for d in range(obs.shape[2]):
-                differ |= obs[a, m, d] != chosen[a, m, d]
-            miss[a, m] = differ
-            if differ:
-                n += 1
+            if miss[a, m]:
                 continue
             r = m * k + act[a, m]
             for i in range(out_feat.shape[2]):

@@ -19,24 +19,12 @@ import numpy as np
 from numba import njit, uint64
 
 from somtd.rng import _GOLDEN, _M64, splitmix64
-
-_C1 = 0xBF58476D1CE4E5B9
-_C2 = 0x94D049BB133111EB
+from somtd.rng import mix64_u64 as _mix64  # SplitMix64's finaliser on uint64, as somtd.rng._mix64
 
 
 def stream_key(stream: int) -> int:
     """``splitmix64(stream)``, the constant a tensor-counter draw of ``stream`` XORs its counters with."""
     return splitmix64(stream) & _M64
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _mix64(z):
-    """SplitMix64's finaliser on uint64 (wrapping), as ``somtd.rng._mix64``."""
-    z = z ^ (z >> uint64(30))
-    z = z * uint64(_C1)
-    z = z ^ (z >> uint64(27))
-    z = z * uint64(_C2)
-    return z ^ (z >> uint64(31))
 
 
 @njit(cache=True, nogil=True, inline="always")
