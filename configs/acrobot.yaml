@@ -10,7 +10,8 @@
 # map (pretrain.sample 8000) with num_envs 4 was within the seed noise (r3acB) at several times the CPU.
 # Then accumulating traces with eta2 0.5 beat those replacing ones with eta2 1.0 over seeds 2-33 (mean -128.3
 # against -145.2, 1 seed below -200 against 4; the medians tie, -126.5 and -123.3; r3acH, r3acI against r2acD,
-# r2acE, r3acA, r3acE), and beat eta2 0.3 (seeds 2-17) and 1.0 (seeds 18-33) with accumulating traces.
+# r2acE, r3acA, r3acE), and beat eta2 0.3 (seeds 2-17) and 1.0 (seeds 18-33) with accumulating traces; with
+# them trace_decay 0.8 and 0.95 tie 0.9 (seeds 2-17: -131.8 and -128.9 against -132.9; r3acJ).
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
