@@ -18,7 +18,9 @@ batch``); the ``som_online_pretrain`` row uses the paper's sequential rule inste
 ``khepera.md`` is the written discussion around the table.
 
 ``--part diagnosis`` (``khepera_diagnosis.py``) logs the look-ahead's terms of robots whose V takes part;
-``--part reversal`` (``khepera_reversal.py``) tunes the turn-reversal cost on seeds below 1000.
+``--part reversal`` (``khepera_reversal.py``) tunes the turn-reversal cost on seeds below 1000;
+``--part contact`` (``khepera_reversal.py``) tunes the contact penalty, without and with sensor noise, on seeds below
+1000 in office and cluttered.
 
 Usage: python scripts/reproduce_khepera.py [--seeds 20] [--seed0 1000] [--episodes 100] [--out docs/results]
                                            [--runs DIR] [--methods som,table,...]
@@ -97,7 +99,8 @@ DRIVING_METHODS = {
     "som": (
         "khepera.yaml",
         [],
-        "driving SOM, khepera.yaml (gamma 0.7: V in the look-ahead, forward reward 50/m, turn-reversal cost 0.3)",
+        "driving SOM, khepera.yaml (gamma 0.7: V in the look-ahead, forward reward 50/m, turn-reversal cost 0.3, "
+        "contact -2)",
     ),
     "som_gamma0": ("khepera.yaml", ["agent.gamma=0.0"], "ablation: khepera.yaml at gamma 0 (V out of the score)"),
     "som_no_reversal_cost": (
@@ -129,6 +132,16 @@ DRIVING_METHODS = {
         "khepera.yaml",
         ["agent.gamma=0.0", f"env.khepera.noise_std={NOISE_STD}"],
         f"ablation at gamma 0, sensor noise std {NOISE_STD:g}",
+    ),
+    "som_contact1": (
+        "khepera.yaml",
+        ["env.khepera.collision_reward=-1.0"],
+        "khepera.yaml with the contact penalty -1 (the previous driving SOM)",
+    ),
+    "som_contact1_noise": (
+        "khepera.yaml",
+        ["env.khepera.collision_reward=-1.0", f"env.khepera.noise_std={NOISE_STD}"],
+        f"khepera.yaml with the contact penalty -1, sensor noise std {NOISE_STD:g}",
     ),
 }
 """name -> (config, overrides, label). Every method trains in the config's arena (office) for --episodes."""
@@ -299,6 +312,14 @@ def driving_section(raw: dict) -> str:
     def cell(m: str, arena: str) -> str:
         return f"{med(m, arena, 'collisions'):.2f} / {med(m, arena, 'distance'):.3f} m"
 
+    def hit(m: str, arena: str) -> str:
+        """How many seeds collide at all (a mean above 0 per episode), of all seeds."""
+        col = methods[m]["eval"][arena]["collisions"]  # [A]
+        return f"{sum(c > 0 for c in col)}/{len(col)} seeds collide"
+
+    def gcell(m: str, arena: str) -> str:
+        return f"{cell(m, arena)}; {hit(m, arena)}"
+
     lines = [
         DRIVING_START,
         "",
@@ -313,7 +334,8 @@ def driving_section(raw: dict) -> str:
         f"greedy episodes per seed and arena on fresh env seeds (seed + {EVAL_SEED_OFFSET}). Office and cluttered "
         "were used for tuning; **corridor and random never were** (random: a new arena kind, "
         "`env.khepera.arena: random`, 16 desks of 60 x 60 cm with 6 random blocks each, one drawn per episode). "
-        "Figures are medians over seeds of each seed's mean per episode."
+        "Figures are medians over seeds of each seed's mean per episode; *seeds collide* counts the seeds whose "
+        "mean is above 0 (a seed that bumps in any of its greedy episodes)."
         + (
             " The committed file was made by partial runs (`--methods` subsets) side by side, combined with "
             "`--merge-from`; `python scripts/reproduce_khepera.py` alone runs every method in one process."
@@ -334,8 +356,8 @@ def driving_section(raw: dict) -> str:
             kind = "tuning arena" if arena in TUNING_ARENAS else "never used for tuning"
             lines.append(
                 f"| {arena} ({kind}): the driving SOM collides at most as often as the Braitenberg avoider and "
-                f"drives at least as far | collisions <= and distance >= Braitenberg's ({cell(br, arena)}) "
-                f"| {cell(som, arena)} | {_verdict(c_ok and d_ok)} |"
+                f"drives at least as far | collisions <= and distance >= Braitenberg's ({gcell(br, arena)}) "
+                f"| {gcell(som, arena)} | {_verdict(c_ok and d_ok)} |"
             )
         abl = "som_gamma0"
         for arena in arenas if abl in methods else []:
@@ -394,8 +416,8 @@ def driving_section(raw: dict) -> str:
             note = " (trivially: the look-ahead predicts from the exact pose, the noise reaches no decision)"
             lines.append(
                 f"| sensor noise std {n:g}/1023, {arena}: the same ordering, {methods[mn]['label']} "
-                f"| collisions <= and distance >= Braitenberg's ({cell('braitenberg_noise', arena)}) "
-                f"| {cell(mn, arena)} | {_verdict(c_ok and d_ok)}{note if same else ''} |"
+                f"| collisions <= and distance >= Braitenberg's ({gcell('braitenberg_noise', arena)}) "
+                f"| {gcell(mn, arena)} | {_verdict(c_ok and d_ok)}{note if same else ''} |"
             )
     if "khepera_fig6" in methods and "khepera_paper" in methods:
         f6, pp = methods["khepera_fig6"], methods["khepera_paper"]
@@ -750,9 +772,52 @@ def reversal(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def contact(args: argparse.Namespace, argv: list[str]) -> int:
+    """``--part contact``: contact penalty x sensor noise on khepera.yaml (``khepera_reversal.py``), seeds < 1000."""
+    out = Path(args.out)
+    seed0 = args.seed0 if args.seed0 < 1000 else 0
+    seeds = min(args.seeds, 1000 - seed0)
+    t0 = time.perf_counter()
+    meta = make_meta(
+        "reproduce_khepera.py",
+        "khepera_contact_tuning_raw.json",
+        argv,
+        seed0,
+        seeds,
+        episodes=args.episodes,
+        eval_episodes=args.eval_episodes,
+    )
+    settings = []
+    for noise in khepera_reversal.CONTACT_NOISE:
+        for reward in khepera_reversal.CONTACT_REWARDS:
+            s = khepera_reversal.run_contact(reward, noise, seed0, seeds, args.episodes, args.eval_episodes)
+            settings.append(s)
+            figs = ", ".join(
+                f"{a} {np.mean(e['collisions']):.2f} coll ({sum(c > 0 for c in e['collisions'])} seeds), "
+                f"{np.mean(e['distance']):.3f} m"
+                for a, e in s["eval"].items()
+            )
+            print(f"reward {reward:g} noise {noise:g}: {figs} ({s['seconds']:.0f} s)", flush=True)
+    meta["seconds"] = time.perf_counter() - t0
+    raw = {"meta": meta, "settings": settings}
+    (out / "khepera_contact_tuning_raw.json").write_text(json.dumps(raw, indent=1))
+    section = khepera_reversal.contact_section(raw)
+    _put_section(
+        out / "khepera.md",
+        section,
+        khepera_reversal.CONTACT_START,
+        khepera_reversal.CONTACT_END,
+        after=khepera_reversal.REVERSAL_END,
+    )
+    print(section)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("driving", "figure6", "threshold", "diagnosis", "reversal"), default="driving")
+    p.add_argument(
+        "--part", choices=("driving", "figure6", "threshold", "diagnosis", "reversal", "contact"), default="driving"
+    )
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--seed0", type=int, default=1000, help="first seed (held out: tuning used seeds < 1000)")
     p.add_argument("--episodes", type=int, default=100)
@@ -777,6 +842,8 @@ def main(argv: list[str] | None = None) -> int:
         return diagnosis(args, argv)
     if args.part == "reversal":
         return reversal(args, argv)
+    if args.part == "contact":
+        return contact(args, argv)
     return driving(args, argv)
 
 
