@@ -27,11 +27,12 @@ def _documented(method: str, key: str) -> float:
 
 @pytest.mark.slow
 def test_default_robot_drives_farther_than_braitenberg_and_than_without_v():
-    """khepera.yaml (gamma 0.7) and the documented ablation (the same at gamma 0) in one population, 3 seeds x
-    50 training episodes (~20 s): measured 0.439 m against 0.421 m per episode, 0 collisions (documented over
-    100 episodes and 20 seeds: 0.433 m against 0.412 m). Without the turn-reversal cost the V robot rocks at
-    walls and drives 0.285 m after 10 episodes (tests/unit/test_khepera_env_reversal.py checks the cost)."""
-    over = [o for o in SHORT if not o.startswith("episodes=")] + ["episodes=50"]
+    """khepera.yaml (gamma 0.7, contact penalty -2) and the documented ablation (the same at gamma 0) in one
+    population, 3 seeds x the documented 100 training episodes (~20 s): measured 0.435 m against 0.421 m per
+    episode, 0 collisions (documented over 20 seeds: 0.427 m against 0.412 m, no seed colliding). After 50
+    episodes the gap is only 0.003 m (0.424 m against 0.421 m), too small to check. Without the turn-reversal
+    cost the V robot rocks at walls (tests/unit/test_khepera_env_reversal.py checks the cost)."""
+    over = [o for o in SHORT if not o.startswith("episodes=")] + ["episodes=100"]
     path = ROOT / "configs" / "khepera.yaml"
     cfgs = [c for g in ("0.7", "0.0") for c in solo_configs(load_config(path, [*over, f"agent.gamma={g}"]))]
     pop = build_population(cfgs)
@@ -45,9 +46,9 @@ def test_default_robot_drives_farther_than_braitenberg_and_than_without_v():
     assert v_dist >= 0.95 * _documented("som", "distance"), (v_dist, _documented("som", "distance"))
     # the learned V matters: V out of the score (gamma 0, the same config and seeds) drives less far
     assert abl_dist < v_dist - 0.01, (abl_dist, v_dist)
-    # at most the Braitenberg avoider's documented collisions per episode (0 there: one collision in the 24
-    # episodes is allowed, for the short run)
-    assert collisions <= _documented("braitenberg", "collisions") + 1 / 24 + 1e-9, collisions
+    # at most the Braitenberg avoider's documented median collisions per episode (0): no bump in any of the 24
+    # greedy episodes (with the contact penalty -1 some seeds bumped; documented: no seed does with -2)
+    assert collisions <= _documented("braitenberg", "collisions"), collisions
 
 
 def test_khepera_md_sections_are_generated_from_the_committed_raw_json():
@@ -81,8 +82,8 @@ def test_with_contact_left_to_v_the_learned_v_is_what_avoids():
         train_steps(pop, initial_loop_state(pop))
         ev = evaluation_episodes(pop)
         got[gamma] = float(ev.collisions.mean())
-    # measured: 25.1 collisions per episode at gamma 0 (always forward), 4.0 at gamma 0.7 after these 10
-    # episodes (the documented 100-episode row: 1.27 in office, median over seeds 1000-1019)
+    # measured: 25.1 collisions per episode at gamma 0 (always forward), 7.4 at gamma 0.7 after these 10
+    # episodes (contact penalty -2; the documented 100-episode row: 0.28 in office, median over seeds 1000-1019)
     diagnosis = json.loads((RAW.parent / "khepera_diagnosis_raw.json").read_text())["settings"]
     v_zeroed = [r for r in diagnosis["soft_near_v_contact"]["rows"] if r["gamma"] == 0.0][0]
     assert got["0.0"] >= 0.5 * statistics.mean(v_zeroed["collisions"]), got  # no avoidance without V
