@@ -58,7 +58,7 @@ pretrain:                # phase 1: sensor vectors from random poses in the aren
   sigma_end: 0.5
 
 online:                  # phase 2
-  sigma: 0.1             # the paper's values
+  sigma: 0.1             # the paper's value; no effect here (soft readout, prototypes frozen)
   eta: 0.3
   eta2: 0.5
   refine: false          # prototypes frozen after pre-classification: V's values keep their states

@@ -73,5 +73,6 @@ def test_warnings_for_settings_that_do_nothing():
 
     assert any("online.sigma has no effect" in w for w in config_warnings(load_config("gridworld.yaml")))
     assert config_warnings(load_config("gridworld.yaml", ["agent.som.readout=winner"])) == []
-    assert config_warnings(load_config("khepera.yaml")) == []  # winner readout with refinement
+    assert config_warnings(load_config("khepera_fig6.yaml")) == []  # winner readout with refinement
+    assert any("online.sigma" in w for w in config_warnings(load_config("khepera.yaml")))  # soft, refine false
     assert config_warnings(load_config("khepera.yaml", ["agent.learner=random"])) == []
