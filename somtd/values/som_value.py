@@ -37,6 +37,7 @@ from somtd.som import (
     winners,
 )
 from somtd.som.distance import sq_norms, x_operand
+from somtd.som.sparse_update import sparse_refine
 from somtd.som.update import _H_TINY, _LOG_H_TINY  # weights below 1e-30 are 0 (no subnormal floats)
 from somtd.values.base import normalised_update
 
@@ -504,7 +505,9 @@ class SomValueMap(SomMapBase):
             den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
             dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
-        self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
+        # eq. 3 over the neurons with a nonzero weight only where that gives the dense update's floats
+        if not sparse_refine(self.w, obs, self._h_tab, self._h_idx, c, mask, self.eta, normalised_update):
+            self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
         return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
 
     # -- bookkeeping -----------------------------------------------------------------------------------------

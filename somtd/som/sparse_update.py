@@ -1,0 +1,299 @@
+"""Sparse neighbourhood-weighted update: the per-step prototype refinement over only the neurons it moves.
+
+``somtd.values.base.normalised_update`` with kernel rows h[a, m] = table[row(a, m)] * mask[a, m] (the winner's
+neighbourhood row, cut to exact zeros below ``_H_TINY``) computes densely over [A, M, N]: num = bmm(h^T, x) (MKL's
+sgemm: per neuron a sequential fma chain over the samples, at the sizes the probe accepts), den = h.sum(1)
+(torch's cascade sum: ``multi_row_sum`` over the columns of whole 4-vector groups, ``row_sum``'s four
+interleaved lanes over the rest) and step * (num - den * w) / max(den, 1). Zero weights change none of these
+sums (adding +-0 to a running sum that starts at +0 leaves it as it is), so the kernels here visit only the
+nonzero table entries of each sample's row and replay the same additions in the same order: the same floats.
+With sigma 0.1 on a 30x30 grid that is 5 of 900 neurons per sample.
+
+Because the order of the dense sums belongs to torch and MKL (and to the CPU's vector width), ``sparse_refine``
+checks the kernel against the dense update bit for bit on a random half-sparse probe once per process and size
+and falls back to the dense update where they differ (e.g. M > 256 samples, where MKL blocks the sgemm's inner
+dimension, and grids whose column count leaves two or more vectors after the 4-vector groups).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from numba import njit
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _ceil_log2(x):
+    """Smallest r with 2^r >= x (c10's CeilLog2 for x >= 1)."""
+    r = 0
+    while (1 << r) < x:
+        r += 1
+    return r
+
+
+@njit(cache=True, nogil=True)
+def _cascade(pos, val, i0, i1, size, tail_start, acc, zero):
+    """Torch's ``multi_row_sum`` of one column of ``size`` rows, given by its nonzero entries only.
+
+    The entries are val[i0:i1] at rows pos[i0:i1] (increasing); rows >= tail_start are left out. Returns the sum
+    in val's dtype.
+
+    Four levels; level L folds into L + 1 at every multiple of step^(L+1) up to the last full chunk. Folding a
+    zero level changes nothing, so only the folds between two consecutive nonzero rows are replayed.
+    """
+    lp = max(4, _ceil_log2(size) // 4)
+    step = 1 << lp
+    full = (size // step) * step
+    for t in range(4):
+        acc[t] = zero
+    prev = -1
+    for e in range(i0, i1):
+        p = pos[e]
+        if p >= tail_start:
+            break
+        _folds(acc, prev, p, full, lp)
+        acc[0] += val[e]
+        prev = p
+    _folds(acc, prev, size, full, lp)
+    s = acc[0]
+    for t in range(1, 4):
+        s += acc[t]
+    return s
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _folds(acc, p, q, full, lp):
+    """The level folds of ``_cascade`` at the chunk ends i with p < i <= min(q, full)."""
+    hi = min(q, full)
+    for lvl in range(1, 4):
+        s = 1 << (lvl * lp)
+        if (hi // s) * s >= p + 1 and hi >= p + 1:
+            acc[lvl] += acc[lvl - 1]
+            acc[lvl - 1] = 0.0
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _sparse_sums(ptr, idx, val, rows, keep, x, n, full_cols, num, den, touched):  # noqa: PLR0913
+    """Per map a: num[a, j] (sequential fma over samples) and den[a, j] (torch's column sum) of the kernel rows.
+
+    ``ptr``/``idx``/``val``: CSR of the table rows; ``rows`` [A, M] each sample's row, ``keep`` [A, M];
+    x [A, M, C]; outputs num [A, N, C], den [A, N], touched [A, N] bool (a nonzero weight from a kept sample).
+    Columns j < full_cols use the multi-row cascade, the others torch's ``row_sum`` (4 interleaved partials).
+    """
+    n_maps, m, ch = x.shape
+    cnt = np.zeros(n + 1, dtype=np.int64)  # [N+1]
+    acc = np.zeros(4, dtype=val.dtype)  # [4]
+    part = np.zeros(4, dtype=val.dtype)  # [4]
+    zero = acc[0]  # +0 in val's dtype
+    for a in range(n_maps):
+        cnt[:] = 0
+        for i in range(m):
+            if keep[a, i]:
+                r = rows[a, i]
+                for e in range(ptr[r], ptr[r + 1]):
+                    cnt[idx[e] + 1] += 1
+        for j in range(n):
+            cnt[j + 1] += cnt[j]
+        total = cnt[n]
+        pos = np.empty(total, dtype=np.int64)  # [T]  sample of each contribution, grouped by neuron
+        hv = np.empty(total, dtype=val.dtype)  # [T]  its weight
+        fill = cnt[:n].copy()  # [N]
+        for i in range(m):
+            if keep[a, i]:
+                r = rows[a, i]
+                for e in range(ptr[r], ptr[r + 1]):
+                    j = idx[e]
+                    pos[fill[j]] = i
+                    hv[fill[j]] = val[e]
+                    fill[j] += 1
+        for j in range(n):
+            i0 = cnt[j]
+            i1 = cnt[j + 1]
+            touched[a, j] = i1 > i0
+            if i1 == i0:
+                continue
+            for k in range(ch):
+                s = zero
+                for e in range(i0, i1):
+                    s = s + hv[e] * x[a, pos[e], k]
+                num[a, j, k] = s
+            if j < full_cols:
+                den[a, j] = _cascade(pos, hv, i0, i1, m, m, acc, zero)
+            else:
+                # row_sum: the column read as [M // 4, 4], a cascade per lane over M // 4 rows, the rest into lane 0
+                q = m // 4
+                for lane in range(4):
+                    e0 = i0
+                    # the lane's entries: rows r = 4 i + lane (i < q), as rows i of a q-row column
+                    cnt_l = 0
+                    for e in range(i0, i1):
+                        if pos[e] < 4 * q and pos[e] % 4 == lane:
+                            cnt_l += 1
+                    lp_pos = np.empty(cnt_l, dtype=np.int64)  # [L]
+                    lp_val = np.empty(cnt_l, dtype=val.dtype)  # [L]
+                    t = 0
+                    for e in range(e0, i1):
+                        if pos[e] < 4 * q and pos[e] % 4 == lane:
+                            lp_pos[t] = pos[e] // 4
+                            lp_val[t] = hv[e]
+                            t += 1
+                    part[lane] = _cascade(lp_pos, lp_val, 0, cnt_l, q, q, acc, zero)
+                for e in range(i0, i1):
+                    if pos[e] >= 4 * q:
+                        part[0] += hv[e]
+                s = part[0]
+                for lane in range(1, 4):
+                    s += part[lane]
+                den[a, j] = s
+
+
+@njit(cache=True, nogil=True)
+def _sparse_apply(w, num, den, touched, step, one):
+    """w[a, j] += step[a] * (num - den * w) / max(den, 1) where touched, + 0 elsewhere (torch's ops, unfused)."""
+    n_maps, n, ch = w.shape
+    for a in range(n_maps):
+        st = step[a]
+        for j in range(n):
+            if touched[a, j]:
+                dn = den[a, j]
+                cl = dn if dn >= one else one
+                if dn != dn:
+                    cl = dn
+                for k in range(ch):
+                    cur = w[a, j, k]
+                    w[a, j, k] = cur + st * (num[a, j, k] - dn * cur) / cl
+            else:
+                for k in range(ch):
+                    w[a, j, k] = w[a, j, k] + 0.0 * one
+
+
+def table_csr(table: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR (row pointers [R+1], column indices [nnz], values [nnz]) of the nonzero entries of table [R, N]."""
+    nz = table != 0  # [R, N]
+    ptr = np.zeros(table.shape[0] + 1, dtype=np.int64)  # [R+1]
+    np.cumsum(nz.sum(axis=1), out=ptr[1:])
+    rr, cc = np.nonzero(nz)  # [nnz], [nnz] in row-major order
+    return ptr, cc.astype(np.int64), table[rr, cc]
+
+
+def sparse_normalised_update(  # noqa: PLR0913
+    w: np.ndarray,
+    x: np.ndarray,
+    csr: tuple[np.ndarray, np.ndarray, np.ndarray],
+    rows: np.ndarray,
+    keep: np.ndarray,
+    step: np.ndarray,
+    full_cols: int,
+) -> None:
+    """``w += normalised_update(h, x, w, step)`` in place, touching only the nonzero table entries.
+
+    Kernel rows h[a, m] = table[rows[a, m]] (0 where not ``keep``): w [A, N, C], x [A, M, C], rows [A, M] int64,
+    keep [A, M] bool, step [A], all float arrays of one dtype; ``full_cols`` the columns torch's column sum
+    reduces in its multi-row cascade (see ``sparse_refine``).
+    """
+    a, n, ch = w.shape
+    num = np.empty((a, n, ch), dtype=w.dtype)  # [A, N, C]
+    den = np.empty((a, n), dtype=w.dtype)  # [A, N]
+    touched = np.empty((a, n), dtype=np.bool_)  # [A, N]
+    ptr, idx, val = csr
+    _sparse_sums(ptr, idx, val, rows, keep, x, n, full_cols, num, den, touched)
+    _sparse_apply(w, num, den, touched, step, w.dtype.type(1.0))
+
+
+Dense = Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+# Tables whose nonzero share is at most this go through the sparse kernel.
+_SPARSE_MAX_DENSITY = 0.25
+# (table, its version, CSR) of the last few tables seen, compared by identity.
+_SPARSE_CSR: list[tuple[torch.Tensor, int, tuple]] = []
+# (A, M, N, C, threads) -> whether the sparse kernel reproduced the dense update bit for bit on a random probe.
+_SPARSE_PROBE: dict[tuple[int, int, int, int, int], bool] = {}
+
+
+def _full_cols(n: int) -> int:
+    """Columns of an [*, M, N] float32 column sum that torch reduces in its 4-vector multi-row cascade."""
+    group = 4 * (16 if torch.backends.cpu.get_cpu_capability() == "AVX512" else 8)
+    return (n // group) * group
+
+
+def _table_csr(table: torch.Tensor) -> tuple:
+    """CSR of the nonzero entries of ``table`` [U, R, N] as [U*R, N] rows (cached while the table is unchanged)."""
+    for ref, ver, csr in _SPARSE_CSR:
+        if ref is table and ver == table._version:
+            return csr
+    csr = table_csr(table.reshape(-1, table.shape[-1]).numpy())
+    _SPARSE_CSR.insert(0, (table, table._version, csr))
+    del _SPARSE_CSR[4:]
+    return csr
+
+
+def _sparse_probe(a: int, m: int, n: int, ch: int, dense: Dense) -> bool:
+    """Whether the sparse kernel equals ``dense`` bit for bit at these sizes on this machine.
+
+    Random half-sparse weights exercise every fold, lane and fma chain of the dense sums; cached per size and
+    thread count.
+    """
+    key = (min(a, 3), m, n, ch, torch.get_num_threads())
+    if key not in _SPARSE_PROBE:
+        g = torch.Generator().manual_seed(17)
+        a2 = key[0]
+        table = torch.rand(m, n, generator=g) * (torch.rand(m, n, generator=g) < 0.5)  # [M, N]  one row per sample
+        x = torch.randn(a2, m, ch, generator=g) * 3  # [A', M, C]
+        w = torch.randn(a2, n, ch, generator=g)  # [A', N, C]
+        step = torch.rand(a2, generator=g)  # [A']
+        keep = torch.rand(a2, m, generator=g) < 0.9  # [A', M]
+        h = table.expand(a2, m, n) * keep.to(torch.float32).unsqueeze(-1)  # [A', M, N]
+        want = w + dense(h, x, w, step)  # [A', N, C]
+        got = w.clone()  # [A', N, C]
+        rows = torch.arange(m).expand(a2, m).contiguous()  # [A', M]
+        sparse_normalised_update(
+            got.numpy(), x.numpy(), table_csr(table.numpy()), rows.numpy(), keep.numpy(), step.numpy(),
+            _full_cols(n),
+        )  # fmt: skip
+        _SPARSE_PROBE[key] = torch.equal(got.view(torch.int32), want.view(torch.int32))
+    return _SPARSE_PROBE[key]
+
+
+def sparse_refine(  # noqa: PLR0913
+    w: torch.Tensor,
+    x: torch.Tensor,
+    table: torch.Tensor,
+    table_idx: torch.Tensor,
+    c: torch.Tensor,
+    mask: torch.Tensor,
+    step: torch.Tensor,
+    dense: Dense,
+    max_density: float = _SPARSE_MAX_DENSITY,
+) -> bool:
+    """``w += dense(h, x, w, step)`` in place, visiting only the nonzero entries of each sample's kernel row.
+
+    h[a, m] = table[table_idx[a], c[a, m]] * mask[a, m]: the winner and its neighbours above the ``_H_TINY`` cut.
+
+    w [A, N, C], x [A, M, C], table [U, N, N], table_idx [A], winners c [A, M], mask [A, M] bool, step [A];
+    ``dense`` is ``somtd.values.base.normalised_update``. The same floats as the dense update: the kernel replays
+    its sums in their order (``sparse_normalised_update``), which a probe at these sizes checks bit for
+    bit once per process; prototype coordinates must be finite. Returns False, leaving w alone, where the sparse
+    path does not apply (not CPU float32, a table with more than ``max_density`` nonzero entries, where the dense
+    update is faster, or the probe failed): the caller runs the dense update.
+    """
+    a, n, ch = w.shape
+    m = x.shape[1]
+    tensors = (w, x, table, step)
+    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors) or not w.is_contiguous() or m == 0:
+        return False
+    csr = _table_csr(table)
+    if csr[1].shape[0] > max_density * table.numel() or not _sparse_probe(a, m, n, ch, dense):
+        return False
+    rows = (c if table.shape[0] == 1 else c + table_idx.view(-1, 1) * n).to(torch.int64).contiguous()  # [A, M]
+    sparse_normalised_update(
+        w.numpy(),
+        x.contiguous().numpy(),
+        csr,
+        rows.numpy(),
+        mask.to(torch.bool).contiguous().numpy(),
+        step.contiguous().numpy(),
+        _full_cols(n),
+    )
+    return True
