@@ -6,6 +6,8 @@
 # 341, qB); round 2 confirmed eta2 1.0 against 0.3 on the native CartPole, MountainCar and Acrobot, seeds 2-3
 # (eval means 362 vs 124, -114 vs -183, -212 vs -314; r2qA). Round 3: Sarsa(lambda) on the same Q-SOM was
 # better on Acrobot (-113 vs -212), level on MountainCar and worse on CartPole (271 vs 362; r3qA), so Q-learning.
+# Round 4 (native envs, seeds 2-13; r4qA-r4qE): value_init 50 helps CartPole (eval means 434 vs 386 on seeds 2-5,
+# 419 vs 262 on 6-13) but hurts MountainCar (-146 vs -115) and Acrobot (-219 vs -180), so value_init stays 0.
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 100000          # env steps per agent, its E envs together
