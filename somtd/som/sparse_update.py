@@ -33,119 +33,116 @@ def _ceil_log2(x):
     return r
 
 
-@njit(cache=True, nogil=True)
-def _cascade(pos, val, i0, i1, size, tail_start, acc, zero):
-    """Torch's ``multi_row_sum`` of one column of ``size`` rows, given by its nonzero entries only.
+@njit(cache=True, nogil=True, inline="always")
+def _fold(acc, flag, lst, cnt, ln, lvl):
+    """acc[ln, lvl, j] += acc[ln, lvl - 1, j]; acc[ln, lvl - 1, j] = 0 for the columns listed at level lvl - 1.
 
-    The entries are val[i0:i1] at rows pos[i0:i1] (increasing); rows >= tail_start are left out. Returns the sum
-    in val's dtype.
-
-    Four levels; level L folds into L + 1 at every multiple of step^(L+1) up to the last full chunk. Folding a
-    zero level changes nothing, so only the folds between two consecutive nonzero rows are replayed.
+    ``flag``/``lst``/``cnt`` [lane, level, ...]: whether a column is listed, the list and its length (folding a
+    zero level is a no-op, so only the listed columns are visited).
     """
-    lp = max(4, _ceil_log2(size) // 4)
-    step = 1 << lp
-    full = (size // step) * step
-    for t in range(4):
-        acc[t] = zero
-    prev = -1
-    for e in range(i0, i1):
-        p = pos[e]
-        if p >= tail_start:
-            break
-        _folds(acc, prev, p, full, lp)
-        acc[0] += val[e]
-        prev = p
-    _folds(acc, prev, size, full, lp)
-    s = acc[0]
-    for t in range(1, 4):
-        s += acc[t]
-    return s
+    for t in range(cnt[ln, lvl - 1]):
+        j = lst[ln, lvl - 1, t]
+        acc[ln, lvl, j] += acc[ln, lvl - 1, j]
+        acc[ln, lvl - 1, j] = 0.0
+        flag[ln, lvl - 1, j] = False
+        if not flag[ln, lvl, j]:
+            flag[ln, lvl, j] = True
+            lst[ln, lvl, cnt[ln, lvl]] = j
+            cnt[ln, lvl] += 1
+    cnt[ln, lvl - 1] = 0
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _folds(acc, p, q, full, lp):
-    """The level folds of ``_cascade`` at the chunk ends i with p < i <= min(q, full)."""
-    hi = min(q, full)
-    for lvl in range(1, 4):
-        s = 1 << (lvl * lp)
-        if (hi // s) * s >= p + 1 and hi >= p + 1:
-            acc[lvl] += acc[lvl - 1]
-            acc[lvl - 1] = 0.0
+def _chunk_end(acc, flag, lst, cnt, ln, b, lp):
+    """The folds torch's ``multi_row_sum`` makes after its first b rows (b a multiple of 2^lp in the full chunks)."""
+    _fold(acc, flag, lst, cnt, ln, 1)
+    for lvl in range(2, 4):
+        if (b & ((1 << (lvl * lp)) - 1)) != 0:
+            break
+        _fold(acc, flag, lst, cnt, ln, lvl)
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _sparse_sums(ptr, idx, val, rows, keep, x, n, full_cols, num, den, touched):  # noqa: PLR0913
+def _sparse_sums(ptr, idx, val, rows, keep, x, n, full_cols, num, den, touched):  # noqa: PLR0913, PLR0912, C901
     """Per map a: num[a, j] (sequential fma over samples) and den[a, j] (torch's column sum) of the kernel rows.
 
     ``ptr``/``idx``/``val``: CSR of the table rows; ``rows`` [A, M] each sample's row, ``keep`` [A, M];
     x [A, M, C]; outputs num [A, N, C], den [A, N], touched [A, N] bool (a nonzero weight from a kept sample).
-    Columns j < full_cols use the multi-row cascade, the others torch's ``row_sum`` (4 interleaved partials).
+    One pass over the samples in order. Columns j < full_cols are summed as torch's ``multi_row_sum`` over M rows
+    (lane 4 here: four levels, level L - 1 folds into L after every 2^(L lp) rows of the full chunks); the others
+    as its ``row_sum``: the column read as [M // 4, 4], one such cascade per lane 0-3 over M // 4 rows, the last
+    M % 4 rows added to lane 0's result, then the lanes summed in order.
     """
     n_maps, m, ch = x.shape
-    cnt = np.zeros(n + 1, dtype=np.int64)  # [N+1]
-    acc = np.zeros(4, dtype=val.dtype)  # [4]
-    part = np.zeros(4, dtype=val.dtype)  # [4]
-    zero = acc[0]  # +0 in val's dtype
+    q = m >> 2
+    lp = max(4, _ceil_log2(m) >> 2)
+    full = (m >> lp) << lp
+    lpq = max(4, _ceil_log2(max(q, 1)) >> 2)
+    fullq = (q >> lpq) << lpq
+    acc = np.zeros((5, 4, n), dtype=val.dtype)  # [lane, level, N]
+    flag = np.zeros((5, 4, n), dtype=np.bool_)  # [lane, level, N]
+    lst = np.empty((5, 4, n), dtype=np.int64)  # [lane, level, N]
+    cnt = np.zeros((5, 4), dtype=np.int64)  # [lane, level]
     for a in range(n_maps):
+        acc[:] = 0.0
+        flag[:] = False
         cnt[:] = 0
+        for j in range(n):
+            touched[a, j] = False
         for i in range(m):
             if keep[a, i]:
                 r = rows[a, i]
+                ln = 4 if i >= 4 * q else i & 3  # a tail column's lane (4: one of the last m % 4 rows, added later)
                 for e in range(ptr[r], ptr[r + 1]):
-                    cnt[idx[e] + 1] += 1
+                    j = idx[e]
+                    h = val[e]
+                    if not touched[a, j]:
+                        touched[a, j] = True
+                        for k in range(ch):
+                            num[a, j, k] = 0.0
+                    for k in range(ch):
+                        num[a, j, k] = num[a, j, k] + h * x[a, i, k]  # one fma per channel in sample order (sgemm)
+                    lj = 4 if j < full_cols else ln
+                    if lj == 4 and j >= full_cols:
+                        continue
+                    acc[lj, 0, j] += h
+                    if not flag[lj, 0, j]:
+                        flag[lj, 0, j] = True
+                        lst[lj, 0, cnt[lj, 0]] = j
+                        cnt[lj, 0] += 1
+            b = i + 1
+            if b <= full and (b & ((1 << lp) - 1)) == 0:
+                _chunk_end(acc, flag, lst, cnt, 4, b, lp)
+            if i < 4 * q:
+                bq = (i >> 2) + 1
+                if bq <= fullq and (bq & ((1 << lpq) - 1)) == 0:
+                    _chunk_end(acc, flag, lst, cnt, i & 3, bq, lpq)
         for j in range(n):
-            cnt[j + 1] += cnt[j]
-        total = cnt[n]
-        pos = np.empty(total, dtype=np.int64)  # [T]  sample of each contribution, grouped by neuron
-        hv = np.empty(total, dtype=val.dtype)  # [T]  its weight
-        fill = cnt[:n].copy()  # [N]
-        for i in range(m):
+            if not touched[a, j]:
+                continue
+            if j < full_cols:
+                s = acc[4, 0, j]
+                for lvl in range(1, 4):
+                    s += acc[4, lvl, j]
+                den[a, j] = s
+            else:
+                for ln in range(4):
+                    s = acc[ln, 0, j]
+                    for lvl in range(1, 4):
+                        s += acc[ln, lvl, j]
+                    acc[ln, 0, j] = s  # the lane's result
+        for i in range(4 * q, m):
             if keep[a, i]:
                 r = rows[a, i]
                 for e in range(ptr[r], ptr[r + 1]):
                     j = idx[e]
-                    pos[fill[j]] = i
-                    hv[fill[j]] = val[e]
-                    fill[j] += 1
-        for j in range(n):
-            i0 = cnt[j]
-            i1 = cnt[j + 1]
-            touched[a, j] = i1 > i0
-            if i1 == i0:
-                continue
-            for k in range(ch):
-                s = zero
-                for e in range(i0, i1):
-                    s = s + hv[e] * x[a, pos[e], k]
-                num[a, j, k] = s
-            if j < full_cols:
-                den[a, j] = _cascade(pos, hv, i0, i1, m, m, acc, zero)
-            else:
-                # row_sum: the column read as [M // 4, 4], a cascade per lane over M // 4 rows, the rest into lane 0
-                q = m // 4
-                for lane in range(4):
-                    e0 = i0
-                    # the lane's entries: rows r = 4 i + lane (i < q), as rows i of a q-row column
-                    cnt_l = 0
-                    for e in range(i0, i1):
-                        if pos[e] < 4 * q and pos[e] % 4 == lane:
-                            cnt_l += 1
-                    lp_pos = np.empty(cnt_l, dtype=np.int64)  # [L]
-                    lp_val = np.empty(cnt_l, dtype=val.dtype)  # [L]
-                    t = 0
-                    for e in range(e0, i1):
-                        if pos[e] < 4 * q and pos[e] % 4 == lane:
-                            lp_pos[t] = pos[e] // 4
-                            lp_val[t] = hv[e]
-                            t += 1
-                    part[lane] = _cascade(lp_pos, lp_val, 0, cnt_l, q, q, acc, zero)
-                for e in range(i0, i1):
-                    if pos[e] >= 4 * q:
-                        part[0] += hv[e]
-                s = part[0]
-                for lane in range(1, 4):
-                    s += part[lane]
+                    if j >= full_cols:
+                        acc[0, 0, j] += val[e]
+        for j in range(full_cols, n):
+            if touched[a, j]:
+                s = acc[0, 0, j]
+                for ln in range(1, 4):
+                    s += acc[ln, 0, j]
                 den[a, j] = s
 
 
