@@ -7,7 +7,9 @@ sgemm: per neuron a sequential fma chain over the samples, at the sizes the prob
 interleaved lanes over the rest) and step * (num - den * w) / max(den, 1). Zero weights change none of these
 sums (adding +-0 to a running sum that starts at +0 leaves it as it is), so the kernels here visit only the
 nonzero table entries of each sample's row and replay the same additions in the same order: the same floats.
-With sigma 0.1 on a 30x30 grid that is 5 of 900 neurons per sample.
+A neuron no sample reaches still gets the dense update's + 0 (which turns a -0.0 coordinate into +0.0). With
+sigma 0.1 on a 30x30 grid a sample moves 5 of 900 neurons: ~95 us instead of ~290 us per update of 256 samples
+x 8 dimensions (1 thread, this machine).
 
 Because the order of the dense sums belongs to torch and MKL (and to the CPU's vector width), ``sparse_refine``
 checks the kernel against the dense update bit for bit on a random half-sparse probe once per process and size
@@ -17,6 +19,7 @@ dimension, and grids whose column count leaves two or more vectors after the 4-v
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -209,6 +212,7 @@ _SPARSE_CSR: list[tuple[torch.Tensor, int, tuple]] = []
 _SPARSE_PROBE: dict[tuple[int, int, int, int, int], bool] = {}
 
 
+@functools.cache
 def _full_cols(n: int) -> int:
     """Columns of an [*, M, N] float32 column sum that torch reduces in its 4-vector multi-row cascade."""
     group = 4 * (16 if torch.backends.cpu.get_cpu_capability() == "AVX512" else 8)
@@ -277,8 +281,10 @@ def sparse_refine(  # noqa: PLR0913
     """
     a, n, ch = w.shape
     m = x.shape[1]
-    tensors = (w, x, table, step)
-    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors) or not w.is_contiguous() or m == 0:
+    f32 = torch.float32
+    if w.dtype != f32 or x.dtype != f32 or table.dtype != f32 or step.dtype != f32 or m == 0:
+        return False
+    if w.device.type != "cpu" or x.device.type != "cpu" or not w.is_contiguous():
         return False
     csr = _table_csr(table)
     if csr[1].shape[0] > max_density * table.numel() or not _sparse_probe(a, m, n, ch, dense):
@@ -289,7 +295,7 @@ def sparse_refine(  # noqa: PLR0913
         x.contiguous().numpy(),
         csr,
         rows.numpy(),
-        mask.to(torch.bool).contiguous().numpy(),
+        (mask if mask.dtype == torch.bool else mask.to(torch.bool)).contiguous().numpy(),
         step.contiguous().numpy(),
         _full_cols(n),
     )
