@@ -8,8 +8,7 @@ interleaved lanes over the rest) and step * (num - den * w) / max(den, 1). Zero 
 sums (adding +-0 to a running sum that starts at +0 leaves it as it is), so the kernels here visit only the
 nonzero table entries of each sample's row and replay the same additions in the same order: the same floats.
 A neuron no sample reaches still gets the dense update's + 0 (which turns a -0.0 coordinate into +0.0). With
-sigma 0.1 on a 30x30 grid a sample moves 5 of 900 neurons: ~95 us instead of ~290 us per update of 256 samples
-x 8 dimensions (1 thread, this machine).
+sigma 0.1 on a 30x30 grid a sample moves 5 of 900 neurons.
 
 Because the order of the dense sums belongs to torch and MKL (and to the CPU's vector width), ``sparse_refine``
 checks the kernel against the dense update bit for bit on a random half-sparse probe once per process and size
