@@ -161,7 +161,6 @@ class KheperaEnv(base.EnvBase):
         self.geometry = _geometry(self.arena, self.params)
         self.physics = PhysicsWorlds(self.arena, self.params, num_agents, num_envs)
         self._deltas = action_deltas(self.params)  # [K, 3] body-frame move of each action
-        self._moving = np.flatnonzero(np.abs(self._deltas[:, :2]).max(axis=1) > 0.0)  # actions that translate
         self._reach = active_reach(self.params)
         self._model_cache: tuple | None = None  # see _cached_model
         assert self.geometry.near_margin > self._reach  # activation decided on exact clearances
