@@ -142,7 +142,7 @@ def _fused_explore(
     stream = rng.STREAM_EXPLORE if mode == 0 else rng.STREAM_EVAL_TIES
     a_n, e_n = q.shape[0], q.shape[1]  # A, E
     eps = np.zeros(a_n) if greedy else epsilon.detach().cpu().numpy().astype(np.float64).reshape(-1)  # [A]
-    seeds_np = seeds.numpy() if seeds.dtype == torch.int64 else seeds.to(torch.int64).numpy()  # [A]
+    seeds_np = seeds.to(torch.int64).numpy()  # [A] (no copy when already int64)
     out = np.empty((a_n, e_n), dtype=np.int64)  # [A, E]
     key = np.uint64(rng.draw_key(stream, step))
     _explore_kernel(q.contiguous().numpy(), valid.contiguous().numpy(), eps, seeds_np, key, mode, out)
@@ -296,7 +296,7 @@ class TD0Model(LearnerBase):
         out = np.empty((a, e), dtype=np.int64)  # [A, E]
         chosen = np.empty((a, e, d), dtype=np.float32)  # [A, E, D]
         eps = self.epsilon.detach().cpu().numpy().astype(np.float64)  # [A]
-        seeds = self.seeds.numpy() if self.seeds.dtype == torch.int64 else self.seeds.to(torch.int64).numpy()  # [A]
+        seeds = self.seeds.to(torch.int64).numpy()  # [A] (no copy when already int64)
         flags = (pred.terminated.contiguous().numpy(), pred.valid.contiguous().numpy())  # [A, E, K] each
         key = np.uint64(rng.draw_key(rng.STREAM_EXPLORE, step))
         _act_kernel(

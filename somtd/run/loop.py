@@ -294,18 +294,18 @@ def _accumulate(ls: LoopState, res: Any) -> tuple[torch.Tensor, bool]:
         and res.reward.shape == ls.ep_return.shape == res.terminated.shape == res.truncated.shape
     ):
         done_np = np.empty(ls.ep_return.numel(), dtype=np.bool_)  # [A*E]
-        n = _accumulate_kernel(*(t.view(-1).numpy() for t in flat), done_np)
+        any_done = _accumulate_kernel(*(t.view(-1).numpy() for t in flat), done_np) > 0
         done = torch.from_numpy(done_np).view(ls.ep_return.shape)  # [A, E]
     else:
         ls.ep_return += res.reward  # [A, E]
         ls.ep_length += 1  # [A, E]
         done = res.terminated | res.truncated  # [A, E]
-        n = -1
+        any_done = bool(done.any())
     if "collision" in res.info:
         ls.ep_collisions += res.info["collision"].to(ls.ep_collisions.dtype)  # [A, E]
     if "distance" in res.info:
         ls.ep_distance += res.info["distance"].to(ls.ep_distance.dtype)  # [A, E]
-    return done, (n > 0 if n >= 0 else bool(done.any()))
+    return done, any_done
 
 
 def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
