@@ -111,24 +111,16 @@ def _agent_figures(rec: _Recorder, ev: Any, length: int) -> list[dict[str, float
     return out
 
 
-def run_setting(name: str, seed0: int, seeds: int, episodes: int, eval_episodes: int) -> dict[str, Any]:
-    """Train one population (GAMMAS x seeds) of setting ``name`` and record its greedy look-ahead terms."""
-    extra, label = SETTINGS[name]
-    base = [
-        *PREVIOUS,
-        *extra,
-        f"env.khepera.forward_reward={FORWARD}",
-        f"episodes={episodes}",
-        "agents=1",
-        "logging.tensorboard=false",
-        "logging.eval_episodes=0",
-    ]
+def gamma_rows(
+    base: list[str], seed0: int, seeds: int, eval_episodes: int, keys: tuple[str, ...] | None = None
+) -> list:
+    """Train one population (GAMMAS x seeds) of khepera.yaml with overrides ``base``, then run greedy episodes in
+    office recording every step's terms; one row per gamma with the per-seed figures (``keys``: all if None)."""
     cfgs = [
         load_config("khepera.yaml", [*base, f"seed={seed0 + s}", f"agent.gamma={g}"])
         for g in GAMMAS
         for s in range(seeds)
     ]
-    t0 = time.perf_counter()
     pop = build_population(cfgs)
     train_steps(pop, initial_loop_state(pop))
     c = load_config("khepera.yaml", [*base, f"seed={seed0}", f"env.num_envs={eval_episodes}"])
@@ -141,9 +133,27 @@ def run_setting(name: str, seed0: int, seeds: int, episodes: int, eval_episodes:
     rows = []
     for gi, g in enumerate(GAMMAS):
         agents = figs[gi * seeds : (gi + 1) * seeds]
+        names = keys if keys is not None else tuple(agents[0])
         rows.append(
-            {"gamma": g, "seeds": [seed0 + s for s in range(seeds)], **{k: [a[k] for a in agents] for k in agents[0]}}
+            {"gamma": g, "seeds": [seed0 + s for s in range(seeds)], **{k: [a[k] for a in agents] for k in names}}
         )
+    return rows
+
+
+def run_setting(name: str, seed0: int, seeds: int, episodes: int, eval_episodes: int) -> dict[str, Any]:
+    """Train one population (GAMMAS x seeds) of setting ``name`` and record its greedy look-ahead terms."""
+    extra, label = SETTINGS[name]
+    base = [
+        *PREVIOUS,
+        *extra,
+        f"env.khepera.forward_reward={FORWARD}",
+        f"episodes={episodes}",
+        "agents=1",
+        "logging.tensorboard=false",
+        "logging.eval_episodes=0",
+    ]
+    t0 = time.perf_counter()
+    rows = gamma_rows(base, seed0, seeds, eval_episodes)
     return {"label": label, "overrides": base, "seconds": time.perf_counter() - t0, "rows": rows}
 
 
