@@ -2,9 +2,10 @@
 
 Each case runs in a fresh interpreter (the ``mallopt`` call is once per process and cannot be undone). The
 measure is the minor page faults of 40 rounds that each allocate and touch four 4 MiB tensors and free them (a
-loop step's temporaries): with glibc's defaults the freed 16 MiB at the top of the heap exceed its trim threshold
-and are handed back to the OS, so later rounds fault their pages in again; with the thresholds raised they stay
-mapped and only the first rounds fault.
+loop step's temporaries): with glibc's default thresholds the freed blocks are handed back to the OS (unmapped,
+or trimmed from the heap top once its dynamic threshold has grown), so later rounds fault their pages in again;
+the default case pins glibc's default mmap threshold, so its count does not depend on that growth. With the
+thresholds raised the blocks stay mapped and only the first rounds fault.
 """
 
 from __future__ import annotations
@@ -15,9 +16,13 @@ import sys
 import pytest
 
 _PROBE = """
-import resource, sys, torch
+import ctypes, resource, sys, torch
 from somtd.run.loop import keep_freed_memory
-ok = keep_freed_memory() if sys.argv[1] == "keep" else None
+if sys.argv[1] == "keep":
+    ok = keep_freed_memory()
+else:  # glibc's default mmap threshold, set explicitly: that also stops its dynamic growth, whose state depends
+    ok = None  # on what the interpreter allocated before (numba compiling or not), which made the count flaky
+    ctypes.CDLL("libc.so.6").mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD
 def step():
     xs = [torch.ones(1 << 20) for _ in range(4)]  # 4 x [M] 4 MiB each, touched
     del xs
