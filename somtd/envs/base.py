@@ -12,7 +12,8 @@ exactly like a solo run with seed ``seed + k``.
 The protocol is ``EnvBase``: required members (``num_agents``, ``num_envs``, ``num_actions``, ``obs_dim``,
 ``max_steps``, ``reset``, ``step``, ``representative_states``) and optional capabilities with defaults
 (``valid_actions``, ``valid_actions_obs``, ``observe``, ``state_from_obs``, ``get_state``/``set_state``,
-``model``, ``state_index``/``num_states``), of which ``supports(name)`` tells the really provided ones.
+``model``, ``model_states``, ``state_index``/``num_states``), of which ``supports(name)`` tells the really
+provided ones.
 ``check_env`` runs once when an env is built: it checks an ``EnvBase`` subclass, and wraps any other object
 (a user's ``module:Class`` env written against the protocol without subclassing) in an adapter, so every
 consumer sees an ``EnvBase`` and never probes the env with ``hasattr``.
@@ -84,6 +85,7 @@ CAPABILITIES: tuple[str, ...] = (
     "get_state",
     "set_state",
     "model",
+    "model_states",
     "state_index",
 )
 """Optional capabilities: ``EnvBase`` has a default for each; ``supports(name)`` tells whether an env provides
@@ -205,6 +207,17 @@ class EnvBase(abc.ABC):
         The default raises ``EnvProtocolError`` (the env has no model).
         """
         raise EnvProtocolError(f"{self.describe()} has no model(state)")
+
+    def model_states(self, state: Any) -> Any:
+        """The K successor states of every env as one batched state of the env's own type, E*K envs per agent.
+
+        Row ``e * K + k`` is env ``e``'s successor under action ``k``: the state whose observation is
+        ``model(state).next_obs[:, e, k]`` (the same floats), with no reset (a terminal successor stays where it
+        is) and the env's clock and episode number kept from ``e``. Feeding it back to ``model`` and
+        ``model_states`` gives a multi-step look-ahead (``agent.lookahead_depth``). The default raises
+        ``EnvProtocolError`` (the env cannot hand out its predicted states).
+        """
+        raise EnvProtocolError(f"{self.describe()} has no model_states(state)")
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
         """Discretise observations [..., D] to state indices [...] long in [0, S).

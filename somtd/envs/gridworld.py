@@ -33,7 +33,9 @@ costs -1, including the move into the goal; the goal is terminal (value 0), so t
 ``-shortest path``. An episode that reaches ``max_steps`` moves without terminating is truncated
 (``truncated`` True, ``terminated`` False); terminating on the last allowed move counts as terminated only.
 Finished envs restart at ``S`` inside ``step`` (auto-reset by mask). The dynamics are deterministic; ``seeds``
-is kept for the protocol (agent ``a``'s results depend only on its own actions).
+is kept for the protocol (agent ``a``'s results depend only on its own actions). ``model`` predicts every
+action's successor cell and ``model_states`` hands those cells out as a state of E*K envs (row ``e * K + k``,
+no reset), what a multi-step look-ahead (``agent.lookahead_depth``) feeds back to ``model``.
 
 Observations are the cell coordinates scaled to [0, 1]^2: ``(row / (H - 1), col / (W - 1))`` float32, D = 2;
 ``state_index`` maps them back to ``row * W + col`` (``num_states = H * W``: 289 for 17x17 as in the paper).
@@ -405,6 +407,16 @@ class GridWorld(EnvBase):
             terminated=nxt == self.goal_index,  # [A, E, K]
             valid=self._valid[state.cell],  # [A, E, K]
         )
+
+    def model_states(self, state: GridState) -> GridState:
+        """``model``'s successor cells as one state of E*K envs per agent (row ``e * K + k``, action ``k``).
+
+        No reset (a goal successor stays on the goal); each env's move count ``t`` is repeated K times.
+        """
+        a, e = state.cell.shape  # A, E
+        k = self.num_actions  # K
+        nxt = self._next[state.cell]  # [A, E, K]
+        return GridState(cell=nxt.reshape(a, e * k), t=state.t.repeat_interleave(k, dim=1))  # [A, E*K] each
 
     def valid_actions_obs(self, obs: torch.Tensor) -> torch.Tensor:
         """A(s) masks [..., K] bool of the cells that observations [..., D] show."""

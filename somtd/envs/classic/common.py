@@ -3,8 +3,10 @@
 A subclass (``MountainCar``, ``CartPole``, ``Acrobot``) supplies the physics as broadcasting tensor functions
 (``_dynamics``, ``_terminal``, ``_reward``, ``_raw_obs``) plus its bounds; ``ClassicControlEnv`` turns them into
 the ``EnvBase`` protocol: ``reset``, ``step`` (auto-reset by mask, ``next_obs`` before the reset), ``model``
-(the same ``_dynamics`` applied to every action, so it predicts ``step`` exactly), ``observe``,
-``state_from_obs`` and ``representative_states``.
+(the same ``_dynamics`` applied to every action, so it predicts ``step`` exactly), ``model_states`` (those
+successors as a state of E*K envs per agent, row ``e * K + k``: what a multi-step look-ahead,
+``agent.lookahead_depth``, feeds back to ``model``), ``observe``, ``state_from_obs`` and
+``representative_states``.
 
 State and observations
 ----------------------
@@ -305,6 +307,21 @@ class ClassicControlEnv(EnvBase):
             terminated=term,  # [A, E, K]
             valid=torch.ones((a_n, e_n, k_n), dtype=torch.bool, device=self.device),  # [A, E, K]
         )
+
+    def model_states(self, state: ClassicState) -> ClassicState:
+        """The successor of every action as one state of E*K envs per agent: row ``e * K + k``, action ``k``.
+
+        The same action-major integration as ``model`` (the same floats: ``observe`` of the result is
+        ``model(state).next_obs``), no reset, each env's clock ``t`` and episode number repeated K times.
+        """
+        a_n, e_n = state.s.shape[:-1]
+        k_n = self.num_actions
+        comps = tuple(c.unsqueeze(0).expand(k_n, a_n, e_n) for c in state.s.unbind(-1))  # n x [K, A, E]
+        nxt = self._dynamics(comps, self._actions.view(k_n, 1, 1))  # n x [K, A, E]
+        s = torch.stack(nxt, dim=0).permute(0, 2, 3, 1).reshape(self.state_dim, a_n, e_n * k_n)  # [n, A, E*K]
+        t = state.t.repeat_interleave(k_n, dim=1)  # [A, E*K]
+        episode = state.episode.repeat_interleave(k_n, dim=1)  # [A, E*K]
+        return ClassicState(s=s.movedim(0, -1), t=t, episode=episode)  # s [A, E*K, n], component-major
 
     def observe(self, state: ClassicState) -> torch.Tensor:
         """Agent observations [A, E, D] float32 in [0, 1] of a state."""
