@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from somtd.som import kernels
+from somtd.som import _winner_wide, kernels
 
 # Elements of the [A, chunk, N] score block per chunk: ~1 MiB of float32 keeps it in a CPU core's L2 cache;
 # on GPU larger blocks are faster and memory is the only limit.
@@ -131,18 +131,23 @@ def winners(
 
     Ties go to the lowest neuron index. ``||x||^2`` is constant along N, so the search ranks
     ``||w||^2 - 2 x.w`` and adds ``||x||^2`` only to the winning value. On CPU with D <= ``kernels.SMALL_D``
-    (float32/float64) this is the fused kernel ``kernels.winner_search`` (the score matrix is never written;
-    ``chunk`` does not apply); otherwise the blocked matmul search (``argmin_scores``), which CUDA always uses.
+    (float32/float64) this is the fused kernel ``kernels.winner_search``, or with AVX-512 and at least
+    ``_winner_wide.MIN_SAMPLES`` samples per map its 512-bit form ``_winner_wide`` (same indices and values bit
+    for bit; the score matrix is never written; ``chunk`` does not apply); otherwise the blocked matmul search
+    (``argmin_scores``), which CUDA always uses.
     """
     if x.device.type == "cpu" and _kernel_ok(x, w):
         if w_sq is None:
             w_sq = sq_norms(w)  # [A, N]
-        a, n, d = w.shape
-        wt = w.new_zeros((a, kernels.padded_dim(d), n))  # [A, DP, N]  zero rows beyond D
-        wt[:, :d] = w.transpose(1, 2)  # [A, D, N]
-        xn = x.to(w.dtype).contiguous()  # [A, M, D]
-        i, v = kernels.winner_search(xn.numpy(), wt.numpy(), w_sq.to(w.dtype).contiguous().numpy())  # [A, M] x2
-        idx, val = torch.from_numpy(i), torch.from_numpy(v)  # [A, M], [A, M]
+        if _winner_wide.AVAILABLE and x.shape[1] >= _winner_wide.MIN_SAMPLES:
+            idx, val = _winner_wide.winners_torch(x.to(w.dtype), w, w_sq)  # [A, M], [A, M]  same bits, AVX-512
+        else:
+            a, n, d = w.shape
+            wt = w.new_zeros((a, kernels.padded_dim(d), n))  # [A, DP, N]  zero rows beyond D
+            wt[:, :d] = w.transpose(1, 2)  # [A, D, N]
+            xn = x.to(w.dtype).contiguous()  # [A, M, D]
+            i, v = kernels.winner_search(xn.numpy(), wt.numpy(), w_sq.to(w.dtype).contiguous().numpy())  # [A, M] x2
+            idx, val = torch.from_numpy(i), torch.from_numpy(v)  # [A, M], [A, M]
     else:
         idx, val = argmin_scores(x_operand(x), w_operand(w, w_sq), chunk)  # [A, M], [A, M]
     return idx, (val + (x * x).sum(-1)).clamp_(min=0.0)  # [A, M], [A, M]
