@@ -7,7 +7,8 @@ functions that contain it carry the LLVM attributes ``"min-legal-vector-width"="
 ``"prefer-vector-width"="512"``, so every other numba kernel keeps its code and its numerics.
 
 Layout: one vector holds L samples (L = 16 float32, 8 float64); V vectors (V x L samples) are in flight with
-their DP (padded dimension) coordinates kept in V x DP registers, multiplied by -2 once (exact). The neurons
+their DP (padded dimension) coordinates kept in V x DP registers, gathered once per block from x [M, D] in
+place and multiplied by -2 (exact; +0 for padded coordinates, as the unrolled kernels). The neurons
 are visited in order, each prototype coordinate broadcast from the [N, DP] codebook row, and the score of
 every lane is the same fused multiply-add chain as the unrolled kernels (``||w||^2``, then
 ``+ (-2 x_k) w_k`` for k in order, padded coordinates included), so the values are bit-identical. Each lane
@@ -36,7 +37,6 @@ from somtd.som import kernels
 
 # Vector width in bytes.
 _BYTES = 64
-_NP_DTYPES = {torch.float32: np.float32, torch.float64: np.float64}
 # Fewest samples per map for which ``distance.winners`` takes this path: up to 4 samples the unrolled kernels
 # (4 in flight) were faster, from 5 on this one (32 maps, every DP, float32/float64; see BENCHMARKS.md).
 MIN_SAMPLES = 5
@@ -72,28 +72,46 @@ def _vec_ptr(builder, base, offset, vt):
     return builder.bitcast(builder.gep(base, [offset]), vt.as_pointer())
 
 
-def _load(builder, base, mp, k, v0, vt):
-    """The vector of coordinate k of samples v0 ... v0 + L - 1 from a [DP, MP] block starting at ``base``."""
-    return builder.load(
-        _vec_ptr(builder, base, builder.add(builder.mul(mp, ir.IntType(64)(k)), ir.IntType(64)(v0)), vt), align=4
-    )
+def _gather_x(builder, xs, d, m, i0, lanes, dp, ft):
+    """-2 x of samples i0 ... i0 + lanes - 1 (each clamped to m - 1) as dp vectors; +0 for coordinates k >= d.
+
+    ``xs`` is the [M, D] array of one map. -2 x is exact; +0 is what the unrolled kernels use as -2 x of a padded
+    coordinate (``minus2 - minus2``), so the fma chain below is theirs.
+    """
+    i64 = ir.IntType(64)
+    vt = ir.VectorType(ft, lanes)
+    last = builder.sub(m, i64(1))
+    rows = []
+    for lane in range(lanes):
+        p = builder.add(i0, i64(lane))
+        p = builder.select(builder.icmp_signed("<", p, last), p, last)
+        rows.append(builder.gep(xs.data, [builder.mul(p, d)]))
+    out = []
+    for k in range(dp):
+        kk = builder.select(builder.icmp_signed("<", i64(k), d), i64(k), builder.sub(d, i64(1)))  # in bounds
+        vec = ir.Constant(vt, ir.Undefined)
+        for lane, row in enumerate(rows):
+            vec = builder.insert_element(vec, builder.load(builder.gep(row, [kk])), ir.IntType(32)(lane))
+        scaled = builder.fmul(_splat(builder, ft(-2.0), vt), vec)
+        out.append(builder.select(builder.icmp_signed("<", i64(k), d), scaled, ir.Constant(vt, [0.0] * lanes)))
+    return out
 
 
 @intrinsic
-def _block(typingctx, xt, w, wsq, idx, val, a, i0, dp, nv):
-    """Search one block of ``nv`` sample vectors of map a (samples i0 ... i0 + nv L - 1), DP = ``dp``.
+def _block(typingctx, x, w, wsq, idx, val, i0, o0, dp, nv):
+    """Search ``nv`` sample vectors of one map: samples i0 ... i0 + nv L - 1, written at o0 ... of idx / val.
 
-    Arguments (xt [A, DP, MP], w [A, N, DP], wsq [A, N], idx [A, MP] int64, val [A, MP], a, i0, dp, nv), the
-    arrays C-contiguous, MP a multiple of L, dp and nv integer constants (they size the unrolled code). Writes
-    idx and val of the block's samples.
+    Arguments: x [M, D] (samples beyond M read as sample M - 1), w [N, DP] (zero-padded coordinates), wsq [N],
+    idx (int64) and val 1-D outputs with room for nv L entries from o0, i0 and o0 integers, dp and nv integer
+    constants (they size the unrolled code); all arrays C-contiguous.
     """
     if not (isinstance(dp, types.IntegerLiteral) and isinstance(nv, types.IntegerLiteral)):
         return None
-    if any(t.layout != "C" for t in (xt, w, wsq, idx, val)):
+    if any(t.layout != "C" for t in (x, w, wsq, idx, val)):
         return None  # the offsets below assume C-contiguous arrays
-    sig = types.void(xt, w, wsq, idx, val, a, i0, dp, nv)
+    sig = types.void(x, w, wsq, idx, val, i0, o0, dp, nv)
     dp, nv = dp.literal_value, nv.literal_value
-    dtype = xt.dtype
+    dtype = x.dtype
 
     def codegen(context, builder, signature, args):
         _wide(builder)
@@ -104,24 +122,20 @@ def _block(typingctx, xt, w, wsq, idx, val, a, i0, dp, nv):
         xs, ws, qs, ids, vs = (
             context.make_array(t)(context, builder, v) for t, v in zip(signature.args[:5], args[:5], strict=True)
         )
-        am, im = (context.cast(builder, v, t, types.intp) for v, t in zip(args[5:7], signature.args[5:7], strict=True))
-        mp = cgutils.unpack_tuple(builder, xs.shape, 3)[2]  # samples per map, padded
-        n = cgutils.unpack_tuple(builder, ws.shape, 3)[1]  # neurons
+        im, om = (context.cast(builder, v, t, types.intp) for v, t in zip(args[5:7], signature.args[5:7], strict=True))
+        m, d = cgutils.unpack_tuple(builder, xs.shape, 2)  # samples, dimension of this map
+        n = cgutils.unpack_tuple(builder, ws.shape, 2)[0]  # neurons
         fma = cgutils.get_or_insert_function(
             builder.module, ir.FunctionType(vt, [vt] * 3), f"llvm.fma.v{lanes}f{dtype.bitwidth}"
         )
-        minus2 = _splat(builder, ft(-2.0), vt)
-        # this block's coordinates times -2 (exact), [V][DP] vectors
-        xbase = builder.gep(xs.data, [builder.add(builder.mul(am, builder.mul(mp, i64(dp))), im)])
-        xv = [[builder.fmul(minus2, _load(builder, xbase, mp, k, v * lanes, vt)) for k in range(dp)] for v in range(nv)]
-        wbase = builder.gep(ws.data, [builder.mul(am, builder.mul(n, i64(dp)))])
-        qbase = builder.gep(qs.data, [builder.mul(am, n)])
+        # this block's -2 x, [V][DP] vectors
+        xv = [_gather_x(builder, xs, d, m, builder.add(im, i64(v * lanes)), lanes, dp, ft) for v in range(nv)]
 
         def scores(j):
             """The V score vectors of neuron j: ||w||^2, then + (-2 x_k) w_k for k in order (one fma each)."""
-            row = builder.gep(wbase, [builder.mul(j, i64(dp))])
+            row = builder.gep(ws.data, [builder.mul(j, i64(dp))])
             wk = [_splat(builder, builder.load(builder.gep(row, [i64(k)])), vt) for k in range(dp)]
-            s = _splat(builder, builder.load(builder.gep(qbase, [j])), vt)
+            s = _splat(builder, builder.load(builder.gep(qs.data, [j])), vt)
             out = []
             for v in range(nv):
                 sv = s
@@ -142,9 +156,8 @@ def _block(typingctx, xt, w, wsq, idx, val, a, i0, dp, nv):
                 lower = builder.fcmp_ordered("<", s, b)  # strictly lower: the first index keeps a tie
                 builder.store(builder.select(lower, s, b), best[v])
                 builder.store(builder.select(lower, jv, builder.load(bidx[v])), bidx[v])
-        obase = builder.add(builder.mul(am, mp), im)
         for v in range(nv):
-            off = builder.add(obase, i64(v * lanes))
+            off = builder.add(om, i64(v * lanes))
             builder.store(builder.load(best[v]), _vec_ptr(builder, vs.data, off, vt), align=4)
             wide_idx = builder.sext(builder.load(bidx[v]), ir.VectorType(i64, lanes))
             builder.store(wide_idx, _vec_ptr(builder, ids.data, off, ir.VectorType(i64, lanes)), align=8)
@@ -154,33 +167,41 @@ def _block(typingctx, xt, w, wsq, idx, val, a, i0, dp, nv):
 
 
 @njit(cache=True, nogil=True)
-def _search(xt, w, wsq, idx, val, lanes):
-    """All maps: blocks of V sample vectors, then single vectors for the remaining samples.
+def _search(x, w, wsq, idx, val, lanes):
+    """All maps: blocks of V sample vectors, then single vectors, the last one through a scratch row.
 
-    V = 4 at DP <= 4, 2 at DP = 8, 1 at DP = 16: the V x DP coordinate registers stay at 16 of the 32 zmm.
+    V = 4 at DP <= 4, 3 at DP = 8, 1 at DP = 16 (the fastest of 1-6 per DP at N = 900, M = 4096 and A = 64,
+    M = 48; at DP = 8 the 24 coordinate registers leave 8 of the 32 zmm for scores, bests and indices).
     """
-    n_maps, dp, mp = xt.shape
-    nv = 4 if dp <= 4 else (2 if dp == 8 else 1)
-    full = mp - mp % (nv * lanes)
+    n_maps, m, _ = x.shape
+    dp = w.shape[2]
+    nv = 4 if dp <= 4 else (3 if dp == 8 else 1)
+    full = m - m % (nv * lanes)
+    si = np.empty(lanes, dtype=np.int64)  # [L]  scratch outputs of a partial vector
+    sv = np.empty(lanes, dtype=val.dtype)  # [L]
     for a in range(n_maps):
+        xa, wa, qa, ia, va = x[a], w[a], wsq[a], idx[a], val[a]  # [M, D], [N, DP], [N], [M], [M]
         for i0 in range(0, full, nv * lanes):
             if dp == 2:
-                _block(xt, w, wsq, idx, val, a, i0, 2, 4)
+                _block(xa, wa, qa, ia, va, i0, i0, 2, 4)
             elif dp == 4:
-                _block(xt, w, wsq, idx, val, a, i0, 4, 4)
+                _block(xa, wa, qa, ia, va, i0, i0, 4, 4)
             elif dp == 8:
-                _block(xt, w, wsq, idx, val, a, i0, 8, 2)
+                _block(xa, wa, qa, ia, va, i0, i0, 8, 3)
             else:
-                _block(xt, w, wsq, idx, val, a, i0, 16, 1)
-        for i0 in range(full, mp, lanes):
+                _block(xa, wa, qa, ia, va, i0, i0, 16, 1)
+        for i0 in range(full, m, lanes):
             if dp == 2:
-                _block(xt, w, wsq, idx, val, a, i0, 2, 1)
+                _block(xa, wa, qa, si, sv, i0, 0, 2, 1)
             elif dp == 4:
-                _block(xt, w, wsq, idx, val, a, i0, 4, 1)
+                _block(xa, wa, qa, si, sv, i0, 0, 4, 1)
             elif dp == 8:
-                _block(xt, w, wsq, idx, val, a, i0, 8, 1)
+                _block(xa, wa, qa, si, sv, i0, 0, 8, 1)
             else:
-                _block(xt, w, wsq, idx, val, a, i0, 16, 1)
+                _block(xa, wa, qa, si, sv, i0, 0, 16, 1)
+            for t in range(min(lanes, m - i0)):
+                ia[i0 + t] = si[t]
+                va[i0 + t] = sv[t]
 
 
 def lanes(dtype: np.dtype) -> int:
@@ -188,39 +209,32 @@ def lanes(dtype: np.dtype) -> int:
     return _BYTES // np.dtype(dtype).itemsize
 
 
-def winner_search(xt: np.ndarray, w: np.ndarray, wsq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Winners of the samples ``xt`` [A, DP, MP] among the prototypes ``w`` [A, N, DP], ``wsq`` [A, N] = ||w||^2.
+def winner_search(x: np.ndarray, w: np.ndarray, wsq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Winners of the samples x [A, M, D] among the prototypes ``w`` [A, N, DP], ``wsq`` [A, N] = ||w||^2.
 
-    ``xt`` is transposed and padded (MP a multiple of ``lanes``), ``w`` has padded coordinates; all C-contiguous,
-    one dtype. Returns (index [A, MP] int64, ||w||^2 - 2 x.w at the winner [A, MP]); ties to the lowest index.
+    ``w`` holds the prototypes zero-padded to DP = ``kernels.padded_dim(D)`` coordinates; all C-contiguous, one
+    dtype. Returns (index [A, M] int64, ||w||^2 - 2 x.w at the winner [A, M]); ties to the lowest index.
     """
-    a, dp, mp = xt.shape
-    idx = np.empty((a, mp), dtype=np.int64)  # [A, MP]
-    val = np.empty((a, mp), dtype=xt.dtype)  # [A, MP]
-    _search(xt, w, wsq, idx, val, lanes(xt.dtype))
+    a, m, _ = x.shape
+    idx = np.empty((a, m), dtype=np.int64)  # [A, M]
+    val = np.empty((a, m), dtype=x.dtype)  # [A, M]
+    _search(x, w, wsq, idx, val, _BYTES // x.dtype.itemsize)
     return idx, val
 
 
 def winners_torch(x: torch.Tensor, w: torch.Tensor, w_sq: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """``winner_search`` on CPU tensors x [A, M, D], w [A, N, D] (D <= 16), w_sq [A, N], all in w's dtype.
 
-    Returns (index [A, M] long, ||w||^2 - 2 x.w at the winner [A, M]); the operands are padded here.
-    Padded coordinates hold -0.0, so the kernel's -2 x there is +0.0, the unrolled kernels' padding: the fma
-    chain, hence every value, stays bit-identical to theirs.
+    Returns (index [A, M] long, ||w||^2 - 2 x.w at the winner [A, M]). The codebook is padded with zero
+    coordinates when D is not already 2, 4, 8 or 16 (as for the unrolled kernels); x is read in place.
     """
     a, n, d = w.shape
-    m = x.shape[1]
     dp = kernels.padded_dim(d)
-    mp = -(-m // lanes(_NP_DTYPES[w.dtype])) * lanes(_NP_DTYPES[w.dtype])
-    xt = torch.full((a, dp, mp), -0.0, dtype=w.dtype)  # [A, DP, MP]
-    xt[:, :d, :m] = x.transpose(1, 2)  # [A, D, M]
     if d == dp:
         wp = w.contiguous()  # [A, N, DP]
     else:
         wp = w.new_zeros((a, n, dp))  # [A, N, DP]
         wp[..., :d] = w  # [A, N, D]
-    i, v = winner_search(xt.numpy(), wp.numpy(), w_sq.to(w.dtype).contiguous().numpy())  # [A, MP] x2
-    idx, val = torch.from_numpy(i), torch.from_numpy(v)  # [A, MP], [A, MP]
-    if mp != m:
-        idx, val = idx[:, :m].contiguous(), val[:, :m].contiguous()  # [A, M], [A, M]
-    return idx, val
+    xs = x.contiguous().numpy()  # [A, M, D]
+    i, v = winner_search(xs, wp.numpy(), w_sq.to(w.dtype).contiguous().numpy())  # [A, M], [A, M]
+    return torch.from_numpy(i), torch.from_numpy(v)  # [A, M], [A, M]
