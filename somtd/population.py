@@ -32,6 +32,8 @@ PER_AGENT_KEYS = (
     "steps",
     "agent.gamma",
     "agent.epsilon",
+    "agent.epsilon_final",
+    "agent.epsilon_decay_steps",
     "agent.value_init",
     "agent.som.soft_width",
     "agent.table.alpha",

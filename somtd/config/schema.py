@@ -55,6 +55,10 @@ MAX_BUFFER = 1 << 24
 """Hard ceiling of sample and buffer sizes (``pretrain.sample``, ``agent.planning.buffer``, ...)."""
 
 
+NO_EPSILON_LEARNERS = ("random", "braitenberg")
+"""Learners without an epsilon (``agent.epsilon_final`` is refused for them)."""
+
+
 def _at_most(value: int, limit: int, path: str) -> None:
     _check(value <= limit, path, f"must be <= {limit}, got {value}")
 
@@ -315,7 +319,12 @@ class AgentConfig:
     gamma: float = 1.0
     """Discount factor."""
     epsilon: float = 0.0
-    """Probability of a uniformly random valid action."""
+    """Probability of a uniformly random valid action (while training; greedy acts use 0)."""
+    epsilon_final: float | None = None
+    """With ``epsilon_decay_steps``: the training epsilon falls linearly from ``epsilon`` to this over the
+    agent's first ``epsilon_decay_steps`` env steps, then stays (CleanRL's DQN schedule); None: constant."""
+    epsilon_decay_steps: int = 0
+    """Env steps of the schedule (the unit of ``steps``: the agent's E envs together); 0: no schedule."""
     value_init: float = 0.0
     """Initial value of every neuron / table entry (0 with costs of -1 is optimistic: systematic exploration)."""
     model_reward: bool = True
@@ -358,6 +367,17 @@ class AgentConfig:
         )
         _check(0.0 <= self.gamma <= 1.0, f"{path}.gamma", f"must be in [0, 1], got {self.gamma}")
         _check(0.0 <= self.epsilon <= 1.0, f"{path}.epsilon", f"must be in [0, 1], got {self.epsilon}")
+        final, decay = self.epsilon_final, self.epsilon_decay_steps
+        _check(final is None or 0.0 <= final <= 1.0, f"{path}.epsilon_final", f"must be in [0, 1], got {final}")
+        _check(decay >= 0, f"{path}.epsilon_decay_steps", f"must be >= 0, got {decay}")
+        _at_most(decay, 1 << 50, f"{path}.epsilon_decay_steps")
+        _check(final is not None or decay == 0, f"{path}.epsilon_decay_steps", "needs agent.epsilon_final")
+        _check(final is None or decay > 0, f"{path}.epsilon_final", "needs agent.epsilon_decay_steps > 0")
+        _check(
+            final is None or self.learner not in NO_EPSILON_LEARNERS,
+            f"{path}.epsilon_final",
+            f"learner {self.learner} does not explore (no epsilon to schedule)",
+        )
 
 
 @dataclass(frozen=True)

@@ -173,6 +173,33 @@ def agents_done(pop: Population, ls: LoopState) -> torch.Tensor:
     return done
 
 
+Schedule = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
+"""An epsilon schedule: start, final and decay steps [A] float64 (``epsilon_schedule``)."""
+
+
+def epsilon_schedule(pop: Population) -> Schedule | None:
+    """The agents' ``agent.epsilon`` -> ``agent.epsilon_final`` schedules, None when no agent has one.
+
+    An agent without one gets final = start (its constant epsilon) in a population where others have one.
+    """
+    agents = [c.agent for c in pop.cfgs]
+    if all(a.epsilon_final is None for a in agents):
+        return None
+    f64 = torch.float64
+    start = torch.tensor([a.epsilon for a in agents], dtype=f64)  # [A]
+    final = torch.tensor([a.epsilon if a.epsilon_final is None else a.epsilon_final for a in agents], dtype=f64)
+    decay = torch.tensor([max(1, a.epsilon_decay_steps) for a in agents], dtype=f64)  # [A]
+    return start, final, decay
+
+
+def scheduled_epsilon(schedule: Schedule, agent_steps: torch.Tensor) -> torch.Tensor:
+    """[A] float32: the training epsilon after ``agent_steps`` [A] env steps (linear, then ``final``)."""
+    start, final, decay = schedule  # [A] each
+    t = agent_steps.to(torch.float64)  # [A]
+    eps = torch.where(t >= decay, final, start + (final - start) * (t / decay))  # [A]
+    return eps.to(torch.float32)  # [A]
+
+
 def train_steps(
     pop: Population,
     ls: LoopState,
@@ -191,7 +218,8 @@ def train_steps(
     episodes are no longer recorded; their envs keep stepping so the batch keeps its shape. ``on_episodes``
     sees the rows of each step that finished episodes; ``should_stop`` is asked before every step;
     ``on_step_end`` sees the state at the end of every step, after the env state and observations moved on:
-    one consistent instant (a checkpoint is taken there).
+    one consistent instant (a checkpoint is taken there). With ``agent.epsilon_final`` schedules the learner's
+    [A] ``epsilon`` is ``scheduled_epsilon`` of the agents' ``agent_steps`` (checkpointed, so resume is exact).
 
     Host syncs: none per step for the NaN check. The check (``nonfinite_agents``) runs on the device every step
     and masks an agent out of learning from the next step on, as before; the host reads it only at steps where
@@ -230,6 +258,11 @@ def train_steps(
         bad_step.fill_(-1)
         hist.clear()
 
+    # epsilon schedules: the learner's [A] epsilon is set from the agent's step count before the step's act
+    # and, before learn (where Sarsa chooses the next step's action), from the count the next act will see
+    schedule = epsilon_schedule(pop)
+    if schedule is not None:
+        learner.epsilon.copy_(scheduled_epsilon(schedule, ls.agent_steps))  # [A]
     running_dev: torch.Tensor | None = None
     last_running: torch.Tensor | None = None
     while True:
@@ -245,10 +278,13 @@ def train_steps(
         if ls.action_log is not None:
             ls.action_log.append(actions.to(device="cpu", dtype=torch.int8)[None])  # [1, A, E]
         res = env.step(ls.env_state, actions)
+        counted = running.long() * e  # [A]
+        if schedule is not None:
+            learner.epsilon.copy_(scheduled_epsilon(schedule, ls.agent_steps + counted))  # [A]
         td = learner.learn(ls.obs, res, active)  # [A, E]
         bad = nonfinite_agents(pop.value, td)  # [A] on the device
         bad_step.masked_fill_(bad & (bad_step < 0), len(hist))  # [A]
-        ls.agent_steps += running.long() * e  # [A]
+        ls.agent_steps += counted  # [A]
         hist.append(ls.agent_steps.clone())  # [A]
         ls.td_abs_sum += td.abs().sum(dim=1)  # [A]
         done, any_done = _accumulate(ls, res)  # [A, E]
@@ -355,8 +391,10 @@ __all__ = [
     "LoopState",
     "agents_done",
     "budgets",
+    "epsilon_schedule",
     "initial_loop_state",
     "keep_freed_memory",
     "nonfinite_agents",
+    "scheduled_epsilon",
     "train_steps",
 ]
