@@ -331,6 +331,11 @@ class AgentConfig:
     """Whether the look-ahead adds the model's predicted reward r(s, a) (eq. 6) or sees only V(next state)."""
     bootstrap_truncated: bool = True
     """Bootstrap from V(s') when an episode is truncated; false makes the time limit the end of the return."""
+    lookahead_depth: int = 1
+    """Steps of the model look-ahead the actions are chosen by (``learner: td0_model``, 1-6; one population
+    shares it): 1 is the paper's r + gamma V(s'); d > 1 expands every action sequence of d steps through the
+    env's ``model_states`` and backs up r + gamma max Q (``somtd.learners.lookahead``; K^d successors per step).
+    The TD(0) target stays one step. Not with ``planning``."""
     som: SomConfig = field(default_factory=SomConfig)
     """The map (``value: som``)."""
     table: TableConfig = field(default_factory=TableConfig)
@@ -346,6 +351,7 @@ class AgentConfig:
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
+        from somtd.learners.lookahead import MAX_DEPTH
         from somtd.learners.registry import LEARNERS
         from somtd.values.registry import VALUES
 
@@ -364,6 +370,18 @@ class AgentConfig:
             self.planning.steps == 0 or self.learner == "td0_model",
             f"{path}.planning.steps",
             f"planning needs learner: td0_model, got {self.learner!r}",
+        )
+        depth = self.lookahead_depth
+        _check(1 <= depth <= MAX_DEPTH, f"{path}.lookahead_depth", f"must be in 1..{MAX_DEPTH}, got {depth}")
+        _check(
+            depth == 1 or self.learner == "td0_model",
+            f"{path}.lookahead_depth",
+            f"{depth} needs learner: td0_model, got {self.learner!r}",
+        )
+        _check(
+            depth == 1 or self.planning.steps == 0,
+            f"{path}.lookahead_depth",
+            f"{depth} does not combine with planning (agent.planning.steps {self.planning.steps}); use 1",
         )
         _check(0.0 <= self.gamma <= 1.0, f"{path}.gamma", f"must be in [0, 1], got {self.gamma}")
         _check(0.0 <= self.epsilon <= 1.0, f"{path}.epsilon", f"must be in [0, 1], got {self.epsilon}")

@@ -16,6 +16,7 @@ from typing import Any
 import torch
 
 from somtd.envs.base import EnvBase
+from somtd.learners import lookahead
 from somtd.learners.base import LearnerBase
 from somtd.learners.braitenberg import Braitenberg
 from somtd.learners.planning import PlanningTD0
@@ -55,8 +56,13 @@ class LearnerEntry:
 
 
 def build_td0(ctx: LearnerContext) -> TD0Model:
-    """TD(0) with the model's look-ahead; with ``agent.planning.steps > 0`` plus Dyna planning."""
+    """TD(0) with the model's look-ahead; with ``agent.planning.steps > 0`` plus Dyna planning.
+
+    ``agent.lookahead_depth`` > 1 acts on the model's tree (``somtd.learners.lookahead``): an env without
+    ``model_states`` is refused here, one line naming the key.
+    """
     a = ctx.agent
+    lookahead.check_env(ctx.env, a.lookahead_depth)
     common: dict[str, Any] = {
         "gamma": ctx.per_agent("agent.gamma"),
         "epsilon": ctx.per_agent("agent.epsilon"),
@@ -73,7 +79,7 @@ def build_td0(ctx: LearnerContext) -> TD0Model:
             lower_only=a.planning.lower_only,
             **common,
         )
-    return TD0Model(ctx.value, **common)
+    return TD0Model(ctx.value, lookahead_depth=a.lookahead_depth, **common)
 
 
 def build_qlearning(ctx: LearnerContext) -> QLearning:

@@ -18,6 +18,7 @@ from numba import njit
 
 from somtd import rng
 from somtd.envs.base import EnvBase, StepResult
+from somtd.learners import lookahead as tree
 from somtd.learners.base import LearnerBase
 from somtd.values.base import ValueFunction
 from somtd.values.som_value import SomValueMap
@@ -200,11 +201,13 @@ class TD0Model(LearnerBase):
         seeds: torch.Tensor,
         model_reward: bool = True,
         bootstrap_truncated: bool = True,
+        lookahead_depth: int = 1,
     ) -> None:
         """Learner of ``value`` with per-agent ``gamma``, ``epsilon`` and ``seeds`` [A].
 
         ``model_reward``: the look-ahead adds r(s, a) (eq. 6); ``bootstrap_truncated``: bootstrap from V(s')
-        at truncation.
+        at truncation; ``lookahead_depth`` > 1: act on the model's tree of that many steps
+        (``somtd.learners.lookahead``; the env needs ``model_states``).
         """
         self.value = value
         self.gamma = gamma  # [A]
@@ -212,6 +215,7 @@ class TD0Model(LearnerBase):
         self.seeds = seeds  # [A]
         self.model_reward = model_reward
         self.bootstrap_truncated = bootstrap_truncated
+        self.lookahead_depth = int(lookahead_depth)
         # Feature reuse (soft SOM without refinement, ``SomValueMap.reusable_features``): the last training
         # act's chosen successors [A, E, D], the soft features [A, E*K, N] and values [A, E*K] of all its
         # successors and the actions [A, E], then the last
@@ -251,9 +255,13 @@ class TD0Model(LearnerBase):
     def act(self, env: EnvBase, state: Any, obs: torch.Tensor, step: int, greedy: bool = False) -> torch.Tensor:
         """Epsilon-greedy actions [A, E] over the model's look-ahead scores.
 
-        A training act whose successors' features can be reused (``_reuse``) keeps them for ``learn``.
+        A training act whose successors' features can be reused (``_reuse``) keeps them for ``learn``. With
+        ``lookahead_depth`` > 1 the scores are the tree's ``Q_d`` (``lookahead.tree_scores``, no feature reuse).
         """
         self._succ = None
+        if self.lookahead_depth > 1:
+            q, valid = tree.tree_scores(self, env, state, self.lookahead_depth)  # [A, E, K], [A, E, K]
+            return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
         pred = env.model(state)
         a, e, k, d = pred.next_obs.shape  # A, E, K, D
         if greedy or not self._reuse(e, k):
