@@ -374,14 +374,35 @@ def matmul_gflops() -> float:
     return 2 * 2048**3 / sec / 1e9
 
 
-def winner_search(peak: float) -> list[tuple[str, float, float, float]]:
+def _paired(base: list[float], cand: list[float]) -> float:
+    """Median over repeats of base time / candidate time."""
+    return float(np.median([b / c for b, c in zip(base, cand, strict=True)]))
+
+
+def _unrolled_winners(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """``S.winners`` through the unrolled (256-bit) kernels, the 512-bit path switched off for the call."""
+    from somtd.som import _winner_wide
+
+    prev = _winner_wide.AVAILABLE
+    _winner_wide.AVAILABLE = False
+    try:
+        return S.winners(x, w)[0]  # [A, M]
+    finally:
+        _winner_wide.AVAILABLE = prev
+
+
+def winner_search(peak: float) -> list[tuple[str, float, float, float, float, dict]]:
     """``S.winners`` against the fair baseline (addmm of ||w||^2 - 2 x.w + numpy argmin), interleaved repeats.
 
-    Returns (name, somtd seconds, fair-baseline seconds, FLOPs) per shape; cdist + argmin (the old baseline,
-    whose torch argmin is the slow part) is printed as an extra column.
+    Returns (name, somtd seconds, fair-baseline seconds, FLOPs, paired ratio, extras) per shape; cdist + argmin
+    (the old baseline, whose torch argmin is the slow part) and the unrolled 256-bit kernels (the search before
+    the 512-bit one) are extra columns. Each repeat also times one 2048^3 sgemm, so the share of the matmul rate
+    is given twice: against the best-of-5 bound measured at the start, and paired (the median over repeats of
+    the search's rate over that repeat's sgemm rate; the load of a shared machine then hits both alike).
     """
     out = []
     g = torch.Generator().manual_seed(0)
+    ma, mb = torch.rand(2048, 2048, generator=g), torch.rand(2048, 2048, generator=g)  # [2048, 2048] x2
     for name, a, m in (("900x8 codebook, batch 4096", 1, 4096), ("batched A=64, M=48, N=900, D=8", 64, 48)):
         x = torch.rand(a, m, 8, generator=g)  # [A, M, D]
         w = torch.rand(a, 900, 8, generator=g)  # [A, N, D]
@@ -394,31 +415,92 @@ def winner_search(peak: float) -> list[tuple[str, float, float, float]]:
 
         fns = {
             "somtd": lambda x=x, w=w: S.winners(x, w),
+            "unrolled": lambda x=x, w=w: _unrolled_winners(x, w),
             "fair": fair,
             "cdist": lambda x=x, w=w: torch.cdist(x, w).argmin(-1),
         }
         assert np.array_equal(S.winners(x, w)[0].numpy(), fair()), "winner mismatch"
+        assert torch.equal(S.winners(x, w)[0], _unrolled_winners(x, w)), "winner mismatch (unrolled kernels)"
         for f in fns.values():
             f()
-        times: dict[str, list[float]] = {k: [] for k in fns}
+        times: dict[str, list[float]] = {k: [] for k in (*fns, "sgemm")}
         for _ in range(7 if ARGS.quick else 25):
             for k, f in fns.items():
                 t = time.perf_counter()
                 for _ in range(5):
                     f()
                 times[k].append((time.perf_counter() - t) / 5)
-        t_s, t_f, t_c = (float(np.median(times[k])) for k in ("somtd", "fair", "cdist"))
-        ratio = float(np.median([f / s for f, s in zip(times["fair"], times["somtd"], strict=True)]))
-        ratio_c = float(np.median([c / s for c, s in zip(times["cdist"], times["somtd"], strict=True)]))
+            t = time.perf_counter()
+            torch.mm(ma, mb)
+            times["sgemm"].append(time.perf_counter() - t)
+        t_s, t_f, t_c, t_u = (float(np.median(times[k])) for k in ("somtd", "fair", "cdist", "unrolled"))
+
+        ratio, ratio_c, ratio_u = (_paired(times[k], times["somtd"]) for k in ("fair", "cdist", "unrolled"))
         flops = 2 * a * m * 900 * 8
-        out.append((name, t_s, t_f, flops, ratio))
+        # share of the sgemm rate timed in the same repeat: (flops / t_somtd) / (2 * 2048^3 / t_sgemm)
+        frac_p = float(
+            np.median([flops * g_ / (2 * 2048**3 * s_) for g_, s_ in zip(times["sgemm"], times["somtd"], strict=True)])
+        )
+        extra = {
+            "unrolled_s": t_u,
+            "ratio_vs_unrolled": ratio_u,
+            "frac_of_matmul_paired": frac_p,
+            "sgemm_paired_gflops": 2 * 2048**3 / float(np.median(times["sgemm"])) / 1e9,
+        }
+        out.append((name, t_s, t_f, flops, ratio, extra))
         print(
             f"\n{name}: somtd winners {t_s * 1e3:.3f} ms ({flops / t_s / 1e9:.2f} GFLOP/s = "
-            f"{flops / t_s / 1e9 / peak:.1%} of the matmul bound) | fair baseline addmm + numpy argmin "
-            f"{t_f * 1e3:.3f} ms ({flops / t_f / 1e9 / peak:.1%}) -> {ratio:.2f}x | old baseline cdist + torch "
-            f"argmin {t_c * 1e3:.3f} ms -> {ratio_c:.2f}x (paired medians of interleaved repeats)"
+            f"{flops / t_s / 1e9 / peak:.1%} of the matmul bound; paired with an sgemm per repeat {frac_p:.1%}) | "
+            f"fair baseline addmm + numpy argmin {t_f * 1e3:.3f} ms ({flops / t_f / 1e9 / peak:.1%}) -> {ratio:.2f}x | "
+            f"unrolled 256-bit kernels {t_u * 1e3:.3f} ms -> {ratio_u:.2f}x | old baseline cdist + torch argmin "
+            f"{t_c * 1e3:.3f} ms -> {ratio_c:.2f}x (paired medians of interleaved repeats)"
         )
     return out
+
+
+def winner_crossover() -> list[dict[str, float]]:
+    """Where ``S.winners`` switches kernels: 32 maps x 900x8, M = 1 ... 16 samples per map, the kernels alone
+    (prepared operands, no torch work): the 512-bit one (one vector of 16 samples, the rest padding lanes)
+    against the unrolled one (4 samples in flight), paired. ``_winner_wide.MIN_SAMPLES`` is where it switches.
+    Timed by this thread's CPU time (``time.thread_time``): on a shared machine the wall time of such short
+    calls mostly measures the scheduler.
+    """
+    from somtd.som import _winner_wide, kernels
+
+    rows = []
+    rng = np.random.default_rng(1)
+    w = rng.random((32, 900, 8), dtype=np.float32)  # [A, N, D]
+    wt = np.ascontiguousarray(w.transpose(0, 2, 1))  # [A, D, N]
+    wsq = (w * w).sum(-1)  # [A, N]
+    for m in (1, 2, 3, 4, 5, 6, 8, 16):
+        x = rng.random((32, m, 8), dtype=np.float32)  # [A, M, D]
+        fns = {
+            "wide": lambda x=x: _winner_wide.winner_search(x, w, wsq),
+            "unrolled": lambda x=x: kernels.winner_search(x, wt, wsq),
+        }
+        assert np.array_equal(fns["wide"]()[0], fns["unrolled"]()[0]), "winner mismatch"
+        times: dict[str, list[float]] = {k: [] for k in fns}
+        for _ in range(5 if ARGS.quick else 15):
+            for k, f in fns.items():
+                t = time.thread_time()
+                for _ in range(20):
+                    f()
+                times[k].append((time.thread_time() - t) / 20)
+        rows.append(
+            {
+                "m": m,
+                "wide_s": float(np.median(times["wide"])),
+                "unrolled_s": float(np.median(times["unrolled"])),
+                "ratio": _paired(times["unrolled"], times["wide"]),
+            }
+        )
+    print("\nkernel crossover, 32 maps x 900x8, the kernels alone (thread CPU time, paired medians):")
+    print("| samples per map | 512-bit kernel (us) | unrolled kernels (us) | unrolled / 512-bit |")
+    print("|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['m']} | {r['wide_s'] * 1e6:.1f} | {r['unrolled_s'] * 1e6:.1f} | {r['ratio']:.2f}x |")
+    print(f"(distance.winners takes the 512-bit kernel from {_winner_wide.MIN_SAMPLES} samples per map)")
+    return rows
 
 
 def online_population_epoch(n_maps: int, m: int, threads: tuple[int, ...]) -> dict[str, float]:
@@ -591,9 +673,11 @@ def main() -> None:
         print_table(f"Workload B (289 samples x {cfg_b.epochs} epochs, 10x10, D=2)", res_b)
 
     ws = []
+    crossover: list = []
     if "winners" in sections:
         print("\n## Winner search")
         ws = winner_search(peak)
+        crossover = winner_crossover()
 
     pop_e: dict = {}
     solo_e: dict = {}
@@ -655,7 +739,7 @@ def main() -> None:
             if ours in sp_pop and theirs in sp_pop:
                 r = sp_pop[ours] / sp_pop[theirs]
                 print(f"  (for reference, not a target: {ours} vs {theirs} sequential: {r:.1f}x)")
-    for name, t_s, _t_f, flops, ratio in ws:
+    for name, t_s, _t_f, flops, ratio, _extra in ws:
         frac = flops / t_s / 1e9 / peak
         check(
             f"winner search {name} >= 2x addmm + numpy argmin and >= 40% of the matmul rate",
@@ -683,10 +767,12 @@ def main() -> None:
                 "ratio_vs_fair": r,
                 "gflops": fl / ts / 1e9,
                 "frac_of_matmul": fl / ts / 1e9 / peak,
+                **extra,
             }
-            for n, ts, tf, fl, r in ws
+            for n, ts, tf, fl, r, extra in ws
         ],
     )
+    rec.add("winner_crossover", crossover)
     rec.add("online_population_ratio_vs_minisom", pop_e)
     rec.add("online_single_map_ratio_vs_minisom", solo_e)
     rec.add("population_samples_s", sp_pop)
