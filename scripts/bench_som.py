@@ -423,34 +423,43 @@ def winner_search(peak: float) -> list[tuple[str, float, float, float, float, di
         assert torch.equal(S.winners(x, w)[0], _unrolled_winners(x, w)), "winner mismatch (unrolled kernels)"
         for f in fns.values():
             f()
-        times: dict[str, list[float]] = {k: [] for k in (*fns, "sgemm")}
+        times: dict[str, list[float]] = {k: [] for k in (*fns, "sgemm", "somtd cpu", "sgemm cpu")}
         for _ in range(7 if ARGS.quick else 25):
             for k, f in fns.items():
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.thread_time()
                 for _ in range(5):
                     f()
                 times[k].append((time.perf_counter() - t) / 5)
-            t = time.perf_counter()
+                if k == "somtd":
+                    times["somtd cpu"].append((time.thread_time() - c) / 5)
+            t, c = time.perf_counter(), time.thread_time()
             torch.mm(ma, mb)
             times["sgemm"].append(time.perf_counter() - t)
+            times["sgemm cpu"].append(time.thread_time() - c)
         t_s, t_f, t_c, t_u = (float(np.median(times[k])) for k in ("somtd", "fair", "cdist", "unrolled"))
 
         ratio, ratio_c, ratio_u = (_paired(times[k], times["somtd"]) for k in ("fair", "cdist", "unrolled"))
         flops = 2 * a * m * 900 * 8
-        # share of the sgemm rate timed in the same repeat: (flops / t_somtd) / (2 * 2048^3 / t_sgemm)
-        frac_p = float(
-            np.median([flops * g_ / (2 * 2048**3 * s_) for g_, s_ in zip(times["sgemm"], times["somtd"], strict=True)])
+        # share of the sgemm rate timed in the same repeat: (flops / t_somtd) / (2 * 2048^3 / t_sgemm), by wall
+        # time and by this thread's CPU time (which leaves out the time other processes held the core)
+        frac_p, frac_cpu = (
+            flops / (2 * 2048**3) * _paired(times[f"sgemm{c}"], times[f"somtd{c}"]) for c in ("", " cpu")
         )
         extra = {
             "unrolled_s": t_u,
             "ratio_vs_unrolled": ratio_u,
             "frac_of_matmul_paired": frac_p,
+            "frac_of_matmul_cpu_time": frac_cpu,
             "sgemm_paired_gflops": 2 * 2048**3 / float(np.median(times["sgemm"])) / 1e9,
+            "sgemm_cpu_time_gflops": 2 * 2048**3 / float(np.median(times["sgemm cpu"])) / 1e9,
+            "somtd_cpu_time_gflops": flops / float(np.median(times["somtd cpu"])) / 1e9,
         }
         out.append((name, t_s, t_f, flops, ratio, extra))
         print(
             f"\n{name}: somtd winners {t_s * 1e3:.3f} ms ({flops / t_s / 1e9:.2f} GFLOP/s = "
-            f"{flops / t_s / 1e9 / peak:.1%} of the matmul bound; paired with an sgemm per repeat {frac_p:.1%}) | "
+            f"{flops / t_s / 1e9 / peak:.1%} of the matmul bound; paired with an sgemm per repeat {frac_p:.1%}, "
+            f"by CPU time {frac_cpu:.1%}: {extra['somtd_cpu_time_gflops']:.1f} of "
+            f"{extra['sgemm_cpu_time_gflops']:.1f} GFLOP/s) | "
             f"fair baseline addmm + numpy argmin {t_f * 1e3:.3f} ms ({flops / t_f / 1e9 / peak:.1%}) -> {ratio:.2f}x | "
             f"unrolled 256-bit kernels {t_u * 1e3:.3f} ms -> {ratio_u:.2f}x | old baseline cdist + torch argmin "
             f"{t_c * 1e3:.3f} ms -> {ratio_c:.2f}x (paired medians of interleaved repeats)"
