@@ -136,12 +136,10 @@ def _block(typingctx, x, w, wsq, idx, val, i0, o0, dp, nv):
             row = builder.gep(ws.data, [builder.mul(j, i64(dp))])
             wk = [_splat(builder, builder.load(builder.gep(row, [i64(k)])), vt) for k in range(dp)]
             s = _splat(builder, builder.load(builder.gep(qs.data, [j])), vt)
-            out = []
-            for v in range(nv):
-                sv = s
-                for k in range(dp):
-                    sv = builder.call(fma, [xv[v][k], wk[k], sv])
-                out.append(sv)
+            out = [s] * nv
+            for k in range(dp):  # the V chains interleaved (a few % faster than one chain after another)
+                for v in range(nv):
+                    out[v] = builder.call(fma, [xv[v][k], wk[k], out[v]])
             return out
 
         best = [cgutils.alloca_once(builder, vt) for _ in range(nv)]
