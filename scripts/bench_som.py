@@ -400,6 +400,8 @@ def winner_search(peak: float) -> list[tuple[str, float, float, float, float, di
     is given twice: against the best-of-5 bound measured at the start, and paired (the median over repeats of
     the search's rate over that repeat's sgemm rate; the load of a shared machine then hits both alike).
     """
+    from somtd.som import _winner_wide
+
     out = []
     g = torch.Generator().manual_seed(0)
     ma, mb = torch.rand(2048, 2048, generator=g), torch.rand(2048, 2048, generator=g)  # [2048, 2048] x2
@@ -413,8 +415,11 @@ def winner_search(peak: float) -> list[tuple[str, float, float, float, float, di
             torch.baddbmm(w_sq, x, w.transpose(1, 2), alpha=-2.0, out=score)  # [A, M, N]  ||w||^2 - 2 x.w
             return np.argmin(score.numpy(), axis=-1)  # [A, M]
 
+        xn, wn, qn = x.numpy(), w.numpy(), S.sq_norms(w).numpy()  # [A, M, D], [A, N, D], [A, N]
         fns = {
             "somtd": lambda x=x, w=w: S.winners(x, w),
+            "kernel": lambda xn=xn, wn=wn, qn=qn: _winner_wide.winner_search(xn, wn, qn),
+            "sq_norms": lambda w=w: S.sq_norms(w),
             "unrolled": lambda x=x, w=w: _unrolled_winners(x, w),
             "fair": fair,
             "cdist": lambda x=x, w=w: torch.cdist(x, w).argmin(-1),
@@ -446,6 +451,9 @@ def winner_search(peak: float) -> list[tuple[str, float, float, float, float, di
             flops / (2 * 2048**3) * _paired(times[f"sgemm{c}"], times[f"somtd{c}"]) for c in ("", " cpu")
         )
         extra = {
+            "kernel_s": float(np.median(times["kernel"])),
+            "kernel_gflops": flops / float(np.median(times["kernel"])) / 1e9,
+            "sq_norms_s": float(np.median(times["sq_norms"])),
             "unrolled_s": t_u,
             "ratio_vs_unrolled": ratio_u,
             "frac_of_matmul_paired": frac_p,
@@ -461,7 +469,9 @@ def winner_search(peak: float) -> list[tuple[str, float, float, float, float, di
             f"by CPU time {frac_cpu:.1%}: {extra['somtd_cpu_time_gflops']:.1f} of "
             f"{extra['sgemm_cpu_time_gflops']:.1f} GFLOP/s) | "
             f"fair baseline addmm + numpy argmin {t_f * 1e3:.3f} ms ({flops / t_f / 1e9 / peak:.1%}) -> {ratio:.2f}x | "
-            f"unrolled 256-bit kernels {t_u * 1e3:.3f} ms -> {ratio_u:.2f}x | old baseline cdist + torch argmin "
+            f"unrolled 256-bit kernels {t_u * 1e3:.3f} ms -> {ratio_u:.2f}x | within somtd: the 512-bit kernel alone "
+            f"{extra['kernel_s'] * 1e3:.3f} ms ({extra['kernel_gflops']:.1f} GFLOP/s), sq_norms "
+            f"{extra['sq_norms_s'] * 1e3:.3f} ms | old baseline cdist + torch argmin "
             f"{t_c * 1e3:.3f} ms -> {ratio_c:.2f}x (paired medians of interleaved repeats)"
         )
     return out
