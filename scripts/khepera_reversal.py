@@ -31,13 +31,7 @@ REVERSAL_END = "<!-- /reversal -->"
 
 def run_cost(cost: float, seed0: int, seeds: int, episodes: int, eval_episodes: int) -> dict[str, Any]:
     """Train one population (GAMMAS x seeds) of khepera.yaml at ``cost`` and record its greedy office figures."""
-    base = [
-        f"env.khepera.turn_reversal_cost={cost}",
-        f"episodes={episodes}",
-        "agents=1",
-        "logging.tensorboard=false",
-        "logging.eval_episodes=0",
-    ]
+    base = [f"env.khepera.turn_reversal_cost={cost}", *khepera_diagnosis.trained(episodes)]
     t0 = time.perf_counter()
     rows = khepera_diagnosis.gamma_rows(
         base, seed0, seeds, eval_episodes, ("distance", "collisions", "forward_share", "turn_reversals")
@@ -48,10 +42,7 @@ def run_cost(cost: float, seed0: int, seeds: int, episodes: int, eval_episodes: 
 def reversal_section(raw: dict) -> str:
     """The generated tuning table of the turn-reversal cost (markers included)."""
     meta = raw["meta"]
-
-    def mean(xs: list[float]) -> float:
-        return float(np.mean(np.asarray(xs, dtype=np.float64)))
-
+    mean = khepera_diagnosis.seed_mean
     lines = [
         REVERSAL_START,
         "",
@@ -89,14 +80,8 @@ CONTACT_END = "<!-- /contact -->"
 def run_contact(reward: float, noise: float, seed0: int, seeds: int, episodes: int, eval_episodes: int) -> dict:
     """Train one population (``seeds`` seeds) of khepera.yaml with contact reward ``reward`` and sensor noise
     ``noise`` in office, then record per seed the greedy collisions and distance in each of CONTACT_ARENAS."""
-    base = [
-        f"env.khepera.collision_reward={reward}",
-        f"env.khepera.noise_std={noise}",
-        f"episodes={episodes}",
-        "agents=1",
-        "logging.tensorboard=false",
-        "logging.eval_episodes=0",
-    ]
+    base = [f"env.khepera.collision_reward={reward}", f"env.khepera.noise_std={noise}"]
+    base += khepera_diagnosis.trained(episodes)
     cfgs = [load_config("khepera.yaml", [*base, f"seed={seed0 + s}"]) for s in range(seeds)]
     t0 = time.perf_counter()
     pop = build_population(cfgs)
