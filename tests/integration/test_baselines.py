@@ -116,7 +116,7 @@ def _cell(task: str, value: str, learner: str, figure: float, floats: int) -> di
         "task": task,
         "value": value,
         "learner": learner,
-        "overrides": _script()._cell_overrides(task, value, learner, 5, 1000)[1],
+        "overrides": _script().cell_overrides(task, value, learner, 5, 1000)[1],
         "first_ties": [{"eval_return100": figure - 50.0} for _ in agents],
         "status": "ok",
         "reward_threshold": figure + 3,
