@@ -1,5 +1,6 @@
 """The architecture is enforced, not just drawn: imports point one way (cli -> run/sweep -> population ->
-learners -> values -> som, envs beside), argparse lives only under somtd/cli, no module is over 600 lines."""
+learners -> values -> som, envs beside), argparse lives only under somtd/cli, no module is over 600 lines, and
+neither is a script under scripts/ (but the listed exceptions)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,14 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[2] / "somtd"
+SCRIPTS = PKG.parent / "scripts"
+SCRIPT_EXCEPTIONS = {
+    # Over 600 lines when scripts/ came under the limit; the benchmark work (issue 17) owns them: split them into
+    # helper modules (as scripts/_khepera_*.py, scripts/_baselines_*.py) and drop them from here.
+    "bench_core.py",
+    "bench_som.py",
+}
+"""Scripts allowed over 600 lines for now; every other script is held to the package's limit."""
 
 RANK = {
     "rng": 0,
@@ -125,6 +134,16 @@ def _imported(path: Path) -> set[str]:
 def test_no_module_over_600_lines(path: Path) -> None:
     n = len(path.read_text().splitlines())
     assert n <= 600, f"{path.relative_to(PKG.parent)} has {n} lines"
+
+
+def _scripts() -> list[Path]:
+    return sorted(p for p in SCRIPTS.rglob("*.py") if "__pycache__" not in p.parts and p.name not in SCRIPT_EXCEPTIONS)
+
+
+@pytest.mark.parametrize("path", _scripts(), ids=lambda p: str(p.relative_to(SCRIPTS)))
+def test_no_script_over_600_lines(path: Path) -> None:
+    n = len(path.read_text().splitlines())
+    assert n <= 600, f"{path.relative_to(PKG.parent)} has {n} lines: split it into helper modules under scripts/"
 
 
 def test_the_checker_catches_an_upward_import(tmp_path: Path) -> None:
