@@ -1,6 +1,6 @@
 """The winner-search section of ``scripts/bench_som.py`` (issue 17): somtd's ``winners`` against the fair
-baseline, the unrolled kernels and an sgemm timed in every repeat, and the kernel crossover behind
-``_winner_wide.MIN_SAMPLES``. Imported by bench_som.py after it has fixed the thread counts.
+baseline, the unrolled kernels and an sgemm timed in every repeat, and both kernels at 1-16 samples per map.
+Imported by bench_som.py after it has fixed the thread counts.
 """
 
 from __future__ import annotations
@@ -131,9 +131,9 @@ def winner_search(peak: float, quick: bool) -> list[tuple[str, float, float, flo
 
 
 def winner_crossover(quick: bool) -> list[dict[str, float]]:
-    """Where ``S.winners`` switches kernels: 32 maps x 900x8, M = 1 ... 16 samples per map, the kernels alone
-    (prepared operands, no torch work): the 512-bit one (one vector of 16 samples, the rest padding lanes)
-    against the unrolled one (4 samples in flight), paired. ``_winner_wide.MIN_SAMPLES`` is where it switches.
+    """Few samples per map: 32 maps x 900x8, M = 1 ... 16, the 512-bit kernel (one vector of 16 samples, the rest
+    padding lanes) against the unrolled one (4 samples in flight), paired, twice: the kernels alone (prepared
+    operands) and the whole ``S.winners`` call (the unrolled path also builds its transposed codebook copy).
     Timed by this thread's CPU time (``time.thread_time``): on a shared machine the wall time of such short
     calls mostly measures the scheduler.
     """
@@ -142,11 +142,15 @@ def winner_crossover(quick: bool) -> list[dict[str, float]]:
     w = rng.random((32, 900, 8), dtype=np.float32)  # [A, N, D]
     wt = np.ascontiguousarray(w.transpose(0, 2, 1))  # [A, D, N]
     wsq = (w * w).sum(-1)  # [A, N]
+    wtorch = torch.from_numpy(w)  # [A, N, D]
     for m in (1, 2, 3, 4, 5, 6, 8, 16):
         x = rng.random((32, m, 8), dtype=np.float32)  # [A, M, D]
+        xtorch = torch.from_numpy(x)  # [A, M, D]
         fns = {
             "wide": lambda x=x: _winner_wide.winner_search(x, w, wsq),
             "unrolled": lambda x=x: kernels.winner_search(x, wt, wsq),
+            "call_wide": lambda x=xtorch: S.winners(x, wtorch),
+            "call_unrolled": lambda x=xtorch: _unrolled_winners(x, wtorch),
         }
         assert np.array_equal(fns["wide"]()[0], fns["unrolled"]()[0]), "winner mismatch"
         times: dict[str, list[float]] = {k: [] for k in fns}
@@ -156,18 +160,21 @@ def winner_crossover(quick: bool) -> list[dict[str, float]]:
                 for _ in range(20):
                     f()
                 times[k].append((time.thread_time() - t) / 20)
-        rows.append(
-            {
-                "m": m,
-                "wide_s": float(np.median(times["wide"])),
-                "unrolled_s": float(np.median(times["unrolled"])),
-                "ratio": _paired(times["unrolled"], times["wide"]),
-            }
-        )
-    print("\nkernel crossover, 32 maps x 900x8, the kernels alone (thread CPU time, paired medians):")
-    print("| samples per map | 512-bit kernel (us) | unrolled kernels (us) | unrolled / 512-bit |")
-    print("|---:|---:|---:|---:|")
+        row: dict[str, float] = {"m": m}
+        for k in fns:
+            row[f"{k}_s"] = float(np.median(times[k]))
+        row["ratio"] = _paired(times["unrolled"], times["wide"])
+        row["call_ratio"] = _paired(times["call_unrolled"], times["call_wide"])
+        rows.append(row)
+    print("\nfew samples per map, 32 maps x 900x8 (thread CPU time, paired medians; unrolled / 512-bit):")
+    print(
+        "| samples per map | kernels alone: 512-bit (us) | unrolled (us) | ratio | whole winners call: 512-bit (us) "
+        "| unrolled (us) | ratio |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['m']} | {r['wide_s'] * 1e6:.1f} | {r['unrolled_s'] * 1e6:.1f} | {r['ratio']:.2f}x |")
-    print(f"(distance.winners takes the 512-bit kernel from {_winner_wide.MIN_SAMPLES} samples per map)")
+        print(
+            f"| {r['m']} | {r['wide_s'] * 1e6:.1f} | {r['unrolled_s'] * 1e6:.1f} | {r['ratio']:.2f}x | "
+            f"{r['call_wide_s'] * 1e6:.1f} | {r['call_unrolled_s'] * 1e6:.1f} | {r['call_ratio']:.2f}x |"
+        )
     return rows

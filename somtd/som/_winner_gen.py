@@ -17,9 +17,9 @@ emits a plain one, which LLVM does not vectorise as a reduction); NaN scores are
 inputs only), and the scan is bounded, so they cannot read out of range.
 
 LLVM vectorises these kernels with 256-bit vectors (its Skylake-AVX512 tuning). On AVX-512F hosts
-``distance.winners`` takes the 512-bit kernel of ``_winner_wide.py`` from ``_winner_wide.MIN_SAMPLES`` samples
-per map; it reproduces these kernels' fma chain, so indices and values are the same bits, and these kernels
-remain the fallback (other CPUs, fewer samples) and the reference of ``tests/unit/test_winner_wide.py``.
+``distance.winners`` takes the 512-bit kernel of ``_winner_wide.py`` instead; it reproduces these kernels' fma
+chain, so indices and values are the same bits, and these kernels remain the fallback (other CPUs, numba CPU
+overrides) and the reference of ``tests/unit/test_winner_wide.py``.
 """
 
 from __future__ import annotations

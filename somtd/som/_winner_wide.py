@@ -19,7 +19,10 @@ finite inputs are the supported case). The [M, N] score matrix is never formed, 
 
 ``available()`` says whether this path is used: the host must have AVX-512F and numba must compile for the
 host CPU (no ``NUMBA_CPU_NAME`` / ``NUMBA_CPU_FEATURES`` override); elsewhere ``distance.winners`` keeps the
-unrolled kernels.
+unrolled kernels. It serves every call, even of 1-4 samples per map, where the kernel alone is slower than the
+unrolled ones (they keep 4 samples in flight, this one fills a vector of 16): the whole call is still faster,
+as it reads the codebook in place instead of building the transposed copy the unrolled kernels need
+(``scripts/bench_som.py``'s crossover rows).
 """
 
 from __future__ import annotations
@@ -37,9 +40,6 @@ from somtd.som import kernels
 
 # Vector width in bytes.
 _BYTES = 64
-# Fewest samples per map for which ``distance.winners`` takes this path: up to 4 samples the unrolled kernels
-# (4 in flight) were faster, from 5 on this one (32 maps, every DP, float32/float64; see BENCHMARKS.md).
-MIN_SAMPLES = 5
 
 
 def available() -> bool:

@@ -131,15 +131,14 @@ def winners(
 
     Ties go to the lowest neuron index. ``||x||^2`` is constant along N, so the search ranks
     ``||w||^2 - 2 x.w`` and adds ``||x||^2`` only to the winning value. On CPU with D <= ``kernels.SMALL_D``
-    (float32/float64) this is the fused kernel ``kernels.winner_search``, or with AVX-512 and at least
-    ``_winner_wide.MIN_SAMPLES`` samples per map its 512-bit form ``_winner_wide`` (same indices and values bit
-    for bit; the score matrix is never written; ``chunk`` does not apply); otherwise the blocked matmul search
-    (``argmin_scores``), which CUDA always uses.
+    (float32/float64) this is the fused kernel ``kernels.winner_search``, or on AVX-512 hosts its 512-bit form
+    ``_winner_wide`` (same indices and values bit for bit; the score matrix is never written; ``chunk`` does
+    not apply); otherwise the blocked matmul search (``argmin_scores``), which CUDA always uses.
     """
     if x.device.type == "cpu" and _kernel_ok(x, w):
         if w_sq is None:
             w_sq = sq_norms(w)  # [A, N]
-        if _winner_wide.AVAILABLE and x.shape[1] >= _winner_wide.MIN_SAMPLES:
+        if _winner_wide.AVAILABLE:
             idx, val = _winner_wide.winners_torch(x.to(w.dtype), w, w_sq)  # [A, M], [A, M]  same bits, AVX-512
         else:
             a, n, d = w.shape

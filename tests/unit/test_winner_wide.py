@@ -56,9 +56,9 @@ def test_wide_exact_ties_go_to_lowest_index(d: int, monkeypatch: pytest.MonkeyPa
 
 
 @needs_avx512
-def test_wide_serves_from_min_samples_and_precomputed_norms(monkeypatch: pytest.MonkeyPatch) -> None:
-    """At MIN_SAMPLES samples the 512-bit kernel runs (a sentinel replacing it is called), below it the unrolled
-    one; a given w_sq is used as is."""
+def test_wide_serves_every_sample_count_and_precomputed_norms(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every CPU call with D <= SMALL_D takes the 512-bit kernel (a spy sees it), from 0 samples per map on, with
+    the unrolled kernels' results; a given w_sq is used as is."""
     g = torch.Generator().manual_seed(3)
     w = torch.rand(2, 30, 8, generator=g)  # [A, N, D]
     calls = []
@@ -69,11 +69,13 @@ def test_wide_serves_from_min_samples_and_precomputed_norms(monkeypatch: pytest.
         return real(*args)
 
     monkeypatch.setattr(_winner_wide, "winners_torch", spy)
-    m0 = _winner_wide.MIN_SAMPLES
-    for m in (m0 - 1, m0):
+    for m in (0, 1, 4, 5):
         x = torch.rand(2, m, 8, generator=g)  # [A, M, D]
-        winners(x, w)
-    assert calls == [m0]
+        idx, val = winners(x, w)  # [A, M], [A, M]
+        assert idx.shape == val.shape == (2, m)
+        ref_idx, ref_val = _unrolled(x, w, monkeypatch)  # [A, M], [A, M]
+        assert torch.equal(idx, ref_idx) and torch.equal(val, ref_val)
+    assert calls == [0, 1, 4, 5]
     x = torch.rand(2, 20, 8, generator=g)  # [A, M, D]
     w_sq = (w * w).sum(-1) + 1.0  # [A, N]  deliberately not ||w||^2
     idx, _ = winners(x, w, w_sq)  # [A, M]
