@@ -173,7 +173,7 @@ def agents_done(pop: Population, ls: LoopState) -> torch.Tensor:
     return done
 
 
-Schedule = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
+Schedule = tuple[np.ndarray, np.ndarray, np.ndarray]
 """An epsilon schedule: start, final and decay steps [A] float64 (``epsilon_schedule``)."""
 
 
@@ -185,19 +185,22 @@ def epsilon_schedule(pop: Population) -> Schedule | None:
     agents = [c.agent for c in pop.cfgs]
     if all(a.epsilon_final is None for a in agents):
         return None
-    f64 = torch.float64
-    start = torch.tensor([a.epsilon for a in agents], dtype=f64)  # [A]
-    final = torch.tensor([a.epsilon if a.epsilon_final is None else a.epsilon_final for a in agents], dtype=f64)
-    decay = torch.tensor([max(1, a.epsilon_decay_steps) for a in agents], dtype=f64)  # [A]
+    start = np.array([a.epsilon for a in agents], dtype=np.float64)  # [A]
+    final = np.array([a.epsilon if a.epsilon_final is None else a.epsilon_final for a in agents], dtype=np.float64)
+    decay = np.array([max(1, a.epsilon_decay_steps) for a in agents], dtype=np.float64)  # [A]
     return start, final, decay
 
 
 def scheduled_epsilon(schedule: Schedule, agent_steps: torch.Tensor) -> torch.Tensor:
-    """[A] float32: the training epsilon after ``agent_steps`` [A] env steps (linear, then ``final``)."""
+    """[A] float32: the training epsilon after ``agent_steps`` [A] env steps (linear, then ``final``).
+
+    numpy on the host (``agent_steps`` lives there): a few microseconds per step where the torch ops cost ten
+    times that.
+    """
     start, final, decay = schedule  # [A] each
-    t = agent_steps.to(torch.float64)  # [A]
-    eps = torch.where(t >= decay, final, start + (final - start) * (t / decay))  # [A]
-    return eps.to(torch.float32)  # [A]
+    t = agent_steps.cpu().numpy().astype(np.float64)  # [A]
+    eps = np.where(t >= decay, final, start + (final - start) * (t / decay))  # [A]
+    return torch.from_numpy(eps.astype(np.float32))  # [A]
 
 
 def train_steps(
@@ -260,9 +263,11 @@ def train_steps(
 
     # epsilon schedules: the learner's [A] epsilon is set from the agent's step count before the step's act
     # and, before learn (where Sarsa chooses the next step's action), from the count the next act will see
+    # (each agent's epsilon is final from its decay's end on: then the schedule is dropped)
     schedule = epsilon_schedule(pop)
     if schedule is not None:
         learner.epsilon.copy_(scheduled_epsilon(schedule, ls.agent_steps))  # [A]
+        schedule = None if bool((ls.agent_steps.cpu().numpy() >= schedule[2]).all()) else schedule
     running_dev: torch.Tensor | None = None
     last_running: torch.Tensor | None = None
     while True:
@@ -280,7 +285,9 @@ def train_steps(
         res = env.step(ls.env_state, actions)
         counted = running.long() * e  # [A]
         if schedule is not None:
-            learner.epsilon.copy_(scheduled_epsilon(schedule, ls.agent_steps + counted))  # [A]
+            upcoming = ls.agent_steps + counted  # [A]
+            learner.epsilon.copy_(scheduled_epsilon(schedule, upcoming))  # [A]
+            schedule = None if bool((upcoming.cpu().numpy() >= schedule[2]).all()) else schedule
         td = learner.learn(ls.obs, res, active)  # [A, E]
         bad = nonfinite_agents(pop.value, td)  # [A] on the device
         bad_step.masked_fill_(bad & (bad_step < 0), len(hist))  # [A]

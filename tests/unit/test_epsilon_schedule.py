@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -49,9 +50,9 @@ def _rows(cfgs):
 
 def test_scheduled_epsilon_at_start_mid_end_and_after():
     sched = (
-        torch.tensor([1.0, 0.5, 0.1], dtype=torch.float64),  # start [A]
-        torch.tensor([0.05, 0.01, 0.1], dtype=torch.float64),  # final [A]
-        torch.tensor([1000.0, 30.0, 1.0], dtype=torch.float64),  # decay [A]
+        np.array([1.0, 0.5, 0.1]),  # start [A]
+        np.array([0.05, 0.01, 0.1]),  # final [A]
+        np.array([1000.0, 30.0, 1.0]),  # decay [A]
     )
     for t in (0, 1, 15, 500, 999, 1000, 1001, 10**9):
         eps = scheduled_epsilon(sched, torch.full((3,), t, dtype=torch.int64))  # [A]
