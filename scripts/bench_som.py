@@ -12,7 +12,8 @@ Workloads
   eta 0.5 -> 0.01 (linear; the gridworld pre-training values in configs/gridworld.yaml).
 - Winner search: 900x8 codebook at batch 4096, and batched [A=64, M=48, N=900, D=8], against the fair
   baseline (one addmm/baddbmm of ||w||^2 - 2 x.w, then numpy's argmin on the scores; the old baseline
-  torch.cdist + argmin is an extra column), as a fraction of the fp32 matmul bound measured in the same run.
+  torch.cdist + argmin is an extra column), as a fraction of the fp32 matmul rate: of an sgemm timed in every
+  repeat (paired, the figure of the targets and the JSON's ``frac_of_matmul``) and of the best-of-5 bound.
 - Online rule over many maps (issue 17): 64 maps of 30x30x8, one epoch of 1000 samples each, somtd's
   ``online_epoch`` at 1 and 2 threads against 64 MiniSom runs (measured), and one map, 5000 samples.
 - Population: 64 independent 30x30 maps (workload A each, own seed and data) trained at once by somtd,
@@ -590,12 +591,12 @@ def main() -> None:
             if ours in sp_pop and theirs in sp_pop:
                 r = sp_pop[ours] / sp_pop[theirs]
                 print(f"  (for reference, not a target: {ours} vs {theirs} sequential: {r:.1f}x)")
-    for name, t_s, _t_f, flops, ratio, _extra in ws:
-        frac = flops / t_s / 1e9 / peak
+    for name, t_s, _t_f, flops, ratio, extra in ws:
+        frac = extra["frac_of_matmul_paired"]
         check(
-            f"winner search {name} >= 2x addmm + numpy argmin and >= 40% of the matmul rate",
+            f"winner search {name} >= 2x addmm + numpy argmin and >= 40% of the matmul rate (paired per repeat)",
             ratio >= 2 and frac >= 0.4,
-            f"{ratio:.2f}x, {frac:.1%}",
+            f"{ratio:.2f}x, {frac:.1%} (of the best-of-5 bound at the start: {flops / t_s / 1e9 / peak:.1%})",
         )
     for label, res, goal in ((f"{8 if quick else 64} maps", pop_e, 30), ("1 map", solo_e, 20)):
         for k, r in res.items():
@@ -617,7 +618,10 @@ def main() -> None:
                 "flops": fl,
                 "ratio_vs_fair": r,
                 "gflops": fl / ts / 1e9,
-                "frac_of_matmul": fl / ts / 1e9 / peak,
+                # the share the table quotes: against the sgemm timed in the same repeats (the best-of-5 bound of
+                # the start meets other loads than the repeats on a shared machine; kept as frac_of_matmul_bound)
+                "frac_of_matmul": extra["frac_of_matmul_paired"],
+                "frac_of_matmul_bound": fl / ts / 1e9 / peak,
                 **extra,
             }
             for n, ts, tf, fl, r, extra in ws
