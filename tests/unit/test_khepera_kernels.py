@@ -119,3 +119,49 @@ def test_predict_equals_numpy(arena, turn_forward):
     assert a[2].any() and not a[2].all()  # some predictions were pushed out, not all
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(y, x)
+
+
+def _trajectory(params, kernels, steps=40, model_every=1):
+    """Every output of ``step`` and ``model`` (and the states) of 2 agents x 24 worlds under fixed random actions.
+
+    ``kernels`` selects the fused step / model kernels or the numpy reference (``use_kernels`` on the shared
+    geometry, restored after). Steps not divisible by ``model_every`` run without a look-ahead of their state.
+    """
+    env = KheperaEnv("cluttered", params, num_agents=2, num_envs=24, max_steps=7, seeds=torch.tensor([3, 11]))
+    rng = np.random.default_rng(7)
+    out = []
+    env.geometry.use_kernels = kernels
+    try:
+        state, obs = env.reset()  # _, [A, E, 8]
+        for i in range(steps):
+            if i % model_every == 0:
+                m = env.model(state)
+                out += [m.next_obs, m.reward, m.terminated, m.valid, m.collision, m.pose]
+            act = torch.from_numpy(rng.integers(0, 3, (2, 24)))  # [A, E] random actions pile robots at walls
+            r = env.step(state, act)
+            out += [r.obs, r.next_obs, r.reward, r.terminated, r.truncated, *r.info.values()]
+            state = r.state
+            out += [state.pose, state.t, state.episode, state.clearance, state.prev_action, torch.tensor(state.clock)]
+    finally:
+        del env.geometry.use_kernels
+    return out
+
+
+@pytest.mark.parametrize(
+    ("params", "model_every"),
+    [
+        (None, 1),
+        (KheperaParams(forward_reward=50.0, turn_reversal_cost=0.3, collision_reward=-2.0), 1),
+        (KheperaParams(noise_std=20.0, collision_ends_episode=True, forward_reward=10.0), 2),
+        (KheperaParams(model_contact=False, turn_forward_speed=0.02), 3),
+    ],
+)
+def test_fused_step_and_model_equal_numpy(params, model_every):
+    ref = _trajectory(params, False, model_every=model_every)
+    fused = _trajectory(params, True, model_every=model_every)
+    assert len(ref) == len(fused)
+    for a, b in zip(ref, fused, strict=True):
+        assert a.dtype == b.dtype and a.shape == b.shape
+        assert torch.equal(a, b)
+    collided = torch.stack([x for x in ref if x.dtype == torch.bool and x.dim() == 2]).any()
+    assert collided  # contacts (re-evaluated robots) and episode ends are covered

@@ -363,3 +363,113 @@ def take_moved(res, worlds, offsets, rob_rows, snap, out, kinematic):
         if max(d0, d1) > snap:
             out[e, 0], out[e, 1] = gx, gy
             kinematic[e] = False
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def step_gather(act, pred, pred_clear, pred_values, pushed, kinematic, pose1, clearance, values, contact):
+    """``KheperaEnv.step``'s reuse of the look-ahead for the chosen actions ``act`` [A, E]; returns the contacts.
+
+    The numpy code's gathers at ``act`` from ``pred`` [A, E, K, 3], ``pred_clear`` [A, E, K], ``pred_values``
+    [A, E, K, 8], ``pushed`` [A, E, K]: ``kinematic`` [A, E] (physics' flag) loses the pushed-out predictions,
+    a kinematic robot's ``pose1`` [A, E, 3] takes the predicted pose, ``clearance`` [A, E] and ``values``
+    [A, E, 8] the prediction's, ``contact`` [A, E] = not kinematic (the robots the caller re-evaluates).
+    """
+    n = 0
+    for a in range(act.shape[0]):
+        for e in range(act.shape[1]):
+            k = act[a, e]
+            kin = kinematic[a, e] and not pushed[a, e, k]
+            kinematic[a, e] = kin
+            contact[a, e] = not kin
+            if kin:
+                pose1[a, e, 0], pose1[a, e, 1], pose1[a, e, 2] = pred[a, e, k, 0], pred[a, e, k, 1], pred[a, e, k, 2]
+            else:
+                n += 1
+            clearance[a, e] = pred_clear[a, e, k]
+            for j in range(values.shape[2]):
+                values[a, e, j] = pred_values[a, e, k, j]
+    return n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def step_finish(pose0, pose1, c, s, clearance, values, z, noise_std, top, inv_top, t_prev, prev, act, tol,
+                collision_reward, forward_reward, reversal_cost, ends, max_steps, distance, forward, clear32, reward,
+                obs, t, collision, terminated, truncated, done, under):  # fmt: skip
+    """The rest of ``KheperaEnv.step`` per world, the numpy expressions' floats in their order; returns (done, under).
+
+    From the poses ``pose0`` / ``pose1`` [A, E, 3], numpy's ``c``/``s`` [A, E] of ``pose0``'s headings, the new
+    ``clearance`` [A, E] and noise-free ``values`` [A, E, 8] (plus ``noise_std`` * ``z`` [A, E, 8] clipped to
+    [0, ``top``] where ``noise_std`` > 0): the float32 ``distance``, ``forward``, ``clear32``, ``reward`` [A, E]
+    and ``obs`` [A, E, 8] (numpy's float64 value rounded once, as torch's cast), ``t`` = ``t_prev`` + 1 and the
+    flags ``collision``, ``terminated``, ``truncated``, ``done``, ``under`` (clearance < 0: flush the physics'
+    overlap correction) [A, E]. ``reversal_cost`` applies where turn ``act`` undoes turn ``prev`` [A, E].
+    """
+    n_done, n_under = 0, 0
+    noisy = noise_std > 0.0
+    for a in range(act.shape[0]):
+        for e in range(act.shape[1]):
+            dx = pose1[a, e, 0] - pose0[a, e, 0]
+            dy = pose1[a, e, 1] - pose0[a, e, 1]
+            distance[a, e] = np.float32(math.hypot(dx, dy))
+            fw = max(dx * c[a, e] + dy * s[a, e], 0.0)
+            forward[a, e] = np.float32(fw)
+            cl = clearance[a, e]
+            clear32[a, e] = np.float32(cl)
+            ov = cl < 0.0
+            under[a, e] = ov
+            n_under += ov
+            col = cl < tol
+            collision[a, e] = col
+            r = (collision_reward if col else 0.0) + forward_reward * fw
+            if reversal_cost != 0.0:
+                k, pk = act[a, e], prev[a, e]
+                undo = (k < 2) and (pk >= 0) and (pk < 2) and (k != pk)
+                r = r - (reversal_cost if undo else 0.0)
+            reward[a, e] = np.float32(r)
+            for j in range(values.shape[2]):
+                v = values[a, e, j]
+                if noisy:
+                    v = min(max(v + noise_std * z[a, e, j], 0.0), top)
+                obs[a, e, j] = np.float32(v * inv_top)
+            tt = t_prev[a, e] + 1
+            t[a, e] = tt
+            term = col and ends
+            trunc = (tt >= max_steps) and not term
+            terminated[a, e] = term
+            truncated[a, e] = trunc
+            dn = term or trunc
+            done[a, e] = dn
+            n_done += dn
+    return n_done, n_under
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def model_finish(pose0, c, s, pred, clearance, values, inv_top, prev, tol, contact, collision_reward, forward_reward,
+                 reversal_cost, ends, collision, reward, terminated, obs):  # fmt: skip
+    """``KheperaEnv.model``'s per-action outputs, the numpy expressions' floats in their order.
+
+    From the poses ``pose0`` [A, E, 3] (numpy's ``c``/``s`` [A, E] of their headings, read only with a
+    ``forward_reward``), the look-ahead ``pred`` [A, E, K, 3], its ``clearance`` [A, E, K] and readings
+    ``values`` [A, E, K, 8]: ``collision``, ``terminated`` [A, E, K] bool, the float32 ``reward`` [A, E, K]
+    (``collision_reward`` where ``contact`` and a collision, plus the forward progress, minus
+    ``reversal_cost`` for a turn undoing ``prev`` [A, E]) and ``obs`` [A, E, K, 8] (values * ``inv_top`` as
+    float32).
+    """
+    for a in range(pred.shape[0]):
+        for e in range(pred.shape[1]):
+            pk = prev[a, e]
+            for k in range(pred.shape[2]):
+                col = clearance[a, e, k] < tol
+                collision[a, e, k] = col
+                terminated[a, e, k] = col and ends
+                r = collision_reward if (col and contact) else 0.0
+                if forward_reward != 0.0:
+                    dx = pred[a, e, k, 0] - pose0[a, e, 0]
+                    dy = pred[a, e, k, 1] - pose0[a, e, 1]
+                    r += forward_reward * max(dx * c[a, e] + dy * s[a, e], 0.0)
+                if reversal_cost != 0.0:
+                    undo = (k < 2) and (pk >= 0) and (pk < 2) and (k != pk)
+                    r -= reversal_cost if undo else 0.0
+                reward[a, e, k] = np.float32(r)
+                for j in range(values.shape[3]):
+                    obs[a, e, k, j] = np.float32(values[a, e, k, j] * inv_top)

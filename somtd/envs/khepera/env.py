@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from somtd.envs import base
+from somtd.envs.khepera import _kernels
 from somtd.envs.khepera.arena import Arena, load_arena
 from somtd.envs.khepera.geometry import ArenaGeometry
 from somtd.envs.khepera.physics import PhysicsWorlds
@@ -57,6 +58,9 @@ def _geometry(arena: Arena, params: KheperaParams) -> ArenaGeometry:
     """
     return ArenaGeometry(arena, params)
 
+
+_NO_NOISE = np.zeros((0, 0, 0))  # the step kernel's noise argument without noise (never read)
+_NO_CS = np.zeros((0, 0))  # the model kernel's cos/sin without a forward reward (never read)
 
 START_CANDIDATES = 32
 """Uniform candidate poses drawn per reset; the first collision-free one is used (else fresh draws)."""
@@ -271,7 +275,6 @@ class KheperaEnv(base.EnvBase):
         float64 successor pose (before any reset), ``simulated`` [A, E] bool (stepped by pymunk; the others
         were far from everything and moved kinematically).
         """
-        p = self.params
         act = actions.cpu().numpy().astype(np.int64)  # [A, E]
         if act.shape != (self.num_agents, self.num_envs):
             raise ValueError(f"actions must have shape {(self.num_agents, self.num_envs)}, got {act.shape}")
@@ -283,7 +286,9 @@ class KheperaEnv(base.EnvBase):
         active = clear0 < self._reach  # [A, E]
         pose1, kinematic = self.physics.step(pose0, act, active)  # [A, E, 3], [A, E]
         cached = self._cached_model(state)
-        if cached is None:  # no look-ahead of this state: evaluate every world
+        if cached is not None and self.geometry.use_kernels:
+            clearance, values = self._reuse_kernel(act, cached, kinematic, pose1)  # [A, E], [A, E, 8]
+        elif cached is None:  # no look-ahead of this state: evaluate every world
             clearance = self._clearance(pose1)  # [A, E]
             values = self._readings(pose1)  # [A, E, 8]
         else:
@@ -300,6 +305,92 @@ class KheperaEnv(base.EnvBase):
             if contact.any():
                 clearance[contact] = self._clearance(pose1[contact])  # [n]
                 values[contact] = self._readings(pose1[contact])  # [n, 8]
+        if self.geometry.use_kernels:
+            return self._finish_kernel(state, act, pose0, pose1, clearance, values, active)
+        return self._finish_numpy(state, act, pose0, pose1, clearance, values, active)
+
+    def _reuse_kernel(self, act: np.ndarray, cached: tuple, kinematic: np.ndarray, pose1: np.ndarray) -> tuple:
+        """``step``'s reuse of the look-ahead in one numba pass (``_kernels.step_gather``: the numpy branch's floats).
+
+        Fills ``pose1`` [A, E, 3] and ``kinematic`` [A, E] in place; returns the clearances [A, E] and the
+        noise-free readings [A, E, 8], re-evaluated for the robots that had a contact.
+        """
+        pred, pred_clear, pred_values, pushed = cached  # [A, E, K, 3], [A, E, K], [A, E, K, 8], [A, E, K]
+        clearance = np.empty(act.shape)  # [A, E]
+        values = np.empty((*act.shape, NUM_SENSORS))  # [A, E, 8]
+        contact = np.empty(act.shape, dtype=bool)  # [A, E]
+        n_contact = _kernels.step_gather(
+            act, pred, pred_clear, pred_values, pushed, kinematic, pose1, clearance, values, contact
+        )  # robots that had a contact
+        if n_contact:
+            clearance[contact] = self._clearance(pose1[contact])  # [n]
+            values[contact] = self._readings(pose1[contact])  # [n, 8]
+        return clearance, values  # [A, E], [A, E, 8]
+
+    def _finish_kernel(self, state, act, pose0, pose1, clearance, values, active) -> base.StepResult:
+        """``_finish_numpy`` in one numba pass (``_kernels.step_finish``): the same floats and flags.
+
+        The float32 outputs are written by the kernel (numpy's float64 value rounded once, as ``_out``'s cast).
+        """
+        p = self.params
+        clock = state.clock + 1
+        shape = act.shape  # (A, E)
+        if p.noise_std > 0.0:
+            z = normal(self.seeds, STREAM_NOISE, 2 * clock, (self.num_envs, NUM_SENSORS)).double().numpy()  # [A, E, 8]
+        else:
+            z = _NO_NOISE
+        distance, forward, clear32, reward = (np.empty(shape, dtype=np.float32) for _ in range(4))  # [A, E] each
+        obs = np.empty((*shape, NUM_SENSORS), dtype=np.float32)  # [A, E, 8]
+        t = np.empty(shape, dtype=np.int64)  # [A, E]
+        collision, terminated, truncated, done, under = (np.empty(shape, dtype=bool) for _ in range(5))  # [A, E] each
+        n_done, n_under = _kernels.step_finish(
+            pose0, pose1, np.cos(pose0[..., 2]), np.sin(pose0[..., 2]), clearance, values, z, float(p.noise_std),
+            SENSOR_MAX, 1.0 / SENSOR_MAX, state.t.numpy(), self._prev_action(state), act, float(p.contact_tolerance),
+            float(p.collision_reward), float(p.forward_reward), float(p.turn_reversal_cost),
+            bool(p.collision_ends_episode), self.max_steps, distance, forward, clear32, reward, obs, t, collision,
+            terminated, truncated, done, under,
+        )  # fmt: skip
+        if n_under:
+            self.physics.flush_bias(under)  # no pending pymunk overlap correction survives the step
+        mid = KheperaState(
+            pose=torch.from_numpy(pose1),
+            t=torch.from_numpy(t),
+            episode=state.episode.clone(),
+            clock=clock,
+            clearance=torch.from_numpy(clearance),
+            prev_action=torch.from_numpy(act.copy()),
+        )  # [A, E, 3], [A, E] x4
+        next_obs_t = self._out(obs)  # [A, E, 8]
+        info = {
+            "collision": self._out(collision, torch.bool),
+            "distance": self._out(distance),
+            "forward": self._out(forward),
+            "clearance": self._out(clear32),
+            "pose": self._out(pose1, torch.float64),
+            "simulated": self._out(active, torch.bool),
+        }
+        return self._result(mid, next_obs_t, done if n_done else None, reward, terminated, truncated, info)
+
+    def _result(self, mid, next_obs_t, done, reward, terminated, truncated, info) -> base.StepResult:
+        """The ``StepResult``, the worlds ``done`` [A, E] (None: none) auto-reset from ``mid``."""
+        if done is not None:
+            new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))  # _, [A, E, 8]
+            obs = torch.where(self._out(done, torch.bool)[..., None], obs_reset, next_obs_t)  # [A, E, 8]
+        else:
+            new, obs = mid, next_obs_t
+        return base.StepResult(
+            state=new,
+            obs=obs,
+            next_obs=next_obs_t,
+            reward=self._out(reward),
+            terminated=self._out(terminated, torch.bool),
+            truncated=self._out(truncated, torch.bool),
+            info=info,
+        )
+
+    def _finish_numpy(self, state, act, pose0, pose1, clearance, values, active) -> base.StepResult:
+        """The rest of ``step`` from the new poses, clearances and noise-free readings: the numpy reference."""
+        p = self.params
         clock = state.clock + 1
         disp = pose1[..., :2] - pose0[..., :2]  # [A, E, 2]
         distance = np.hypot(disp[..., 0], disp[..., 1])  # [A, E]
@@ -324,11 +415,6 @@ class KheperaEnv(base.EnvBase):
             prev_action=torch.from_numpy(act.copy()),
         )  # [A, E, 3], [A, E] x4
         next_obs_t = self._out(next_obs)  # [A, E, 8]
-        if done.any():
-            new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))  # _, [A, E, 8]
-            obs = torch.where(self._out(done, torch.bool)[..., None], obs_reset, next_obs_t)  # [A, E, 8]
-        else:
-            new, obs = mid, next_obs_t
         info = {
             "collision": self._out(collision, torch.bool),
             "distance": self._out(distance),
@@ -337,15 +423,7 @@ class KheperaEnv(base.EnvBase):
             "pose": self._out(pose1, torch.float64),
             "simulated": self._out(active, torch.bool),
         }
-        return base.StepResult(
-            state=new,
-            obs=obs,
-            next_obs=next_obs_t,
-            reward=self._out(reward),
-            terminated=self._out(terminated, torch.bool),
-            truncated=self._out(truncated, torch.bool),
-            info=info,
-        )
+        return self._result(mid, next_obs_t, done if done.any() else None, reward, terminated, truncated, info)
 
     def valid_actions(self, state: KheperaState) -> torch.Tensor:
         """All three actions are always allowed: [A, E, 3] True."""
@@ -382,8 +460,34 @@ class KheperaEnv(base.EnvBase):
         p = self.params
         pose0 = state.pose.numpy()  # [A, E, 3]
         pred, clearance, pushed = self._predict(pose0, self._state_clearance(state))  # [A,E,K,3], [A,E,K] x2
-        collision = clearance < p.contact_tolerance  # [A, E, K]
         values = self._readings(pred)  # [A, E, K, 8]
+        self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values, pushed)
+        if self.geometry.use_kernels:
+            shape = clearance.shape  # (A, E, K)
+            collision, terminated = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)  # [A, E, K] each
+            reward = np.empty(shape, dtype=np.float32)  # [A, E, K]
+            obs = np.empty((*shape, NUM_SENSORS), dtype=np.float32)  # [A, E, K, 8]
+            c, s = (np.cos(pose0[..., 2]), np.sin(pose0[..., 2])) if p.forward_reward != 0.0 else (_NO_CS, _NO_CS)
+            _kernels.model_finish(
+                pose0, c, s, pred, clearance, values, 1.0 / SENSOR_MAX, self._prev_action(state),
+                float(p.contact_tolerance), bool(p.model_contact), float(p.collision_reward), float(p.forward_reward),
+                float(p.turn_reversal_cost), bool(p.collision_ends_episode), collision, reward, terminated, obs,
+            )  # fmt: skip
+        else:
+            collision, reward, terminated, obs = self._model_numpy(state, pose0, pred, clearance, values)
+        return KheperaModelPrediction(
+            next_obs=self._out(obs),
+            reward=self._out(reward),
+            terminated=self._out(terminated, torch.bool),
+            valid=torch.ones(*collision.shape, dtype=torch.bool, device=self.device),  # [A, E, K]
+            collision=self._out(collision, torch.bool),
+            pose=self._out(pred, torch.float64),
+        )
+
+    def _model_numpy(self, state, pose0, pred, clearance, values) -> tuple[np.ndarray, ...]:
+        """``model``'s collision, reward, terminated [A, E, K] and obs [A, E, K, 8]: the numpy reference."""
+        p = self.params
+        collision = clearance < p.contact_tolerance  # [A, E, K]
         reward = np.where(collision & p.model_contact, p.collision_reward, 0.0)  # [A, E, K]
         if p.forward_reward != 0.0:
             disp = pred[..., :2] - pose0[..., None, :2]  # [A, E, K, 2]
@@ -393,16 +497,7 @@ class KheperaEnv(base.EnvBase):
             every = np.arange(NUM_ACTIONS)  # [K]
             reward -= self._reversal_cost(self._prev_action(state)[..., None], every)  # [A, E, K]
         terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E, K]
-        self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values, pushed)
-        obs = _scaled(values)  # [A, E, K, 8]
-        return KheperaModelPrediction(
-            next_obs=self._out(obs),
-            reward=self._out(reward),
-            terminated=self._out(terminated, torch.bool),
-            valid=torch.ones(*collision.shape, dtype=torch.bool, device=self.device),  # [A, E, K]
-            collision=self._out(collision, torch.bool),
-            pose=self._out(pred, torch.float64),
-        )
+        return collision, reward, terminated, _scaled(values)  # [A, E, K] x3, [A, E, K, 8]
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
         """Binarise at ``state_threshold`` (bit k = obs[..., k] > threshold): [...] long in [0, 256)."""
