@@ -60,7 +60,6 @@ def _geometry(arena: Arena, params: KheperaParams) -> ArenaGeometry:
 
 
 _NO_NOISE = np.zeros((0, 0, 0))  # the step kernel's noise argument without noise (never read)
-_NO_CS = np.zeros((0, 0))  # the model kernel's cos/sin without a forward reward (never read)
 
 START_CANDIDATES = 32
 """Uniform candidate poses drawn per reset; the first collision-free one is used (else fresh draws)."""
@@ -219,11 +218,14 @@ class KheperaEnv(base.EnvBase):
         return self._clearance(state.pose.numpy())  # [A, E]
 
     def _cached_model(self, state: KheperaState) -> tuple[np.ndarray, ...] | None:
-        """The last ``model`` result (poses, clearances, readings, pushed) if computed for this very state."""
+        """The last ``model`` result (poses, clearances, readings, pushed) if computed for this very state.
+
+        Plus (kernel path) numpy's cos and sin [A, E] of the state's headings, which ``step`` reuses.
+        """
         c = self._model_cache
         if c is None or c[0]() is not state or not np.array_equal(c[1], state.pose.numpy()):
             return None  # another state, or its poses were changed since (in any way)
-        return c[2], c[3], c[4], c[5]
+        return c[2:]
 
     # ------------------------------------------------------------------ protocol
     def reset(self) -> tuple[KheperaState, torch.Tensor]:
@@ -284,9 +286,13 @@ class KheperaEnv(base.EnvBase):
         # only robots that could touch something this step are simulated by pymunk; others move kinematically
         clear0 = self._state_clearance(state)  # [A, E]
         active = clear0 < self._reach  # [A, E]
-        pose1, kinematic = self.physics.step(pose0, act, active)  # [A, E, 3], [A, E]
         cached = self._cached_model(state)
-        if cached is not None and self.geometry.use_kernels:
+        kernels = self.geometry.use_kernels
+        if kernels:  # numpy's cos/sin of the headings, once per state (the look-ahead's if it ran)
+            cs = cached[4] if cached is not None else (np.cos(pose0[..., 2]), np.sin(pose0[..., 2]))  # [A, E] x2
+        share = kernels and pose0.flags.c_contiguous and pose0.dtype == np.float64  # physics' own cos/sin input
+        pose1, kinematic = self.physics.step(pose0, act, active, cs if share else None)  # [A, E, 3], [A, E]
+        if cached is not None and kernels:
             clearance, values = self._reuse_kernel(act, cached, kinematic, pose1)  # [A, E], [A, E, 8]
         elif cached is None:  # no look-ahead of this state: evaluate every world
             clearance = self._clearance(pose1)  # [A, E]
@@ -295,7 +301,7 @@ class KheperaEnv(base.EnvBase):
             # a robot that moved exactly kinematically (far from everything, or simulated without touching
             # anything) is at the model's predicted pose: reuse the model's clearance and readings there
             # (bitwise what recomputing gives); evaluate only the robots that had a contact
-            pred, pred_clear, pred_values, pushed = cached  # [A, E, K, 3], [A, E, K], [A, E, K, 8], [A, E, K]
+            pred, pred_clear, pred_values, pushed = cached[:4]  # [A, E, K, 3], [A, E, K], [A, E, K, 8], [A, E, K]
             aa, ee = np.indices(act.shape)  # [A, E] each
             kinematic &= ~pushed[aa, ee, act]  # (a pushed-out prediction is not the kinematic pose)
             contact = ~kinematic  # [A, E]
@@ -305,46 +311,45 @@ class KheperaEnv(base.EnvBase):
             if contact.any():
                 clearance[contact] = self._clearance(pose1[contact])  # [n]
                 values[contact] = self._readings(pose1[contact])  # [n, 8]
-        if self.geometry.use_kernels:
-            return self._finish_kernel(state, act, pose0, pose1, clearance, values, active)
-        return self._finish_numpy(state, act, pose0, pose1, clearance, values, active)
+        if kernels:
+            out = self._finish_kernel(state, act, pose0, cs, clearance, values, pose1)
+        else:
+            out = self._finish_numpy(state, act, pose0, clearance, values, pose1)
+        return self._result(state, act, pose1, clearance, active, *out)
 
     def _reuse_kernel(self, act: np.ndarray, cached: tuple, kinematic: np.ndarray, pose1: np.ndarray) -> tuple:
-        """``step``'s reuse of the look-ahead in one numba pass (``_kernels.step_gather``: the numpy branch's floats).
+        """``step``'s look-ahead reuse in one numba pass (``_kernels.step_gather``: the numpy branch's floats).
 
-        Fills ``pose1`` [A, E, 3] and ``kinematic`` [A, E] in place; returns the clearances [A, E] and the
-        noise-free readings [A, E, 8], re-evaluated for the robots that had a contact.
+        Fills ``pose1`` [A, E, 3], ``kinematic`` [A, E]; returns clearances [A, E], readings [A, E, 8].
         """
-        pred, pred_clear, pred_values, pushed = cached  # [A, E, K, 3], [A, E, K], [A, E, K, 8], [A, E, K]
+        pred, pred_clear, pred_values, pushed = cached[:4]  # [A, E, K, 3], [A, E, K], [A, E, K, 8], [A, E, K]
         clearance = np.empty(act.shape)  # [A, E]
         values = np.empty((*act.shape, NUM_SENSORS))  # [A, E, 8]
         contact = np.empty(act.shape, dtype=bool)  # [A, E]
-        n_contact = _kernels.step_gather(
+        if _kernels.step_gather(
             act, pred, pred_clear, pred_values, pushed, kinematic, pose1, clearance, values, contact
-        )  # robots that had a contact
-        if n_contact:
+        ):
             clearance[contact] = self._clearance(pose1[contact])  # [n]
             values[contact] = self._readings(pose1[contact])  # [n, 8]
         return clearance, values  # [A, E], [A, E, 8]
 
-    def _finish_kernel(self, state, act, pose0, pose1, clearance, values, active) -> base.StepResult:
+    def _finish_kernel(self, state, act, pose0, cs, clearance, values, pose1) -> tuple:
         """``_finish_numpy`` in one numba pass (``_kernels.step_finish``): the same floats and flags.
 
-        The float32 outputs are written by the kernel (numpy's float64 value rounded once, as ``_out``'s cast).
+        ``cs``: numpy's cos and sin [A, E] of ``pose0``'s headings. The float32 outputs are written by the
+        kernel (numpy's float64 value rounded once, as ``_out``'s cast).
         """
         p = self.params
-        clock = state.clock + 1
         shape = act.shape  # (A, E)
+        z = _NO_NOISE
         if p.noise_std > 0.0:
-            z = normal(self.seeds, STREAM_NOISE, 2 * clock, (self.num_envs, NUM_SENSORS)).double().numpy()  # [A, E, 8]
-        else:
-            z = _NO_NOISE
+            z = normal(self.seeds, STREAM_NOISE, 2 * state.clock + 2, (self.num_envs, NUM_SENSORS)).double().numpy()
         distance, forward, clear32, reward = (np.empty(shape, dtype=np.float32) for _ in range(4))  # [A, E] each
         obs = np.empty((*shape, NUM_SENSORS), dtype=np.float32)  # [A, E, 8]
         t = np.empty(shape, dtype=np.int64)  # [A, E]
         collision, terminated, truncated, done, under = (np.empty(shape, dtype=bool) for _ in range(5))  # [A, E] each
         n_done, n_under = _kernels.step_finish(
-            pose0, pose1, np.cos(pose0[..., 2]), np.sin(pose0[..., 2]), clearance, values, z, float(p.noise_std),
+            pose0, pose1, cs[0], cs[1], clearance, values, z, float(p.noise_std),
             SENSOR_MAX, 1.0 / SENSOR_MAX, state.t.numpy(), self._prev_action(state), act, float(p.contact_tolerance),
             float(p.collision_reward), float(p.forward_reward), float(p.turn_reversal_cost),
             bool(p.collision_ends_episode), self.max_steps, distance, forward, clear32, reward, obs, t, collision,
@@ -352,32 +357,57 @@ class KheperaEnv(base.EnvBase):
         )  # fmt: skip
         if n_under:
             self.physics.flush_bias(under)  # no pending pymunk overlap correction survives the step
+        return t, clear32, obs, distance, forward, collision, reward, terminated, truncated, done if n_done else None
+
+    def _finish_numpy(self, state, act, pose0, clearance, values, pose1) -> tuple:
+        """The rest of ``step`` from the new poses, clearances and noise-free readings: the numpy reference.
+
+        Returns t, the info clearance, next_obs, distance, forward, collision, reward, terminated, truncated
+        [A, E] (next_obs [A, E, 8]) and done [A, E] (None where no world is done).
+        """
+        p = self.params
+        disp = pose1[..., :2] - pose0[..., :2]  # [A, E, 2]
+        distance = np.hypot(disp[..., 0], disp[..., 1])  # [A, E]
+        heading = np.cos(pose0[..., 2]), np.sin(pose0[..., 2])  # [A, E] x2
+        forward = np.maximum(disp[..., 0] * heading[0] + disp[..., 1] * heading[1], 0.0)  # [A, E]
+        self.physics.flush_bias(clearance < 0.0)  # no pending pymunk overlap correction survives the step
+        collision = clearance < p.contact_tolerance  # [A, E]
+        next_obs = _scaled(self._noise(values, 2 * state.clock + 2))  # [A, E, 8]
+        reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]
+        if p.turn_reversal_cost != 0.0:
+            reward = reward - self._reversal_cost(self._prev_action(state), act)  # [A, E]
+        t = state.t.numpy() + 1  # [A, E]
+        terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E]
+        truncated = (t >= self.max_steps) & ~terminated  # [A, E]
+        done = terminated | truncated  # [A, E]
+        done = done if done.any() else None  # (no reset)
+        return t, clearance, next_obs, distance, forward, collision, reward, terminated, truncated, done
+
+    def _result(self, state, act, pose1, clearance, active, t, clear_info, next_obs, distance, forward, collision,
+                reward, terminated, truncated, done) -> base.StepResult:  # fmt: skip
+        """``step``'s ``StepResult`` from the finished arrays; the worlds ``done`` [A, E] (None: none) auto-reset."""
         mid = KheperaState(
             pose=torch.from_numpy(pose1),
             t=torch.from_numpy(t),
             episode=state.episode.clone(),
-            clock=clock,
+            clock=state.clock + 1,
             clearance=torch.from_numpy(clearance),
             prev_action=torch.from_numpy(act.copy()),
         )  # [A, E, 3], [A, E] x4
-        next_obs_t = self._out(obs)  # [A, E, 8]
-        info = {
-            "collision": self._out(collision, torch.bool),
-            "distance": self._out(distance),
-            "forward": self._out(forward),
-            "clearance": self._out(clear32),
-            "pose": self._out(pose1, torch.float64),
-            "simulated": self._out(active, torch.bool),
-        }
-        return self._result(mid, next_obs_t, done if n_done else None, reward, terminated, truncated, info)
-
-    def _result(self, mid, next_obs_t, done, reward, terminated, truncated, info) -> base.StepResult:
-        """The ``StepResult``, the worlds ``done`` [A, E] (None: none) auto-reset from ``mid``."""
+        next_obs_t = self._out(next_obs)  # [A, E, 8]
         if done is not None:
             new, obs_reset = self.reset_worlds(mid, torch.from_numpy(done))  # _, [A, E, 8]
             obs = torch.where(self._out(done, torch.bool)[..., None], obs_reset, next_obs_t)  # [A, E, 8]
         else:
             new, obs = mid, next_obs_t
+        info = {
+            "collision": self._out(collision, torch.bool),
+            "distance": self._out(distance),
+            "forward": self._out(forward),
+            "clearance": self._out(clear_info),
+            "pose": self._out(pose1, torch.float64),
+            "simulated": self._out(active, torch.bool),
+        }
         return base.StepResult(
             state=new,
             obs=obs,
@@ -387,43 +417,6 @@ class KheperaEnv(base.EnvBase):
             truncated=self._out(truncated, torch.bool),
             info=info,
         )
-
-    def _finish_numpy(self, state, act, pose0, pose1, clearance, values, active) -> base.StepResult:
-        """The rest of ``step`` from the new poses, clearances and noise-free readings: the numpy reference."""
-        p = self.params
-        clock = state.clock + 1
-        disp = pose1[..., :2] - pose0[..., :2]  # [A, E, 2]
-        distance = np.hypot(disp[..., 0], disp[..., 1])  # [A, E]
-        heading = np.cos(pose0[..., 2]), np.sin(pose0[..., 2])  # [A, E] x2
-        forward = np.maximum(disp[..., 0] * heading[0] + disp[..., 1] * heading[1], 0.0)  # [A, E]
-        self.physics.flush_bias(clearance < 0.0)  # no pending pymunk overlap correction survives the step
-        collision = clearance < p.contact_tolerance  # [A, E]
-        next_obs = _scaled(self._noise(values, 2 * clock))  # [A, E, 8]
-        reward = np.where(collision, p.collision_reward, 0.0) + p.forward_reward * forward  # [A, E]
-        if p.turn_reversal_cost != 0.0:
-            reward = reward - self._reversal_cost(self._prev_action(state), act)  # [A, E]
-        t = state.t.numpy() + 1  # [A, E]
-        terminated = collision if p.collision_ends_episode else np.zeros_like(collision)  # [A, E]
-        truncated = (t >= self.max_steps) & ~terminated  # [A, E]
-        done = terminated | truncated  # [A, E]
-        mid = KheperaState(
-            pose=torch.from_numpy(pose1),
-            t=torch.from_numpy(t),
-            episode=state.episode.clone(),
-            clock=clock,
-            clearance=torch.from_numpy(clearance),
-            prev_action=torch.from_numpy(act.copy()),
-        )  # [A, E, 3], [A, E] x4
-        next_obs_t = self._out(next_obs)  # [A, E, 8]
-        info = {
-            "collision": self._out(collision, torch.bool),
-            "distance": self._out(distance),
-            "forward": self._out(forward),
-            "clearance": self._out(clearance),
-            "pose": self._out(pose1, torch.float64),
-            "simulated": self._out(active, torch.bool),
-        }
-        return self._result(mid, next_obs_t, done if done.any() else None, reward, terminated, truncated, info)
 
     def valid_actions(self, state: KheperaState) -> torch.Tensor:
         """All three actions are always allowed: [A, E, 3] True."""
@@ -439,12 +432,20 @@ class KheperaEnv(base.EnvBase):
         pred, clear, _ = self._predict(pose, clearance)  # [..., K, 3], [..., K]
         return pred, clear
 
-    def _predict(self, pose: np.ndarray, clearance: np.ndarray | None) -> tuple[np.ndarray, ...]:
-        """``predict_poses`` plus ``pushed`` [..., K]: which predictions were pushed out of an overlap."""
+    def _predict(
+        self, pose: np.ndarray, clearance: np.ndarray | None, cs: tuple | None = None
+    ) -> tuple[np.ndarray, ...]:
+        """``predict_poses`` plus ``pushed`` [..., K]: which predictions were pushed out of an overlap.
+
+        ``cs``: numpy's cos and sin [...] of ``pose``'s headings, if already computed.
+        """
         if clearance is None:
             clearance = self._clearance(pose)  # [...]
         lead, k = pose.shape[:-1], NUM_ACTIONS
-        pred, clear, over = self.geometry.predict(pose.reshape(-1, 3), self._deltas, clearance.reshape(-1))  # [M, K]
+        flat_cs = None if cs is None else (cs[0].reshape(-1), cs[1].reshape(-1))  # [M] x2
+        pred, clear, over = self.geometry.predict(
+            pose.reshape(-1, 3), self._deltas, clearance.reshape(-1), flat_cs
+        )  # [M, K, 3], [M, K] x2
         return pred.reshape(*lead, k, 3), clear.reshape(*lead, k), over.reshape(*lead, k)  # [..., K, 3], [..., K] x2
 
     def model(self, state: KheperaState) -> KheperaModelPrediction:
@@ -459,17 +460,18 @@ class KheperaEnv(base.EnvBase):
         """
         p = self.params
         pose0 = state.pose.numpy()  # [A, E, 3]
-        pred, clearance, pushed = self._predict(pose0, self._state_clearance(state))  # [A,E,K,3], [A,E,K] x2
+        kernels = self.geometry.use_kernels
+        cs = (np.cos(pose0[..., 2]), np.sin(pose0[..., 2])) if kernels else None  # [A, E] x2, shared with step
+        pred, clearance, pushed = self._predict(pose0, self._state_clearance(state), cs)  # [A,E,K,3], [A,E,K] x2
         values = self._readings(pred)  # [A, E, K, 8]
-        self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values, pushed)
-        if self.geometry.use_kernels:
+        self._model_cache = (weakref.ref(state), pose0.copy(), pred, clearance, values, pushed, cs)
+        if kernels:
             shape = clearance.shape  # (A, E, K)
             collision, terminated = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)  # [A, E, K] each
             reward = np.empty(shape, dtype=np.float32)  # [A, E, K]
             obs = np.empty((*shape, NUM_SENSORS), dtype=np.float32)  # [A, E, K, 8]
-            c, s = (np.cos(pose0[..., 2]), np.sin(pose0[..., 2])) if p.forward_reward != 0.0 else (_NO_CS, _NO_CS)
             _kernels.model_finish(
-                pose0, c, s, pred, clearance, values, 1.0 / SENSOR_MAX, self._prev_action(state),
+                pose0, cs[0], cs[1], pred, clearance, values, 1.0 / SENSOR_MAX, self._prev_action(state),
                 float(p.contact_tolerance), bool(p.model_contact), float(p.collision_reward), float(p.forward_reward),
                 float(p.turn_reversal_cost), bool(p.collision_ends_episode), collision, reward, terminated, obs,
             )  # fmt: skip

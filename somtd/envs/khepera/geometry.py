@@ -434,7 +434,7 @@ class ArenaGeometry:
         return _numpy.clearance(self, xy)  # [Q]
 
     def predict(
-        self, pose: np.ndarray, deltas: np.ndarray, clearance: np.ndarray
+        self, pose: np.ndarray, deltas: np.ndarray, clearance: np.ndarray, cos_sin: tuple | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The look-ahead of poses [M, 3] (clearances [M]) under each body-frame move ``deltas`` [K, 3].
 
@@ -442,7 +442,8 @@ class ArenaGeometry:
         pose (``robot.apply_deltas``), where it would overlap a wall or block pushed out (``push_out``, one
         pass) with its clearance reported as 0 (touching); an action that does not translate keeps the pose's
         ``clearance``. One numba pass (``_kernels.predict``) unless ``use_kernels`` is off: the same floats as
-        ``_numpy.predict``.
+        ``_numpy.predict``. ``cos_sin``: numpy's cos and sin [M] of ``pose[:, 2]`` if already computed (the kernel
+        path reads them instead of computing them).
         """
         if not self.use_kernels:
             return _numpy.predict(self, pose, deltas, clearance)
@@ -452,8 +453,9 @@ class ArenaGeometry:
         over = np.empty((m, k), dtype=bool)  # [M, K]
         moving = np.abs(deltas[:, :2]).max(axis=1) > 0.0  # [K] actions that translate
         th = pose[:, 2]  # [M]
+        c, s = (np.cos(th), np.sin(th)) if cos_sin is None else cos_sin  # [M] each
         _kernels.predict(
-            np.ascontiguousarray(pose, dtype=np.float64), np.cos(th), np.sin(th),
+            np.ascontiguousarray(pose, dtype=np.float64), np.ascontiguousarray(c), np.ascontiguousarray(s),
             np.ascontiguousarray(deltas, dtype=np.float64), moving, np.ascontiguousarray(clearance, dtype=np.float64),
             float(self.params.body_radius), *self._near_args(), pred, clear, over,
         )  # fmt: skip

@@ -220,7 +220,7 @@ class PhysicsWorlds:
             _update_position(self._ptrs[a][e], 0.0)  # p += (v + v_bias) * 0, then v_bias = 0
 
     def step(
-        self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None
+        self, pose: np.ndarray, actions: np.ndarray, active: np.ndarray | None = None, cos_sin: tuple | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Advance every world one env step from ``pose`` [A, E, 3] (local) under ``actions`` [A, E].
 
@@ -228,13 +228,18 @@ class PhysicsWorlds:
         exact kinematics. A simulated robot whose result agrees with the kinematics to ``SNAP`` (it touched
         nothing: pymunk then only adds rounding) is snapped to the kinematic pose. Returns the new poses
         [A, E, 3] (heading wrapped) and ``kinematic`` [A, E] bool: the pose is exactly the kinematic one.
+        ``cos_sin`` [A, E] each (optional): numpy's cos and sin of ``pose[..., 2]`` (C-contiguous float64 ``pose``),
+        already computed by the caller.
         """
         p = self.params
         n = p.physics_substeps
         dt = p.step_duration / n
         pose = np.ascontiguousarray(pose, dtype=np.float64)  # [A, E, 3]
         act = np.ascontiguousarray(actions, dtype=np.int64)  # [A, E]
-        c_all, s_all = np.cos(pose[..., 2]), np.sin(pose[..., 2])  # [A, E] each (numpy's, as everywhere)
+        if cos_sin is None:
+            c_all, s_all = np.cos(pose[..., 2]), np.sin(pose[..., 2])  # [A, E] each (numpy's, as everywhere)
+        else:
+            c_all, s_all = cos_sin  # [A, E] each: the caller's numpy cos/sin of these headings
         out = action_poses(pose, self.deltas, act, (c_all, s_all))  # [A, E, 3] kinematic successor of every world
         kinematic = np.ones(actions.shape, dtype=bool)  # [A, E]
         if active is None:
