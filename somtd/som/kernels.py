@@ -4,8 +4,9 @@ Why numba: it ships its own LLVM (``pip install numba`` needs no C/C++ compiler 
 ``torch.compile``'s CPU backend), compiles once per dtype and caches the machine code on disk (``cache=True``),
 and gives explicit loops: the map-outermost order that keeps one codebook in cache cannot be written as torch
 ops. It is a hard dependency of somtd and these kernels are what every CPU call of ``online_epoch``,
-``online_step`` and ``winners`` runs, so results never depend on what happens to be installed. On CUDA the
-callers keep their torch implementation (the batched ops are what a GPU is good at).
+``online_step`` and ``winners`` runs (``winners`` on AVX-512F hosts: ``_winner_wide``), so results never
+depend on what happens to be installed. On CUDA the callers keep their torch implementation
+(the batched ops are what a GPU is good at).
 
 - ``online_rule``: Kohonen's rule (eq. 1-3) one sample after another, maps outermost (each map's [D, N]
   codebook, 29 KB at 30x30x8, stays in L1/L2 for all its samples), parallel over maps with ``prange``; the
@@ -14,7 +15,10 @@ callers keep their torch implementation (the batched ops are what a GPU is good 
   direct distance sum_k (x_k - w_k)^2 with ties to the lowest index; distances are summed in a different
   order from torch's ``bmm``, so results equal the torch loop to float rounding (~1e-7 relative per step), not
   bit for bit.
-- ``winner_search``: best-matching units for D <= ``SMALL_D``, the generated kernels of ``_winner_kernels.py``
+- ``winner_search``: best-matching units for D <= ``SMALL_D`` on hosts without AVX-512F (or with a
+  ``NUMBA_CPU_NAME`` / ``NUMBA_CPU_FEATURES`` override); on AVX-512F hosts every CPU ``winners`` call runs
+  ``_winner_wide.py``'s explicit 512-bit kernel instead, whose indices and values equal these bit for bit
+  (``tests/unit/test_winner_wide.py``). These are the generated kernels of ``_winner_kernels.py``
   (see ``_winner_gen.py``): 4 samples in flight (2 at D > 8), each sample's D (padded to 2, 4, 8 or 16)
   coordinates held as scalars, so every prototype coordinate loaded feeds 4 fused multiply-adds; per block of
   64-128 neurons the scores ``||w||^2 - 2 x.w`` go to a cache-resident row and their minimum is reduced in
