@@ -1,12 +1,17 @@
-# CartPole (native, Gymnasium's CartPole-v1) by SOM TD(0) with the env's exact model; map sized from the data.
+# CartPole (native, Gymnasium's CartPole-v1) by SOM TD(0) with the env's exact model, acting on a 4-step
+# look-ahead (agent.lookahead_depth: the model's tree of every 4-action sequence, Q_4 = r + gamma max Q_3; the
+# TD(0) target stays the paper's one-step r + gamma V(s')). cartpole_td0.yaml is the paper's one-step learner
+# (round 2's settings, this file until round 5). Map sized from the data.
 # Run: somtd-train --config cartpole.yaml      (results: docs/results/control.md; tuning: docs/control.md)
-# Tuned on seeds 0-17 (somtd-sweep --objective eval_return100; sweeps in docs/results/control_tuning.json): a
-# fixed pre-classified map (online.refine: false) is the big step (eval 437, 450 against 102, 128 with
-# refinement, cpA/cpB); soft_width 0.6 was best of {0.4, 0.6, 1}; gamma 0.99-0.999, epsilon 0-0.01 and
-# 2000-5000 samples tie (cpC, cpD). Round 2: eta2 0.6 beat 0.3 (seeds 2-5: mean 480, 3/4 >= 475, against
-# 450, 1/4; r2cpA) and held on seeds 6-17 (7/12 >= 475; r2cpB, r2cpC); value_init 100 or 200 (optimistic)
-# was worse on seeds 2-5 (mean 353-369, r2cpA; it had looked best on seeds 0-1), and Dyna planning (1 or 2
-# two-sided backups per step) did not help (r2cpB, r2cpC).
+# Round 5 (tuning seeds 26-65, below 1000; somtd-sweep --objective eval_return100, sweeps r5cpA-r5cpE in
+# docs/results/control_tuning.json): depth 4 beat depth 1, 2, 3, 5, 6 (r5cpA, r5cpC; seeds 26-49 at round 2's
+# settings: 12/24 >= 475 against 11/24 for depth 1, depths 2-3 4-5/24); at depth 4 gamma 0.999 and epsilon 0.05
+# (15/24, r5cpB, r5cpC) and then eta2 1.0 (18/24 with soft_width 0.6 against 15/24 with eta2 0.6; soft_width
+# 0.4 or 0.8 16/24, r5cpD); fresh seeds 50-65 confirmed it (11/16 against 7/16 for depth 1 with the same
+# gamma, epsilon and eta2, r5cpE). Depth 4 costs about 16 times the value reads of depth 1 per step.
+# Earlier rounds (depth 1, seeds 0-33): a fixed pre-classified map (online.refine: false) is the big step;
+# soft_width 0.6 best of {0.4, 0.6, 1}; eta2 0.6 beat 0.3 (r2cpA-C); optimistic value_init and Dyna planning
+# did not help (see cartpole_td0.yaml).
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 50000           # env steps per agent, its E envs together (CleanRL's total_timesteps)
@@ -17,10 +22,11 @@ env:
   num_envs: 8          # E: parallel envs per agent
 
 agent:
-  learner: td0_model   # one-step look-ahead through env.model(): the successor of each action
+  learner: td0_model   # look-ahead through env.model() / env.model_states(): every action sequence
   value: som
-  gamma: 0.99
-  epsilon: 0.01
+  gamma: 0.999
+  epsilon: 0.05
+  lookahead_depth: 4   # 2^4 = 16 leaves per env and step (K = 2)
   value_init: 0.0
   som:
     rows: auto         # from the representative states: N ~ 5 sqrt(M), aspect from their spread
@@ -37,7 +43,7 @@ pretrain:
 online:
   sigma: 0.5
   eta: 0.05
-  eta2: 0.6
+  eta2: 1.0
   refine: false        # keep the pre-classified map: refinement drifts the prototypes and unlearns
 
 logging:
