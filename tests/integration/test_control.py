@@ -77,13 +77,27 @@ def _eval_means(pop) -> list[float]:
 
 @pytest.mark.slow
 def test_cartpole_som_td0_balances():
-    """configs/cartpole.yaml, 20,000 steps (40 % of its budget), 3 agents, 10 greedy episodes each.
+    """configs/cartpole.yaml (4-step look-ahead), its full 50,000 steps, 3 agents, 10 greedy episodes each.
 
-    Measured (2026-12-15, this test's setting, eta2 0.6): greedy means 439.9, 452.2, 420.6 (mean 437.6); round
-    1's eta2 0.3 gives 435.4, 394.0, 382.0 (mean 403.8), which this test rejects. Random policy: about 22.
-    After the full 50,000 steps the held-out seeds reach a median of 484.7 (docs/results/control_raw.json).
+    Measured (2026-12-15, this test's setting): greedy means 500.0, 500.0, 451.3 (mean 483.8; 26 s CPU). The
+    same with the one-step look-ahead (cartpole_td0.yaml): 387.5, 490.4, 394.5 (mean 424.1), which this test
+    rejects; at 20,000 steps the look-ahead is still bimodal here (146.6, 500.0, 150.4), hence the full budget.
+    Held out (seeds 1000-1019): 14/20 at >= 475, median 492.4 (docs/results/control_raw.json).
     """
-    pop, _ = _train("cartpole.yaml", "steps=20000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    pop, _ = _train("cartpole.yaml", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    means = _eval_means(pop)
+    assert sum(means) / 3 > 470 and sum(m >= 499 for m in means) >= 2
+
+
+@pytest.mark.slow
+def test_cartpole_one_step_som_td0_balances():
+    """configs/cartpole_td0.yaml (the paper's one-step look-ahead), 20,000 steps (40 %), 3 agents, 10 episodes.
+
+    Measured (2026-12-15, this test's setting, eta2 0.6): greedy means 439.9, 452.2, 420.6 (mean 437.6; 4 s
+    CPU); round 1's eta2 0.3 gives 435.4, 394.0, 382.0 (mean 403.8), which this test rejects. Random policy:
+    about 22. Held out after 50,000 steps: median 484.7, 12/20 at >= 475 (docs/results/control_raw.json).
+    """
+    pop, _ = _train("cartpole_td0.yaml", "steps=20000", "agents=3", "logging.eval_episodes=10", base=LEARN)
     means = _eval_means(pop)
     assert sum(means) / 3 > 415 and min(means) > 390
 
