@@ -165,3 +165,26 @@ def test_fused_step_and_model_equal_numpy(params, model_every):
         assert torch.equal(a, b)
     collided = torch.stack([x for x in ref if x.dtype == torch.bool and x.dim() == 2]).any()
     assert collided  # contacts (re-evaluated robots) and episode ends are covered
+
+
+def test_step_after_a_numpy_look_ahead_equals_numpy():
+    """A look-ahead computed on the numpy path, then ``step`` with the kernels: the all-numpy result."""
+    params = KheperaParams(forward_reward=50.0, turn_reversal_cost=0.3)
+    out = []
+    for kernels in (False, True):
+        env = KheperaEnv("office", params, num_agents=1, num_envs=32, seeds=torch.tensor([5]))
+        state, _ = env.reset()  # _, [A, E, 8]
+        act = torch.from_numpy(np.random.default_rng(8).integers(0, 3, (1, 32)))  # [A, E]
+        env.geometry.use_kernels = False
+        try:
+            env.model(state)
+        finally:
+            del env.geometry.use_kernels
+        env.geometry.use_kernels = kernels
+        try:
+            r = env.step(state, act)
+        finally:
+            del env.geometry.use_kernels
+        out.append([r.obs, r.reward, r.state.pose, r.state.clearance, *r.info.values()])
+    for a, b in zip(*out, strict=True):
+        assert a.dtype == b.dtype and torch.equal(a, b)

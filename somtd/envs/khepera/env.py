@@ -289,7 +289,8 @@ class KheperaEnv(base.EnvBase):
         cached = self._cached_model(state)
         kernels = self.geometry.use_kernels
         if kernels:  # numpy's cos/sin of the headings, once per state (the look-ahead's if it ran)
-            cs = cached[4] if cached is not None else (np.cos(pose0[..., 2]), np.sin(pose0[..., 2]))  # [A, E] x2
+            cs = cached[4] if cached is not None else None  # (None: a numpy-path look-ahead)
+            cs = cs if cs is not None else (np.cos(pose0[..., 2]), np.sin(pose0[..., 2]))  # [A, E] x2
         share = kernels and pose0.flags.c_contiguous and pose0.dtype == np.float64  # physics' own cos/sin input
         pose1, kinematic = self.physics.step(pose0, act, active, cs if share else None)  # [A, E, 3], [A, E]
         if cached is not None and kernels:
