@@ -1,13 +1,14 @@
 """Run configuration (the 0.2 layout): frozen dataclasses, strict loading, a filtered view, a memory check.
 
 Layout. ``seed``, ``episodes``, ``agents``; ``env``: ``name``, ``num_envs``, ``max_steps`` (unset: the env
-kind's own cap, gridworld 1000, khepera 50, a ``module:Class`` env its own default or 1000) and one section
-per env kind: ``env.gridworld.map``; ``env.khepera.arena``, ``env.khepera.forward_reward``,
+kind's own cap, gridworld 1000, khepera 50, a ``module:Class`` env its own default or 1000) and one section per
+env kind: ``env.gridworld.map``; ``env.khepera.arena``, ``env.khepera.forward_reward``,
 ``env.khepera.collision_ends_episode`` and the physics (every field of ``KheperaParams``); ``env.gym.kwargs``
-for ``gym:<ID>`` names (reserved). ``agent``: ``learner``, ``value``, ``gamma``, ``epsilon``, ``value_init``,
-``model_reward``, ``bootstrap_truncated`` flat; ``agent.som.*`` (rows, cols, neighbourhood, init, readout,
-soft_width), ``agent.table.alpha``, ``agent.tiles.*`` (reserved), ``agent.planning.*`` (steps, batch, buffer,
-lower_only). Then ``pretrain``, ``online``, ``logging``, ``consolidation``.
+for ``gym:<ID>`` names (reserved). ``agent``: ``learner``, ``value``, ``gamma``, ``epsilon``, ``epsilon_final``,
+``epsilon_decay_steps``, ``value_init``, ``model_reward``, ``bootstrap_truncated`` flat; ``agent.som.*`` (rows,
+cols, neighbourhood, init, readout, soft_width), ``agent.table.alpha``, ``agent.tiles.*`` (reserved),
+``agent.planning.*`` (steps, batch, buffer, lower_only). Then ``pretrain``, ``online``, ``logging``,
+``consolidation``.
 
 What a run reads (and so what ``config_to_dict``/``dump_config`` emit: config.yaml, ``--print-config``,
 checkpoints, HPARAMS): the top-level keys, ``env``'s and ``agent``'s flat keys and ``logging`` always;
