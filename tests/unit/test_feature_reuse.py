@@ -56,8 +56,8 @@ GRIDWORLD = ["agents=2", "env.num_envs=8", "episodes=6", "env.max_steps=100", "p
 @pytest.mark.parametrize(
     ("config", "sets", "break_model"),
     [
-        ("cartpole.yaml", CARTPOLE, False),
-        ("cartpole.yaml", CARTPOLE, True),
+        ("cartpole_td0.yaml", CARTPOLE, False),
+        ("cartpole_td0.yaml", CARTPOLE, True),
         ("gridworld.yaml", GRIDWORLD, False),
     ],
     ids=["cartpole", "cartpole-inexact-model", "gridworld"],
@@ -117,7 +117,7 @@ def test_reuse_off_where_it_could_change_results():
 
 def test_learn_recomputes_after_the_prototypes_change():
     # a change of w between act and learn (e.g. consolidation) invalidates the kept features
-    _, pop, _ = _train("cartpole.yaml", ["agents=1", "env.num_envs=8", "steps=80", "pretrain.epochs=2"], True)
+    _, pop, _ = _train("cartpole_td0.yaml", ["agents=1", "env.num_envs=8", "steps=80", "pretrain.epochs=2"], True)
     ls = initial_loop_state(pop)
     learner = pop.learner
     learner.act(pop.env, ls.env_state, ls.obs, 0)

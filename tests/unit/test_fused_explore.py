@@ -104,7 +104,7 @@ def test_fused_act_trains_like_the_torch_ops(epsilon):
     for fused in (True, False):
         old, td0._FUSED_EXPLORE = td0._FUSED_EXPLORE, fused
         try:
-            cfg = load_config("cartpole.yaml", [*sets, f"agent.epsilon={epsilon}", "logging.tensorboard=false"])
+            cfg = load_config("cartpole_td0.yaml", [*sets, f"agent.epsilon={epsilon}", "logging.tensorboard=false"])
             pop = build_population(solo_configs(cfg), device="cpu")
             if fused:
                 v_next = torch.zeros(2, 16, 2)  # [A, E, K]

@@ -23,7 +23,7 @@ from somtd.population import build_population, group_key, solo_configs
 from somtd.run.loop import initial_loop_state, train_steps
 
 ROOT = Path(__file__).resolve().parents[2]
-CARTPOLE = str(ROOT / "configs" / "cartpole.yaml")
+CARTPOLE = str(ROOT / "configs" / "cartpole_td0.yaml")  # the one-step settings (cartpole.yaml: depth 4)
 MOUNTAINCAR = str(ROOT / "configs" / "mountaincar.yaml")
 GRID = str(ROOT / "configs" / "gridworld.yaml")
 SMALL = ["pretrain.sample=300", "pretrain.epochs=3", "logging.tensorboard=false", "logging.eval_episodes=0"]
