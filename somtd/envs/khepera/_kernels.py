@@ -1,4 +1,4 @@
-"""numba kernels for the Khepera env: IR ray casting, clearance, push-out, look-ahead, kinematics, physics rows.
+"""numba kernels for the Khepera env: ray casting, clearance, push-out, look-ahead, kinematics, physics, step outputs.
 
 Why: the numpy path (``_numpy.first_hits``) expands the (pose, sensor, candidate) triples into [T] and [J, T]
 temporaries, ~25 array passes plus gathers and a ``reduceat`` per table; at 256 worlds x 4 poses that was 11.5 of
@@ -6,7 +6,9 @@ the agent loop's 45.8 us per robot-step (docs/benchmarks/bench_khepera_before.js
 the look-ahead's and the physics' small numpy ops added several more. These kernels walk each pose's CSR rows
 once and keep everything in registers. numba is somtd's hard dependency (see ``somtd.som.kernels``); the
 geometry is numpy on the CPU whatever the torch device, so there is no device gate, and the numpy code stays
-as the reference the tests compare against.
+as the reference the tests compare against. ``step_gather`` / ``step_finish`` / ``model_finish`` are the env's
+own per-world arithmetic after the physics and the ray casting (dozens of small numpy ops on [A, E] arrays, a few us
+each here); ``ArenaGeometry.use_kernels = False`` selects their numpy reference in ``env.py`` too.
 
 Bit for bit with the numpy path (``tests/unit/test_khepera_kernels.py`` checks it): every arithmetic step is
 the numpy expression's, in its order, in float64, with no fused multiply-add (numba contracts nothing without
