@@ -23,7 +23,7 @@ The candidates run interleaved (each repeat times every candidate once, in turn)
 before the median, and times are CPU seconds of this process (robust on a shared machine; the wall-clock
 rates are printed too). ``--quick`` is a seconds-long smoke run for CI (small E, few steps).
 
-``--loop`` times the whole SOM-TD(0) training loop instead (``somtd.run.loop.train_steps`` on configs/cartpole.yaml
+``--loop`` times the whole SOM-TD(0) training loop instead (``somtd.run.loop.train_steps`` on configs/cartpole_td0.yaml
 with A = --agents x E = --loop-envs: env.model look-ahead, soft-readout values of the K successors, epsilon-greedy
 act, env.step, the TD(0) update with prototype refinement, episode bookkeeping) in agent-steps/s (A x E env steps
 per loop step), after a warm-up, CPU time of this process, median of --repeats. ``--all`` runs the env
@@ -98,7 +98,9 @@ def bench_loop(
     from somtd.population import build_population, solo_configs
     from somtd.run.loop import initial_loop_state, train_steps
 
-    cfg = load_config("cartpole.yaml", [*sets, f"agents={agents}", f"env.num_envs={envs}", "logging.tensorboard=false"])
+    cfg = load_config(
+        "cartpole_td0.yaml", [*sets, f"agents={agents}", f"env.num_envs={envs}", "logging.tensorboard=false"]
+    )
     variants = ["shipped", *(["reuse-off"] if pair_reuse else []), *(["explore-torch"] if pair_explore else [])]
     runs = []
     for variant in variants:
@@ -128,7 +130,7 @@ def bench_loop(
     n = agents * envs * steps
     same = all(ls.rows == runs[0][1].rows and torch.equal(pop.value.v, runs[0][0].value.v) for pop, ls in runs)
     print(
-        f"SOM-TD(0) CartPole loop (configs/cartpole.yaml {' '.join(sets)}, {som.rows}x{som.cols} map, "
+        f"SOM-TD(0) CartPole loop (configs/cartpole_td0.yaml {' '.join(sets)}, {som.rows}x{som.cols} map, "
         f"{som.readout} readout, refine {refine}), "
         f"torch {torch.__version__} ({device}), {torch.get_num_threads()} thread(s), A={agents} x E={envs}, "
         f"{steps} steps x {repeats} repeats; variants give the same rows and values: {same}"
