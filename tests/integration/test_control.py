@@ -103,14 +103,28 @@ def test_cartpole_one_step_som_td0_balances():
 
 
 @pytest.mark.slow
+def test_mountaincar_som_lookahead_climbs():
+    """configs/mountaincar.yaml (two-step look-ahead), 24,000 steps (60 % of its budget), 3 agents, 10 greedy episodes.
+
+    Measured (2026-12-15, this test's setting, lookahead_depth 2, soft_width 0.6, eta2 1.0): greedy means
+    -143.6, -124.7, -117.5 (mean -128.6); the one-step mountaincar_td0.yaml in the same setting: -137.0, -149.4,
+    -143.9 (mean -143.4, best -137.0), which this test rejects. After the full 40,000 steps the held-out seeds
+    reach a median of -112.9 (docs/results/control_raw.json).
+    """
+    pop, _ = _train("mountaincar.yaml", "steps=24000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    means = _eval_means(pop)
+    assert sum(means) / 3 > -136 and max(means) > -125
+
+
+@pytest.mark.slow
 def test_mountaincar_som_td0_climbs():
-    """configs/mountaincar.yaml, 24,000 steps (60 % of its budget), 3 agents, 10 greedy episodes each.
+    """configs/mountaincar_td0.yaml (one-step look-ahead), 24,000 steps (60 % of its budget), 3 agents, 10 greedy eps.
 
     Measured (2026-12-15, this test's setting): greedy means -137.0, -149.4, -143.9 (mean -143.4). A random
     policy never reaches the goal in 200 steps (-200); after the full 40,000 steps the held-out seeds reach a
-    median of about -115 (docs/results/control.md).
+    median of -114.8 (docs/results/control_raw.json).
     """
-    pop, _ = _train("mountaincar.yaml", "steps=24000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    pop, _ = _train("mountaincar_td0.yaml", "steps=24000", "agents=3", "logging.eval_episodes=10", base=LEARN)
     means = _eval_means(pop)
     assert sum(means) / 3 > -155 and min(means) > -170
 
