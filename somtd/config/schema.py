@@ -332,10 +332,13 @@ class AgentConfig:
     bootstrap_truncated: bool = True
     """Bootstrap from V(s') when an episode is truncated; false makes the time limit the end of the return."""
     lookahead_depth: int = 1
-    """Steps of the model look-ahead the actions are chosen by (``learner: td0_model``, 1-6; one population
-    shares it): 1 is the paper's r + gamma V(s'); d > 1 expands every action sequence of d steps through the
-    env's ``model_states`` and backs up r + gamma max Q (``somtd.learners.lookahead``; K^d successors per step).
-    The TD(0) target stays one step. Not with ``planning``."""
+    """Levels of the model look-ahead actions are chosen by (``td0_model``, no planning, 1-6): 1 is the paper's
+    r + gamma V(s'); d > 1 backs up r + gamma max Q over every d-step action sequence through the env's
+    ``model_states`` (K^d leaves; ``somtd.learners.lookahead``). The TD(0) target stays one step."""
+    lookahead_repeat: int = 1
+    """Model steps each look-ahead edge holds its action (1-16): depth d sees d * repeat steps."""
+    lookahead_greedy_only: bool = False
+    """The look-ahead serves greedy acts only (evaluation); training acts keep the one-step one."""
     som: SomConfig = field(default_factory=SomConfig)
     """The map (``value: som``)."""
     table: TableConfig = field(default_factory=TableConfig)
@@ -351,7 +354,7 @@ class AgentConfig:
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
-        from somtd.learners.lookahead import MAX_DEPTH
+        from somtd.learners.lookahead import MAX_DEPTH, MAX_REPEAT
         from somtd.learners.registry import LEARNERS
         from somtd.values.registry import VALUES
 
@@ -371,18 +374,13 @@ class AgentConfig:
             f"{path}.planning.steps",
             f"planning needs learner: td0_model, got {self.learner!r}",
         )
-        depth = self.lookahead_depth
-        _check(1 <= depth <= MAX_DEPTH, f"{path}.lookahead_depth", f"must be in 1..{MAX_DEPTH}, got {depth}")
-        _check(
-            depth == 1 or self.learner == "td0_model",
-            f"{path}.lookahead_depth",
-            f"{depth} needs learner: td0_model, got {self.learner!r}",
-        )
-        _check(
-            depth == 1 or self.planning.steps == 0,
-            f"{path}.lookahead_depth",
-            f"{depth} does not combine with planning (agent.planning.steps {self.planning.steps}); use 1",
-        )
+        depth, rep, key = self.lookahead_depth, self.lookahead_repeat, f"{path}.lookahead_"
+        _check(1 <= depth <= MAX_DEPTH, key + "depth", f"must be in 1..{MAX_DEPTH}, got {depth}")
+        _check(1 <= rep <= MAX_REPEAT, key + "repeat", f"must be in 1..{MAX_REPEAT}, got {rep}")
+        for name, n in (("depth", depth), ("repeat", rep)):
+            _check(n == 1 or self.learner == "td0_model", key + name, f"{n} needs learner: td0_model")
+            _check(n == 1 or self.planning.steps == 0, key + name, f"{n} does not combine with planning; use 1")
+        _check(not self.lookahead_greedy_only or depth * rep > 1, key + "greedy_only", "needs depth or repeat > 1")
         _check(0.0 <= self.gamma <= 1.0, f"{path}.gamma", f"must be in [0, 1], got {self.gamma}")
         _check(0.0 <= self.epsilon <= 1.0, f"{path}.epsilon", f"must be in [0, 1], got {self.epsilon}")
         final, decay = self.epsilon_final, self.epsilon_decay_steps

@@ -62,7 +62,7 @@ def build_td0(ctx: LearnerContext) -> TD0Model:
     ``model_states`` is refused here, one line naming the key.
     """
     a = ctx.agent
-    lookahead.check_env(ctx.env, a.lookahead_depth)
+    lookahead.check_env(ctx.env, a.lookahead_depth, a.lookahead_repeat)
     common: dict[str, Any] = {
         "gamma": ctx.per_agent("agent.gamma"),
         "epsilon": ctx.per_agent("agent.epsilon"),
@@ -79,7 +79,12 @@ def build_td0(ctx: LearnerContext) -> TD0Model:
             lower_only=a.planning.lower_only,
             **common,
         )
-    return TD0Model(ctx.value, lookahead_depth=a.lookahead_depth, **common)
+    deep = {
+        "lookahead_depth": a.lookahead_depth,
+        "lookahead_repeat": a.lookahead_repeat,
+        "lookahead_greedy_only": a.lookahead_greedy_only,
+    }
+    return TD0Model(ctx.value, **deep, **common)
 
 
 def build_qlearning(ctx: LearnerContext) -> QLearning:

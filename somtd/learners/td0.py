@@ -202,11 +202,14 @@ class TD0Model(LearnerBase):
         model_reward: bool = True,
         bootstrap_truncated: bool = True,
         lookahead_depth: int = 1,
+        lookahead_repeat: int = 1,
+        lookahead_greedy_only: bool = False,
     ) -> None:
         """Learner of ``value`` with per-agent ``gamma``, ``epsilon`` and ``seeds`` [A].
 
         ``model_reward``: the look-ahead adds r(s, a) (eq. 6); ``bootstrap_truncated``: bootstrap from V(s')
-        at truncation; ``lookahead_depth`` > 1: act on the model's tree of that many steps
+        at truncation; ``lookahead_depth`` > 1: act on the model's tree of that many steps, each edge held
+        ``lookahead_repeat`` steps, in greedy acts only with ``lookahead_greedy_only``
         (``somtd.learners.lookahead``; the env needs ``model_states``).
         """
         self.value = value
@@ -216,6 +219,8 @@ class TD0Model(LearnerBase):
         self.model_reward = model_reward
         self.bootstrap_truncated = bootstrap_truncated
         self.lookahead_depth = int(lookahead_depth)
+        self.lookahead_repeat = int(lookahead_repeat)
+        self.lookahead_greedy_only = bool(lookahead_greedy_only)
         # Feature reuse (soft SOM without refinement, ``SomValueMap.reusable_features``): the last training
         # act's chosen successors [A, E, D], the soft features [A, E*K, N] and values [A, E*K] of all its
         # successors and the actions [A, E], then the last
@@ -259,8 +264,9 @@ class TD0Model(LearnerBase):
         ``lookahead_depth`` > 1 the scores are the tree's ``Q_d`` (``lookahead.tree_scores``, no feature reuse).
         """
         self._succ = None
-        if self.lookahead_depth > 1:
-            q, valid = tree.tree_scores(self, env, state, self.lookahead_depth)  # [A, E, K], [A, E, K]
+        deep = self.lookahead_depth > 1 or self.lookahead_repeat > 1
+        if deep and (greedy or not self.lookahead_greedy_only):
+            q, valid = tree.tree_scores(self, env, state, self.lookahead_depth, self.lookahead_repeat)  # [A, E, K] x2
             return epsilon_greedy(q, valid, self.epsilon, self.seeds, step, greedy, self.eval_ties)  # [A, E]
         pred = env.model(state)
         a, e, k, d = pred.next_obs.shape  # A, E, K, D

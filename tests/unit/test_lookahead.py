@@ -259,3 +259,83 @@ def test_an_env_without_model_states_is_refused_at_build(tmp_path, capsys):
     with pytest.raises(EnvProtocolError, match="model_states"):
         env.model_states(None)
     lookahead.check_env(env, 1)  # depth 1 needs nothing more
+
+
+def _oracle_held(env, learner, s: torch.Tensor, depth: int, hold: int) -> torch.Tensor:
+    """Q [A, K] of states ``s`` [A, n] with every edge holding its action ``hold`` steps, by plain loops."""
+    gamma = learner.gamma  # [A]
+    out = []
+    for k in range(env.num_actions):
+        act = torch.full(s.shape[:1], k, dtype=torch.int64)  # [A]
+        g, alive, disc, cur = torch.zeros(s.shape[0]), torch.ones(s.shape[0], dtype=torch.bool), 1.0, s
+        for _ in range(hold):
+            pred = env.model(env.state_at(cur.unsqueeze(1)))
+            g = g + torch.where(alive, disc * pred.reward[:, 0, k], torch.zeros(()))  # [A]
+            alive = alive & ~pred.terminated[:, 0, k]  # [A]
+            disc = disc * gamma  # [A]
+            last_obs = pred.next_obs[:, :, k].contiguous()  # [A, 1, D]
+            cur = env.successor(cur, act)  # [A, n]
+        if depth == 1:
+            cont = learner.value.value(last_obs)[:, 0]  # [A]
+        else:
+            child = _oracle_held(env, learner, cur, depth - 1, hold)  # [A, K']
+            child_valid = env.model(env.state_at(cur.unsqueeze(1))).valid[:, 0]  # [A, K']
+            cont = torch.where(child_valid, child, torch.tensor(-torch.inf)).amax(dim=-1)  # [A]
+        out.append(g + torch.where(alive, disc * cont, torch.zeros(())))  # [A]
+    return torch.stack(out, dim=-1)  # [A, K]
+
+
+@pytest.mark.parametrize(("config", "kind"), [(CARTPOLE, "cartpole"), (MOUNTAINCAR, "mountaincar")])
+@pytest.mark.parametrize(("depth", "hold"), [(1, 3), (2, 2), (2, 4)])
+def test_held_actions_are_the_recursive_look_ahead(config, kind, depth, hold):
+    sets = ["agents=3", f"agent.lookahead_depth={depth}", f"agent.lookahead_repeat={hold}", "agent.gamma=0.9"]
+    pop = _population(config, *sets)
+    env, learner = pop.env, pop.learner
+    s = _edge_states(kind)  # [A, E, n]
+    q, _ = lookahead.tree_scores(learner, env, env.state_at(s), depth, hold)  # [A, E, K]
+    for e in range(3):
+        torch.testing.assert_close(q[:, e], _oracle_held(env, learner, s[:, e], depth, hold), rtol=1e-5, atol=1e-4)
+    if depth == 1:  # a hold of h is not the h-level tree
+        deep, _ = lookahead.tree_scores(learner, env, env.state_at(s), hold)  # [A, E, K]
+        assert not torch.allclose(q, deep)
+
+
+def test_a_hold_of_one_is_the_plain_tree():
+    pop = _population(CARTPOLE, "agents=2", "agent.lookahead_depth=3")
+    s = _edge_states("cartpole")[:2]  # [A, E, n]
+    plain, _ = lookahead.tree_scores(pop.learner, pop.env, pop.env.state_at(s), 3)
+    assert torch.equal(lookahead.tree_scores(pop.learner, pop.env, pop.env.state_at(s), 3, 1)[0], plain)
+
+
+def test_greedy_only_trains_the_one_step_learner():
+    # training acts keep the one-step act (feature reuse included): the same episodes and values as depth 1;
+    # the greedy acts use the tree
+    base = ["agents=2", "steps=1200", "agent.epsilon=0.1"]
+    cfg = load_config(CARTPOLE, [*SMALL, *base])
+    pop1, rows1 = _train(solo_configs(cfg))
+    sets = ["agent.lookahead_depth=2", "agent.lookahead_repeat=3", "agent.lookahead_greedy_only=true"]
+    cfg_g = load_config(CARTPOLE, [*SMALL, *base, *sets])
+    pop_g, rows_g = _train(solo_configs(cfg_g))
+    assert rows_g == rows1 and torch.equal(pop_g.value.v, pop1.value.v)
+    state = pop_g.env.state_at(_edge_states("cartpole")[:2])  # [A, E] with the trained values
+    q, valid = lookahead.tree_scores(pop_g.learner, pop_g.env, state, 2, 3)  # [A, E, K]
+    want = epsilon_greedy(q, valid, pop_g.learner.epsilon, pop_g.learner.seeds, 0, True)  # [A, E]
+    assert torch.equal(pop_g.learner.act(pop_g.env, state, None, 0, greedy=True), want)
+
+
+@pytest.mark.parametrize(
+    ("sets", "key"),
+    [
+        (("agent.lookahead_repeat=0",), "agent.lookahead_repeat"),
+        (("agent.lookahead_repeat=17",), "agent.lookahead_repeat"),
+        (("agent.lookahead_repeat=2", "agent.learner=qlearning"), "agent.lookahead_repeat"),
+        (("agent.lookahead_greedy_only=true",), "agent.lookahead_greedy_only"),
+    ],
+)
+def test_bad_holds_are_one_line_errors(tmp_path, capsys, sets, key):
+    argv = ["--config", CARTPOLE, "--logdir", str(tmp_path), "--quiet"]
+    for x in sets:
+        argv += ["--set", x]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"somtd-train: error: {key}: "), err
