@@ -363,7 +363,7 @@ def test_dump_holds_only_what_the_run_reads():
     user = config_to_dict(load_config(None, ["env.name=tests.my_env:Corridor"]))
     assert set(user["env"]) == {"name", "num_envs", "max_steps"} and user["env"]["max_steps"] is None
     flat = flatten(kh)
-    assert len(flat) < 83 and not any(k.startswith("env.gridworld") for k in flat)
+    assert len(flat) < 85 and not any(k.startswith("env.gridworld") for k in flat)  # 83 with lookahead_*
 
 
 def test_one_key_per_setting_forward_reward():
