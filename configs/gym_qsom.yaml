@@ -8,10 +8,10 @@
 # better on Acrobot (-113 vs -212), level on MountainCar and worse on CartPole (271 vs 362; r3qA), so Q-learning.
 # Round 4 (native envs, seeds 2-13; r4qA-r4qE): value_init 50 helps CartPole (eval means 434 vs 386 on seeds 2-5,
 # 419 vs 262 on 6-13) but hurts MountainCar (-146 vs -115) and Acrobot (-219 vs -180), so value_init stays 0.
-# Round 5 (native envs, seeds 50-69; r5qA-r5qF): epsilon schedules (agent.epsilon_final/_decay_steps) do not
+# Round 5 (native envs, seeds 50-69; r5qA-r5qI): epsilon schedules (agent.epsilon_final/_decay_steps) do not
 # beat the constant 0.1 on all three: 0.1 -> 0.05 over 50k is level (seeds 50-69: CartPole 320 vs 311, Acrobot
-# -231 vs -240, MountainCar -125 vs -121), a start of 1.0 or 0.3 hurts CartPole, Sarsa(lambda) helps Acrobot
-# only, so epsilon stays constant.
+# -231 vs -240, MountainCar -125 vs -121), a start of 1.0 or 0.3 hurts CartPole (CleanRL's 1.0 -> 0.05 over 50k:
+# 134 vs 401 on seeds 50-53), Sarsa(lambda) with a schedule helps Acrobot only, so epsilon stays constant.
 seed: 0
 episodes: 0            # no episode limit: the step budget ends training
 steps: 100000          # env steps per agent, its E envs together
