@@ -10,7 +10,8 @@
 # -124.8 against -123.5 on 64-79); soft_width 0.6 with eta2 1.0 is the step (r5mcC, seeds 48-55: -111.4 at
 # depth 2 against -116.3 to -134.5 for soft_width 0.6/1.0 x eta2 0.6/1.0), and with it depth 2 edges depth 1
 # (r5mcD, seeds 56-71: -114.7 against -115.0, eta2 0.8 -120.5 / -123.3; r5mcE, seeds 40-55: -114.1, 7/16 at
-# >= -110, against -117.5, 3/16; soft_width 0.5 -117.8 / -119.3). On seeds 48-71, where both ran, this config
+# >= -110, against -117.5, 3/16; soft_width 0.5 -117.8 / -119.3, 0.7 at depth 2
+# -116.8, r5mcF). On seeds 48-71, where both ran, this config
 # averages -113.6 (11/24 >= -110, better on 17 seeds) against mountaincar_td0.yaml's -123.3 (6/24); its own
 # depth 1 -115.2 (8/24): most of the gain is the retuned readout, less the look-ahead (1.6x the CPU per step).
 seed: 0
