@@ -1,6 +1,6 @@
 # CartPole (native, Gymnasium's CartPole-v1) by SOM TD(0) with the env's exact model and the paper's one-step
 # look-ahead (agent.lookahead_depth 1): the "SOM TD(0) with the model" row of docs/results/control.md.
-# cartpole.yaml ships the same learner acting on a 4-step look-ahead (round 5); these are the settings
+# cartpole.yaml ships the same learner acting on a held-action look-ahead (round 5); these are the settings
 # cartpole.yaml had until then (round 2), unchanged.
 # Run: somtd-train --config cartpole_td0.yaml      (results: docs/results/control.md; tuning: docs/control.md)
 # Tuned on seeds 0-17 (somtd-sweep --objective eval_return100; sweeps in docs/results/control_tuning.json): a
