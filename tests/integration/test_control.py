@@ -77,16 +77,15 @@ def _eval_means(pop) -> list[float]:
 
 @pytest.mark.slow
 def test_cartpole_som_td0_balances():
-    """configs/cartpole.yaml (4-step look-ahead), its full 50,000 steps, 3 agents, 10 greedy episodes each.
+    """configs/cartpole.yaml (held-action look-ahead), 5,000 steps (a tenth of its budget), 3 agents, 5 episodes.
 
-    Measured (2026-12-15, this test's setting): greedy means 500.0, 500.0, 451.3 (mean 483.8; 26 s CPU). The
-    same with the one-step look-ahead (cartpole_td0.yaml): 387.5, 490.4, 394.5 (mean 424.1), which this test
-    rejects; at 20,000 steps the look-ahead is still bimodal here (146.6, 500.0, 150.4), hence the full budget.
-    Held out (seeds 1000-1019): 14/20 at >= 475, median 492.4 (docs/results/control_raw.json).
+    Measured (2026-12-15, this test's setting, depth 4 x repeat 4): greedy means 500.0, 500.0, 500.0 (15 s). The
+    one-step learner (cartpole_td0.yaml) in the same setting: 500.0, 296.4, 175.0, which this test rejects.
+    Held out after 50,000 steps (seeds 1000-1019): 20/20 at >= 475, median 499.8 (docs/results/control_raw.json).
     """
-    pop, _ = _train("cartpole.yaml", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    pop, _ = _train("cartpole.yaml", "steps=5000", "agents=3", "logging.eval_episodes=5", base=LEARN)
     means = _eval_means(pop)
-    assert sum(means) / 3 > 470 and sum(m >= 499 for m in means) >= 2
+    assert min(means) >= 499
 
 
 @pytest.mark.slow
