@@ -86,6 +86,7 @@ CAPABILITIES: tuple[str, ...] = (
     "set_state",
     "model",
     "model_states",
+    "model_step",
     "state_index",
 )
 """Optional capabilities: ``EnvBase`` has a default for each; ``supports(name)`` tells whether an env provides
@@ -218,6 +219,17 @@ class EnvBase(abc.ABC):
         ``EnvProtocolError`` (the env cannot hand out its predicted states).
         """
         raise EnvProtocolError(f"{self.describe()} has no model_states(state)")
+
+    def model_step(self, state: Any, actions: torch.Tensor) -> tuple[ModelPrediction, Any]:
+        """The successor of each env under its own action ``actions`` [A, M] long, without changing ``state``.
+
+        Returns (prediction, successor state): the prediction has K = 1 ([A, M, 1(, D)]: ``next_obs``,
+        ``reward``, ``terminated`` of that action, ``valid`` the action's validity), the state is [A, M] of the
+        env's own type (no reset, each env's clock ``t`` kept). The same floats as ``model``'s column and
+        ``model_states``' row for that action, at the cost of one successor per env instead of K (what a held
+        look-ahead, ``agent.lookahead_repeat``, needs). The default raises ``EnvProtocolError``.
+        """
+        raise EnvProtocolError(f"{self.describe()} has no model_step(state, actions)")
 
     def state_index(self, obs: torch.Tensor) -> torch.Tensor:
         """Discretise observations [..., D] to state indices [...] long in [0, S).

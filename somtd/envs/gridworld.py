@@ -418,6 +418,21 @@ class GridWorld(EnvBase):
         nxt = self._next[state.cell]  # [A, E, K]
         return GridState(cell=nxt.reshape(a, e * k), t=state.t.repeat_interleave(k, dim=1))  # [A, E*K] each
 
+    def model_step(self, state: GridState, actions: torch.Tensor) -> tuple[ModelPrediction, GridState]:
+        """The successor of each env under its own action ``actions`` [A, E] long: ([A, E, 1(, D)], state [A, E]).
+
+        ``model``'s column and ``model_states``' row for that action; no reset, each env's ``t`` kept.
+        """
+        act = actions.unsqueeze(-1)  # [A, E, 1]
+        nxt = self._next[state.cell].gather(-1, act)  # [A, E, 1]
+        pred = ModelPrediction(
+            next_obs=self._obs[nxt],  # [A, E, 1, D]
+            reward=torch.full(nxt.shape, -1.0, dtype=torch.float32, device=self.device),  # [A, E, 1]
+            terminated=nxt == self.goal_index,  # [A, E, 1]
+            valid=self._valid[state.cell].gather(-1, act),  # [A, E, 1]
+        )
+        return pred, GridState(cell=nxt.squeeze(-1), t=state.t)  # [A, E] each
+
     def valid_actions_obs(self, obs: torch.Tensor) -> torch.Tensor:
         """A(s) masks [..., K] bool of the cells that observations [..., D] show."""
         return self.cell_valid(self.state_index(obs))  # [..., K]

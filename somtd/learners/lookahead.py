@@ -21,7 +21,9 @@ depth d sees d * h steps at the cost of d levels: the edge's reward is the disco
 after a terminal step), its successor the state after h steps and the backup discounts by gamma^h. The hold
 follows the row of the held action through each step's ``model_states`` (``_rows``: the env's state must be a
 dataclass of [A, E, ...] tensors, as the classic envs' and the gridworld's are); which actions are valid is
-decided at the hold's first step.
+decided at the hold's first step. An env with ``model_step`` (``EnvBase.model_step``: the classic envs, the
+gridworld) integrates each hold step j >= 1 once per row, under the row's held action, instead of K times in
+``model`` and K more in ``model_states`` (the same floats, one integration in 2K).
 """
 
 from __future__ import annotations
@@ -80,16 +82,26 @@ def held(
     rows = torch.arange(m * k, device=g.device)  # [M*K]: row m*K + k holds action k
     keep = rows * k + rows % k  # [M*K]: its child under the same action k in the next expansion
     st = env.model_states(state) if repeat > 1 or successors else None  # [A, M*K] envs
+    step = env.supports("model_step")  # one successor per row instead of K, then the held one's pick
+    acts = (rows % k).view(1, -1).expand(a, -1) if step else None  # [A, M*K]: the held action of each row
     for j in range(1, repeat):
-        p = env.model(st)  # [A, M*K, K(, D)]
-        r = p.reward.reshape(a, m * k * k).index_select(1, keep).view(a, m, k)  # [A, M, K]
-        t = p.terminated.reshape(a, m * k * k).index_select(1, keep).view(a, m, k)  # [A, M, K]
-        obs = p.next_obs.reshape(a, m * k * k, -1).index_select(1, keep).view(a, m, k, -1)  # [A, M, K, D]
+        if step:
+            p, st_next = env.model_step(st, acts)  # [A, M*K, 1(, D)], [A, M*K] envs
+            r = p.reward.reshape(a, m, k)  # [A, M, K]
+            t = p.terminated.reshape(a, m, k)  # [A, M, K]
+            obs = p.next_obs.reshape(a, m, k, -1)  # [A, M, K, D]
+        else:
+            p = env.model(st)  # [A, M*K, K(, D)]
+            r = p.reward.reshape(a, m * k * k).index_select(1, keep).view(a, m, k)  # [A, M, K]
+            t = p.terminated.reshape(a, m * k * k).index_select(1, keep).view(a, m, k)  # [A, M, K]
+            obs = p.next_obs.reshape(a, m * k * k, -1).index_select(1, keep).view(a, m, k, -1)  # [A, M, K, D]
         if model_reward:
             g = g + torch.where(alive, disc * r, torch.zeros_like(r))  # [A, M, K]
         alive = alive & ~t  # [A, M, K]
         disc = disc * gamma.view(-1, 1, 1)  # [A, 1, 1]
-        if j < repeat - 1 or successors:
+        if step:
+            st = st_next  # [A, M*K] envs
+        elif j < repeat - 1 or successors:
             st = _rows(env.model_states(st), keep)  # [A, M*K] envs
     edge = ModelPrediction(next_obs=obs, reward=g, terminated=~alive, valid=pred.valid)
     return edge, st if successors else None, disc

@@ -25,6 +25,7 @@ from somtd.run.loop import initial_loop_state, train_steps
 ROOT = Path(__file__).resolve().parents[2]
 CARTPOLE = str(ROOT / "configs" / "cartpole_td0.yaml")  # the one-step settings (cartpole.yaml: depth 4)
 MOUNTAINCAR = str(ROOT / "configs" / "mountaincar.yaml")
+ACROBOT = str(ROOT / "configs" / "acrobot_td0.yaml")
 GRID = str(ROOT / "configs" / "gridworld.yaml")
 SMALL = ["pretrain.sample=300", "pretrain.epochs=3", "logging.tensorboard=false", "logging.eval_episodes=0"]
 SMALL += ["logging.eval_every=0", "logging.image_every=0", "env.num_envs=4"]
@@ -339,3 +340,80 @@ def test_bad_holds_are_one_line_errors(tmp_path, capsys, sets, key):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"somtd-train: error: {key}: "), err
+
+
+def _acrobot_edge_states() -> torch.Tensor:
+    """[A=3, E=3, 4] Acrobot states swinging up to its goal line (-cos t1 - cos(t1 + t2) > 1): some holds end there."""
+    g = torch.Generator().manual_seed(5)
+    base = torch.tensor([[1.9, 0.1, 1.5, 1.5], [1.2, 0.3, 2.0, 2.5], [0.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    noise = (torch.rand((3, 3, 4), generator=g, dtype=torch.float64) - 0.5) * 0.4  # [A, E, n]
+    return base.view(1, 3, 4) + noise  # [A, E, n]
+
+
+@pytest.mark.parametrize(("cls", "edge"), [(CartPole, "cartpole"), (MountainCar, "mountaincar"), (Acrobot, None)])
+def test_model_step_is_the_models_column_and_model_states_row(cls, edge):
+    env = cls(3, 3, None, torch.arange(3))
+    assert env.supports("model_step")
+    s = _edge_states(edge) if edge else _acrobot_edge_states()  # [A, E, n]
+    level = env.state_at(s, torch.full((3, 3), 7))
+    g = torch.Generator().manual_seed(11)
+    ends = []
+    for _ in range(4):
+        acts = torch.randint(0, env.num_actions, (3, level.t.shape[1]), generator=g)  # [A, M]
+        before = level.s.clone()  # [A, M, n]
+        pred, succ = env.model_step(level, acts)
+        full, states = env.model(level), env.model_states(level)
+        col = acts.unsqueeze(-1)  # [A, M, 1]
+        assert torch.equal(pred.next_obs, full.next_obs.gather(2, col.unsqueeze(-1).expand(-1, -1, 1, env.obs_dim)))
+        assert torch.equal(pred.reward, full.reward.gather(2, col))
+        assert torch.equal(pred.terminated, full.terminated.gather(2, col))
+        assert torch.equal(pred.valid, full.valid.gather(2, col))
+        rows = torch.arange(acts.shape[1]) * env.num_actions + acts  # [A, M]: row m*K + a of model_states
+        assert torch.equal(succ.s, states.s.gather(1, rows.unsqueeze(-1).expand(-1, -1, env.state_dim)))
+        assert torch.equal(succ.t, level.t) and torch.equal(succ.episode, level.episode)  # clock kept, no reset
+        assert torch.equal(level.s, before)  # the state itself is untouched
+        ends.append(pred.terminated.reshape(-1))  # [A*M]
+        level = env.model_states(level)  # wider levels, as the tree feeds them back
+    ends = torch.cat(ends)  # [sum A*M]
+    assert ends.any() and not ends.all()  # the edge states reach terminal successors, and not only those
+
+
+def test_gridworld_model_step():
+    cfg = load_config(GRID, ["agents=2", "env.num_envs=3", *TINY_GRID[:1]])
+    pop = build_population(solo_configs(cfg))
+    env = pop.env
+    state, _ = env.reset()
+    for _ in range(3):
+        acts = torch.arange(3).view(1, 3).expand(2, 3) % env.num_actions  # [A, E]
+        pred, succ = env.model_step(state, acts)
+        full = env.model(state)
+        col = acts.unsqueeze(-1)  # [A, E, 1]
+        assert torch.equal(pred.next_obs, full.next_obs.gather(2, col.unsqueeze(-1).expand(-1, -1, 1, env.obs_dim)))
+        assert torch.equal(pred.terminated, full.terminated.gather(2, col))
+        assert torch.equal(pred.valid, full.valid.gather(2, col))
+        rows = torch.arange(3) * env.num_actions + acts  # [A, E]
+        assert torch.equal(succ.cell, env.model_states(state).cell.gather(1, rows))
+        state = succ
+
+
+@pytest.mark.parametrize(("config", "edge"), [(CARTPOLE, "cartpole"), (MOUNTAINCAR, "mountaincar"), (ACROBOT, None)])
+@pytest.mark.parametrize(("depth", "hold"), [(1, 4), (2, 3), (4, 4)])
+def test_held_tree_with_model_step_equals_the_k_successor_path(monkeypatch, config, edge, depth, hold):
+    sets = ["agents=3", f"agent.lookahead_depth={depth}", f"agent.lookahead_repeat={hold}", "agent.gamma=0.9"]
+    pop = _population(config, *sets)
+    env, learner = pop.env, pop.learner
+    s = _edge_states(edge) if edge else _acrobot_edge_states()  # [A, E, n]
+    state = env.state_at(s)
+    calls = []
+    real = type(env).model_step
+    monkeypatch.setattr(type(env), "model_step", lambda self, *a: calls.append(1) or real(self, *a))
+    q, valid = lookahead.tree_scores(learner, env, state, depth, hold)  # [A, E, K]
+    assert calls  # the tree took the one-successor path
+    monkeypatch.setattr(type(env), "_capabilities", env._capabilities - {"model_step"})
+    assert not env.supports("model_step")
+    calls.clear()
+    q_old, valid_old = lookahead.tree_scores(learner, env, state, depth, hold)  # [A, E, K]
+    assert not calls
+    assert torch.equal(q, q_old) and torch.equal(valid, valid_old)  # bit for bit
+    edge_pred, _, _ = lookahead.held(env, state, hold, learner.gamma, learner.model_reward)
+    assert edge_pred.terminated.any() and not edge_pred.terminated.all()  # holds cut by terminal successors

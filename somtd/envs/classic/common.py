@@ -323,6 +323,25 @@ class ClassicControlEnv(EnvBase):
         episode = state.episode.repeat_interleave(k_n, dim=1)  # [A, E*K]
         return ClassicState(s=s.movedim(0, -1), t=t, episode=episode)  # s [A, E*K, n], component-major
 
+    def model_step(self, state: ClassicState, actions: torch.Tensor) -> tuple[ModelPrediction, ClassicState]:
+        """The successor of each env under its own action ``actions`` [A, E] long: ([A, E, 1(, D)], state [A, E]).
+
+        The same ``_dynamics`` arithmetic as ``model_states`` (elementwise, so the same floats as its row for
+        that action and as ``model``'s column), one successor per env; no reset, clock and episode kept.
+        """
+        a_n, e_n = state.s.shape[:-1]
+        nxt = self._dynamics(state.s.unbind(-1), actions)  # n x [A, E]
+        terminated = self._terminal(nxt)  # [A, E]
+        packed = torch.stack(nxt, dim=0)  # [n, A, E]
+        next_obs = self._scaled_cm(self._raw_cm(nxt, packed))  # [A, E, D]
+        pred = ModelPrediction(
+            next_obs=next_obs.view(a_n, e_n, 1, self.obs_dim),  # [A, E, 1, D]
+            reward=self._reward(terminated).view(a_n, e_n, 1),  # [A, E, 1]
+            terminated=terminated.view(a_n, e_n, 1),  # [A, E, 1]
+            valid=torch.ones((a_n, e_n, 1), dtype=torch.bool, device=self.device),  # [A, E, 1]
+        )
+        return pred, ClassicState(s=packed.movedim(0, -1), t=state.t, episode=state.episode)  # s [A, E, n]
+
     def observe(self, state: ClassicState) -> torch.Tensor:
         """Agent observations [A, E, D] float32 in [0, 1] of a state."""
         return self._observe_s(state.s)  # [A, E, D]
