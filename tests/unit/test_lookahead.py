@@ -17,6 +17,7 @@ from somtd.cli.train import main
 from somtd.config import load_config
 from somtd.envs.base import EnvProtocolError
 from somtd.envs.classic import Acrobot, CartPole, MountainCar
+from somtd.envs.classic.common import ClassicControlEnv
 from somtd.learners import lookahead
 from somtd.learners.td0 import epsilon_greedy
 from somtd.population import build_population, group_key, solo_configs
@@ -417,3 +418,19 @@ def test_held_tree_with_model_step_equals_the_k_successor_path(monkeypatch, conf
     assert torch.equal(q, q_old) and torch.equal(valid, valid_old)  # bit for bit
     edge_pred, _, _ = lookahead.held(env, state, hold, learner.gamma, learner.model_reward)
     assert edge_pred.terminated.any() and not edge_pred.terminated.all()  # holds cut by terminal successors
+
+
+def test_cartpole_fused_model_step_is_the_torch_path_on_wide_states():
+    env = CartPole(2, 6, None, torch.arange(2))
+    g = torch.Generator().manual_seed(4)
+    s = (torch.rand((2, 6, 4), generator=g, dtype=torch.float64) - 0.5) * torch.tensor([5.0, 6.0, 0.45, 7.0])
+    level = env.state_at(s)
+    for _ in range(4):
+        acts = torch.randint(0, 2, level.t.shape, generator=g)  # [A, M]
+        fused, succ = env.model_step(level, acts)  # the numba pass
+        torch_pred, torch_succ = ClassicControlEnv.model_step(env, level, acts)  # the torch integrator
+        for f in ("next_obs", "reward", "terminated", "valid"):
+            assert torch.equal(getattr(fused, f), getattr(torch_pred, f)), f
+        assert torch.equal(succ.s, torch_succ.s)
+        assert fused.terminated.any() and not fused.terminated.all()
+        level = env.model_states(level)

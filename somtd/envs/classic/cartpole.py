@@ -194,6 +194,42 @@ class CartPole(ClassicControlEnv):
             valid=torch.ones((a_n, e_n, 2), dtype=torch.bool),  # [A, E, K]
         )
 
+    def model_step(self, state: ClassicState, actions: torch.Tensor) -> tuple[ModelPrediction, ClassicState]:
+        """``ClassicControlEnv.model_step``; on CPU one fused pass (``kernels.cartpole_model_step``), the same floats.
+
+        ``cos``/``sin`` come from torch on the same ``theta`` view the torch path takes them of.
+        """
+        if self.device.type != "cpu" or actions.dtype not in (torch.int64, torch.int32) or self.state_dim != 4:
+            return super().model_step(state, actions)
+        a_n, e_n = state.s.shape[:-1]
+        n = a_n * e_n  # A*E
+        theta = state.s.unbind(-1)[2]  # [A, E]
+        cos_t, sin_t = torch.cos(theta).reshape(-1), torch.sin(theta).reshape(-1)  # [A*E] each
+        obs_low, obs_inv_span = self._kernel_arrays()[3:]
+        s_new = np.empty((4, n))  # [n, A*E]
+        next_obs = np.empty((n, 4), dtype=np.float32)  # [A*E, D]
+        term = np.empty(n, dtype=np.bool_)  # [A*E]
+        kernels.cartpole_model_step(
+            state.s.movedim(-1, 0).reshape(4, -1).numpy(),
+            cos_t.numpy(),
+            sin_t.numpy(),
+            actions.to(torch.int64).reshape(-1).contiguous().numpy(),
+            _KERNEL_CONSTS,
+            obs_low,
+            obs_inv_span,
+            s_new,
+            next_obs,
+            term,
+        )
+        pred = ModelPrediction(
+            next_obs=torch.from_numpy(next_obs).view(a_n, e_n, 1, 4),  # [A, E, 1, D]
+            reward=torch.ones((a_n, e_n, 1), dtype=torch.float32),  # [A, E, 1]
+            terminated=torch.from_numpy(term).view(a_n, e_n, 1),  # [A, E, 1]
+            valid=torch.ones((a_n, e_n, 1), dtype=torch.bool),  # [A, E, 1]
+        )
+        s_t = torch.from_numpy(s_new).view(4, a_n, e_n).movedim(0, -1)  # [A, E, n], component-major
+        return pred, ClassicState(s=s_t, t=state.t, episode=state.episode)
+
     def _terminal(self, s: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """Cart off the track or pole past 12 degrees: [...] bool."""
         return (s[0].abs() > X_THRESHOLD).logical_or_(s[2].abs() > THETA_THRESHOLD)  # [...]

@@ -167,3 +167,30 @@ def cartpole_model(s, cos_t, sin_t, consts, obs_low, obs_inv_span, next_obs, ter
             terminated[i, k] = term
             for d in range(4):
                 next_obs[i, k, d] = _scaled(nxt[d], obs_low[d], obs_inv_span[d])
+
+
+@njit(cache=True, nogil=True)
+def cartpole_model_step(s, cos_t, sin_t, actions, consts, obs_low, obs_inv_span, s_new, next_obs, terminated):
+    """The successor of each of N envs under its own action: ``s_new`` [4, N], ``next_obs`` [N, 4], ``terminated`` [N].
+
+    ``cartpole_model``'s arithmetic for the one action ``actions[i]`` (0 push left, 1 right); no reset.
+    """
+    force_mag, pml, total_mass, masspole, length, gravity, tau, x_thr, th_thr = _unpack9(consts)
+    n = s.shape[1]
+    for i in range(n):
+        x = s[0, i]
+        x_dot = s[1, i]
+        theta = s[2, i]
+        theta_dot = s[3, i]
+        c = cos_t[i]
+        sn = sin_t[i]
+        denom = (-(((c * c) * masspole) / total_mass) + 4.0 / 3.0) * length
+        force = force_mag if actions[i] == 1 else -force_mag
+        temp = ((theta_dot * theta_dot) * pml * sn + force) / total_mass
+        thetaacc = (sn * gravity - c * temp) / denom
+        xacc = -(((thetaacc * pml) * c) / total_mass) + temp
+        nxt = (x + tau * x_dot, x_dot + tau * xacc, theta + tau * theta_dot, theta_dot + tau * thetaacc)
+        terminated[i] = abs(nxt[0]) > x_thr or abs(nxt[2]) > th_thr
+        for d in range(4):
+            s_new[d, i] = nxt[d]
+            next_obs[i, d] = _scaled(nxt[d], obs_low[d], obs_inv_span[d])
