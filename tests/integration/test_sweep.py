@@ -325,6 +325,7 @@ def test_ctrl_c_writes_what_finished_and_exits_130(base_yaml: Path, tmp_path: Pa
 
     argv = ["--config", str(base_yaml), "--grid", "agent.som.rows=3,4", "--grid", "online.sigma=0.5,1"]
     argv += ["--seeds", "2", "--logdir", str(tmp_path), "--run-name", "c", "--quiet"]
+    before = signal.getsignal(signal.SIGINT)  # default_int_handler, or SIG_IGN when started in the background
     rc = main(argv, _inject=ctrl_c_on_second_population)
     assert rc == 130
     assert built == [4, 4]
@@ -334,7 +335,7 @@ def test_ctrl_c_writes_what_finished_and_exits_130(base_yaml: Path, tmp_path: Pa
     eps = read_csv(tmp_path / "c" / "episodes.csv")
     assert {e["member"] for e in eps} == {"0", "1", "2", "3"}
     assert (tmp_path / "c" / "best.yaml").is_file()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is before  # restored to what it was
 
 
 def test_null_objective_scores_worst_not_missing():
