@@ -136,7 +136,9 @@ def method_config(
         return "gym_qsom.yaml", [f"env.name={env}", f"steps={steps}", *common]
     steps = 200 if quick else spec["steps"]
     extra = ["agent.learner=random"] if method == "random" else []
-    return td0_config(task) if method == "som_td0" else f"{task}.yaml", [*extra, f"steps={steps}", *common]
+    # the random policy runs the one-step config: a shipped look-ahead (agent.lookahead_*) needs td0_model
+    one_step = method in ("som_td0", "random")
+    return td0_config(task) if one_step else f"{task}.yaml", [*extra, f"steps={steps}", *common]
 
 
 def binned_curve(rets: list[float], ends: list[int], budget: int) -> list[float | None]:
