@@ -53,6 +53,14 @@ def _scaled(v, low, inv_span):
     return np.float32(y)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _accelerations(theta_dot, c, sn, force, denom, pml, total_mass, gravity):
+    """CartPole's (thetaacc, xacc) under ``force``: Gymnasium's expressions in their order (every kernel's)."""
+    temp = ((theta_dot * theta_dot) * pml * sn + force) / total_mass
+    thetaacc = (sn * gravity - c * temp) / denom
+    return thetaacc, -(((thetaacc * pml) * c) / total_mass) + temp
+
+
 @njit(cache=True, nogil=True)
 def cartpole_step(
     s,
@@ -99,10 +107,8 @@ def cartpole_step(
         force = force_mag if actions[i] == 1 else -force_mag
         c = cos_t[i]
         sn = sin_t[i]
-        temp = ((theta_dot * theta_dot) * pml * sn + force) / total_mass
         denom = (-(((c * c) * masspole) / total_mass) + 4.0 / 3.0) * length
-        thetaacc = (sn * gravity - c * temp) / denom
-        xacc = -(((thetaacc * pml) * c) / total_mass) + temp
+        thetaacc, xacc = _accelerations(theta_dot, c, sn, force, denom, pml, total_mass, gravity)
         nxt0 = x + tau * x_dot
         nxt1 = x_dot + tau * xacc
         nxt2 = theta + tau * theta_dot
@@ -160,9 +166,7 @@ def cartpole_model(s, cos_t, sin_t, consts, obs_low, obs_inv_span, next_obs, ter
         term = abs(nxt0) > x_thr or abs(nxt2) > th_thr
         for k in range(2):
             force = force_mag if k == 1 else -force_mag
-            temp = ((theta_dot * theta_dot) * pml * sn + force) / total_mass
-            thetaacc = (sn * gravity - c * temp) / denom
-            xacc = -(((thetaacc * pml) * c) / total_mass) + temp
+            thetaacc, xacc = _accelerations(theta_dot, c, sn, force, denom, pml, total_mass, gravity)
             nxt = (nxt0, x_dot + tau * xacc, nxt2, theta_dot + tau * thetaacc)
             terminated[i, k] = term
             for d in range(4):
@@ -186,9 +190,7 @@ def cartpole_model_step(s, cos_t, sin_t, actions, consts, obs_low, obs_inv_span,
         sn = sin_t[i]
         denom = (-(((c * c) * masspole) / total_mass) + 4.0 / 3.0) * length
         force = force_mag if actions[i] == 1 else -force_mag
-        temp = ((theta_dot * theta_dot) * pml * sn + force) / total_mass
-        thetaacc = (sn * gravity - c * temp) / denom
-        xacc = -(((thetaacc * pml) * c) / total_mass) + temp
+        thetaacc, xacc = _accelerations(theta_dot, c, sn, force, denom, pml, total_mass, gravity)
         nxt = (x + tau * x_dot, x_dot + tau * xacc, theta + tau * theta_dot, theta_dot + tau * thetaacc)
         terminated[i] = abs(nxt[0]) > x_thr or abs(nxt[2]) > th_thr
         for d in range(4):
