@@ -30,6 +30,7 @@ only that everything runs.
     .venv/bin/python scripts/reproduce_control.py                  # the real run, ~10 minutes on 2 cores
     .venv/bin/python scripts/reproduce_control.py --tasks cartpole --methods som_td0
     .venv/bin/python scripts/reproduce_control.py --tables-only
+    .venv/bin/python scripts/reproduce_control.py --merge docs/results /tmp/mine --note "..."   # notes kept
     .venv/bin/python scripts/reproduce_control.py --quick
 """
 
@@ -44,6 +45,7 @@ import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -460,6 +462,25 @@ def plot(raw: dict[str, Any], task: str, path: Path) -> None:
     save_png(fig, path, max_bytes=None)
 
 
+def merge_raw(parts: list[dict[str, Any]], notes: Sequence[str] = (), drop: Sequence[str] = ()) -> dict[str, Any]:
+    """One raw JSON from ``parts`` (later parts' blocks win), keeping the parts' notes.
+
+    The notes are every part's, in order, a repeated one once, less those beginning with a ``drop`` prefix, then
+    the new ``notes`` that are not there already (appended: a rewording replaces a kept note only when that
+    note is dropped).
+    """
+    raw = {"meta": dict(parts[0]["meta"]), "anchors": parts[0]["anchors"], "results": {}}
+    raw["meta"]["parts"] = [m for x in parts for m in x["meta"].get("parts", [x["meta"]])]  # flat
+    raw["meta"]["command"] = " ; ".join(x["meta"]["command"] for x in parts)
+    raw["meta"]["seconds"] = sum(x["meta"]["seconds"] for x in parts)
+    for x in parts:
+        for task, block in x["results"].items():
+            raw["results"].setdefault(task, {}).update(block)
+    kept = [n for x in parts for n in x.get("notes", []) if not any(n.startswith(d) for d in drop)]
+    raw["notes"] = list(dict.fromkeys([*kept, *notes]))
+    return raw
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse the arguments, run, write the raw JSON, the table and the figures."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -477,7 +498,20 @@ def main(argv: list[str] | None = None) -> int:
         help="the Q-SOM's env: the native batched env (default) or Gymnasium's own through gym:<ID> (one "
         "Python vector env per agent, several times the CPU per step)",
     )
-    p.add_argument("--note", action="append", default=[], help="a note for control.md's notes (with --merge)")
+    p.add_argument(
+        "--note",
+        action="append",
+        default=[],
+        help="with --merge: a note appended to control.md's notes (after the merged raw JSON's own notes, which "
+        "--merge keeps; a note already there is not repeated); to reword a kept note, --drop-note it",
+    )
+    p.add_argument(
+        "--drop-note",
+        action="append",
+        default=[],
+        metavar="PREFIX",
+        help="with --merge: drop the kept notes that begin with PREFIX (then --note adds the new wording)",
+    )
     p.add_argument(
         "--collect-tuning",
         nargs="+",
@@ -507,6 +541,9 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"error: --tasks/--methods: unknown {', '.join(bad)}", file=sys.stderr)
         return 2
+    if (args.note or args.drop_note) and not args.merge:
+        print("error: --note/--drop-note: only with --merge", file=sys.stderr)
+        return 2
     if args.collect_tuning:
         (out / TUNING).write_text(json.dumps(collect_tuning(args.collect_tuning), indent=1) + "\n")
     if args.add_tuning:
@@ -519,14 +556,7 @@ def main(argv: list[str] | None = None) -> int:
         raw = json.loads((out / RAW).read_text()) if (out / RAW).exists() else {"meta": None, "results": {}}
     elif args.merge:
         parts = [json.loads((Path(d) / RAW).read_text()) for d in args.merge]
-        raw = {"meta": dict(parts[0]["meta"]), "anchors": parts[0]["anchors"], "results": {}}
-        raw["meta"]["parts"] = [m for x in parts for m in x["meta"].get("parts", [x["meta"]])]  # flat
-        raw["meta"]["command"] = " ; ".join(x["meta"]["command"] for x in parts)
-        raw["meta"]["seconds"] = sum(x["meta"]["seconds"] for x in parts)
-        for x in parts:
-            for task, block in x["results"].items():
-                raw["results"].setdefault(task, {}).update(block)
-        raw["notes"] = list(args.note)
+        raw = merge_raw(parts, args.note, args.drop_note)
         (out / RAW).write_text(json.dumps(raw, indent=1) + "\n")
     elif args.tables_only:
         raw = json.loads((out / RAW).read_text())
