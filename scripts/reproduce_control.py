@@ -30,6 +30,7 @@ only that everything runs.
     .venv/bin/python scripts/reproduce_control.py                  # the real run, ~10 minutes on 2 cores
     .venv/bin/python scripts/reproduce_control.py --tasks cartpole --methods som_td0
     .venv/bin/python scripts/reproduce_control.py --tables-only
+    .venv/bin/python scripts/reproduce_control.py --tasks cartpole --methods som --steps 20000 --out /tmp/x
     .venv/bin/python scripts/reproduce_control.py --merge docs/results /tmp/mine --note "..."   # notes kept
     .venv/bin/python scripts/reproduce_control.py --quick
 """
@@ -125,9 +126,16 @@ def shipped_som(res: dict[str, Any], task: str) -> dict[str, Any] | None:
 
 
 def method_config(
-    task: str, method: str, seeds: int, seed0: int, quick: bool, qsom_env: str = "native"
+    task: str,
+    method: str,
+    seeds: int,
+    seed0: int,
+    quick: bool,
+    qsom_env: str = "native",
+    steps: int | None = None,
 ) -> tuple[str, list[str]]:
-    """The config file and overrides of one population (``qsom_env``: the Q-SOM's env, native or gym)."""
+    """The config file and overrides of one population (``qsom_env``: the Q-SOM's env, native or gym; ``steps``:
+    the budget of every method but the Q-SOM's instead of the task's)."""
     spec = TASKS[task]
     common = [f"seed={seed0}", f"agents={seeds}", "logging.tensorboard=false", "logging.checkpoint_every=0"]
     if quick:
@@ -136,7 +144,7 @@ def method_config(
         steps = 200 if quick else QSOM_STEPS
         env = f"gym:{spec['gym']}" if qsom_env == "gym" else task
         return "gym_qsom.yaml", [f"env.name={env}", f"steps={steps}", *common]
-    steps = 200 if quick else spec["steps"]
+    steps = 200 if quick else spec["steps"] if steps is None else steps
     extra = ["agent.learner=random"] if method == "random" else []
     # the random policy runs the one-step config: a shipped look-ahead (agent.lookahead_*) needs td0_model
     one_step = method in ("som_td0", "random")
@@ -158,7 +166,15 @@ def binned_curve(rets: list[float], ends: list[int], budget: int) -> list[float 
     return out
 
 
-def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool, qsom_env: str = "native") -> dict[str, Any]:
+def run_method(
+    task: str,
+    method: str,
+    seeds: int,
+    seed0: int,
+    quick: bool,
+    qsom_env: str = "native",
+    steps: int | None = None,
+) -> dict[str, Any]:
     """Train one population, evaluate it, and return its raw block."""
     if method == "table":
         return {"label": LABELS[method], "status": TABLE_NA}
@@ -170,7 +186,7 @@ def run_method(task: str, method: str, seeds: int, seed0: int, quick: bool, qsom
     from somtd.run.metrics import summarise
     from somtd.run.rollout import evaluation_episodes
 
-    config, overrides = method_config(task, method, seeds, seed0, quick, qsom_env)
+    config, overrides = method_config(task, method, seeds, seed0, quick, qsom_env, steps)
     cfg = load_config(config, overrides)
     t0, c0 = time.perf_counter(), time.process_time()
     pop = build_population(solo_configs(cfg))
@@ -282,9 +298,8 @@ def tables(raw: dict[str, Any], tuning: dict[str, Any] | None = None) -> str:
         need = math.ceil(spec["goal_seeds"] * n / 20)
         anchor = f"RL Zoo DQN {zoo:g} after {zoo_steps:,}; CleanRL DQN {spec['cleanrl']:g} after 500k"
         for block, name in rows:
-            goal = (
-                f"{spec['gym']}: {name} eval >= {spec['goal']:g} on >= {need}/{n} seeds after {spec['steps']:,} steps"
-            )
+            budget = (block or {}).get("steps", spec["steps"])  # the task's, or --steps (a stretch goal)
+            goal = f"{spec['gym']}: {name} eval >= {spec['goal']:g} on >= {need}/{n} seeds after {budget:,} steps"
             if not block or block.get("status") != "ok":
                 lines.append(f"| {goal} | {anchor} | not run | **not measured** |")
                 continue
@@ -492,6 +507,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tables-only", action="store_true", help="only regenerate control.md and the PNGs")
     p.add_argument("--quick", action="store_true", help="2 seeds, tiny budgets, into a temporary directory")
     p.add_argument(
+        "--steps",
+        type=int,
+        help="env steps per agent for every method but the Q-SOM, instead of each task's budget (e.g. CartPole's "
+        "stretch goal, 20,000; use another --out than docs/results)",
+    )
+    p.add_argument(
         "--qsom-env",
         choices=("native", "gym"),
         default="native",
@@ -541,6 +562,9 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"error: --tasks/--methods: unknown {', '.join(bad)}", file=sys.stderr)
         return 2
+    if args.steps is not None and args.steps < 1:
+        print(f"error: --steps: must be a positive number of env steps, got {args.steps}", file=sys.stderr)
+        return 2
     if (args.note or args.drop_note) and not args.merge:
         print("error: --note/--drop-note: only with --merge", file=sys.stderr)
         return 2
@@ -571,7 +595,7 @@ def main(argv: list[str] | None = None) -> int:
         raw["anchors"] = {t: {"zoo": s["zoo"], "cleanrl": s["cleanrl"], "goal": s["goal"]} for t, s in TASKS.items()}
         for task in tasks:
             for method in methods:
-                block = run_method(task, method, seeds, args.seed0, args.quick, args.qsom_env)
+                block = run_method(task, method, seeds, args.seed0, args.quick, args.qsom_env, args.steps)
                 raw["results"].setdefault(task, {})[method] = block
         meta["seconds"] = time.perf_counter() - t0
         meta["load"] = _load()

@@ -70,3 +70,18 @@ def test_note_without_merge_is_refused(rc, tmp_path: Path, capsys) -> None:
     assert rc.main(["--tables-only", "--out", str(tmp_path), "--note", "x"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: --note") and "\n" not in err
+
+
+def test_steps_sets_the_som_budgets_not_the_qsom_one(rc) -> None:
+    _, som = rc.method_config("cartpole", "som", 20, 1000, False, steps=20_000)
+    assert "steps=20000" in som and "seed=1000" in som and "agents=20" in som
+    _, default = rc.method_config("cartpole", "som", 20, 1000, False)
+    assert f"steps={rc.TASKS['cartpole']['steps']}" in default
+    _, qsom = rc.method_config("cartpole", "qsom", 20, 1000, False, steps=20_000)
+    assert f"steps={rc.QSOM_STEPS}" in qsom
+
+
+def test_bad_steps_is_one_line_exit_2(rc, tmp_path: Path, capsys) -> None:
+    assert rc.main(["--steps", "0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --steps") and "\n" not in err
