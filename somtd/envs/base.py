@@ -11,9 +11,9 @@ exactly like a solo run with seed ``seed + k``.
 
 The protocol is ``EnvBase``: required members (``num_agents``, ``num_envs``, ``num_actions``, ``obs_dim``,
 ``max_steps``, ``reset``, ``step``, ``representative_states``) and optional capabilities with defaults
-(``valid_actions``, ``valid_actions_obs``, ``observe``, ``state_from_obs``, ``get_state``/``set_state``,
-``model``, ``model_states``, ``state_index``/``num_states``), of which ``supports(name)`` tells the really
-provided ones.
+(``valid_actions``, ``valid_actions_obs``, ``observe``, ``state_from_obs``, ``states_from_obs``,
+``get_state``/``set_state``, ``model``, ``model_states``, ``state_index``/``num_states``), of which
+``supports(name)`` tells the really provided ones.
 ``check_env`` runs once when an env is built: it checks an ``EnvBase`` subclass, and wraps any other object
 (a user's ``module:Class`` env written against the protocol without subclassing) in an adapter, so every
 consumer sees an ``EnvBase`` and never probes the env with ``hasattr``.
@@ -82,6 +82,7 @@ CAPABILITIES: tuple[str, ...] = (
     "valid_actions_obs",
     "observe",
     "state_from_obs",
+    "states_from_obs",
     "get_state",
     "set_state",
     "model",
@@ -190,6 +191,17 @@ class EnvBase(abc.ABC):
         raise EnvProtocolError(
             f"{self.describe()}: an observation does not determine the state; pass next_obs [K, D] "
             "(the predicted next observation of each action) to act, or use act_state(state)"
+        )
+
+    def states_from_obs(self, obs: torch.Tensor) -> Any:
+        """A batched state [A, M] whose row ``[a, m]`` is the state at observation ``obs[a, m]`` ([A, M, D]).
+
+        What the value sweeps (``agent.planning.sweeps``) feed the model: the SOM's prototypes [A, N, D] taken as
+        states. Clocks and episode numbers are 0. The default raises ``EnvProtocolError`` (an observation does
+        not determine the state).
+        """
+        raise EnvProtocolError(
+            f"{self.describe()} has no states_from_obs(obs): an observation does not determine the state"
         )
 
     def get_state(self, state: Any) -> dict[str, Any]:

@@ -5,8 +5,8 @@ A subclass (``MountainCar``, ``CartPole``, ``Acrobot``) supplies the physics as 
 the ``EnvBase`` protocol: ``reset``, ``step`` (auto-reset by mask, ``next_obs`` before the reset), ``model``
 (the same ``_dynamics`` applied to every action, so it predicts ``step`` exactly), ``model_states`` (those
 successors as a state of E*K envs per agent, row ``e * K + k``: what a multi-step look-ahead,
-``agent.lookahead_depth``, feeds back to ``model``), ``observe``, ``state_from_obs`` and
-``representative_states``.
+``agent.lookahead_depth``, feeds back to ``model``), ``observe``, ``state_from_obs``, its batched
+``states_from_obs`` and ``representative_states``.
 
 State and observations
 ----------------------
@@ -351,6 +351,11 @@ class ClassicControlEnv(EnvBase):
         o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1)  # [D]
         s = self._state_from_raw(self.unscale(o))  # [n]
         return self.state_at(s.expand(self.num_agents, 1, self.state_dim))  # [A, 1]
+
+    def states_from_obs(self, obs: torch.Tensor) -> ClassicState:
+        """States [A, M] whose observations are ``obs`` [A, M, D] (to float32 precision), clocks and episodes 0."""
+        o = torch.as_tensor(obs, dtype=torch.float32, device=self.device)  # [A, M, D]
+        return self.state_at(self._state_from_raw(self.unscale(o)))  # [A, M]
 
     def representative_states(self, count: int) -> torch.Tensor:
         """[A, count, D] observations: ``uniform_fraction`` uniform over the state box, the rest rollouts.
