@@ -145,6 +145,15 @@ def tree_scores(
     return q, levels[0].valid  # [A, E, K], [A, E, K]
 
 
+def held_q(edge: ModelPrediction, disc: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """A held edge's score [A, M, K]: gamma^repeat * V(after the hold) + the hold's reward, V = 0 after a terminal.
+
+    ``edge`` and ``disc`` are ``held``'s, ``v`` [A, M, K] the values of ``edge.next_obs``: the leaves of the held
+    tree and the value sweeps (``somtd.learners.sweeps``) score here.
+    """
+    return disc * torch.where(edge.terminated, torch.zeros_like(v), v) + edge.reward  # [A, M, K]
+
+
 def _held_tree(learner: Any, env: EnvBase, state: Any, depth: int, repeat: int) -> tuple[torch.Tensor, torch.Tensor]:
     """``tree_scores`` with every edge holding its action ``repeat`` steps (``held``)."""
     edges = []
@@ -154,7 +163,7 @@ def _held_tree(learner: Any, env: EnvBase, state: Any, depth: int, repeat: int) 
     leaf = edges[-1]
     a, m, k, d = leaf.next_obs.shape  # A, M, K, D
     v = learner.value.value(leaf.next_obs.reshape(a, m * k, d)).view(a, m, k)  # [A, M, K]
-    q = disc * torch.where(leaf.terminated, torch.zeros_like(v), v) + leaf.reward  # [A, M, K]
+    q = held_q(leaf, disc, v)  # [A, M, K]
     for edge, nxt in zip(reversed(edges[:-1]), reversed(edges[1:]), strict=True):
         a, m, k = edge.reward.shape  # A, M, K
         child = q.view(a, m, k, k)  # [A, M, K, K']
