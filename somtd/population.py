@@ -2,7 +2,8 @@
 
 ``somtd-train`` builds one population from one config (agent k: seed + k); sweeps build one population per
 group of configs whose shapes and schedule names agree (``group_key``). Only wiring lives here: which env,
-which value function, which learner, and the phase-1 pre-classification.
+which value function, which learner, the phase-1 pre-classification and the value sweeps after it
+(``agent.planning.sweeps``).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from somtd.config.schema import AUTO, MAX_NEURONS
 from somtd.envs.base import EnvBase, EnvProtocolError, check_env
 from somtd.learners.consolidation import with_consolidation
 from somtd.learners.registry import LEARNERS, LearnerContext
+from somtd.learners.sweeps import sweep_values
 from somtd.som import grid_coords, grid_sq_dists, sample_init, train_offline, uniform_init
 from somtd.values.registry import VALUES, ValueContext
 
@@ -387,6 +389,8 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
         value, learner = with_consolidation(c0.consolidation, seeds, value, build_learner)
     else:
         learner = build_learner(value)
+    if c0.agent.planning.sweeps > 0:  # phase 1b: value sweeps at the prototypes, before the first env step
+        sweep_values(learner, env, c0.agent.planning.sweeps, c0.agent.planning.sweep_tol)
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
     steps = torch.tensor([c.steps for c in cfgs], dtype=torch.int64)  # [A]
     return Population(

@@ -284,7 +284,7 @@ class BraitenbergConfig:
 
 @dataclass(frozen=True)
 class PlanningConfig:
-    """``agent.planning``: Dyna planning of ``td0_model`` (``somtd.learners.planning``), read when steps > 0."""
+    """``agent.planning`` of ``td0_model``: Dyna (``learners.planning``) and value sweeps (``learners.sweeps``)."""
 
     steps: int = 0
     """Planning backups per real step (over remembered look-aheads); 0 turns planning off (the paper)."""
@@ -294,9 +294,18 @@ class PlanningConfig:
     """Remembered look-aheads per agent (a ring buffer of the most recent visited states)."""
     lower_only: bool = True
     """Planning backups only lower V (sound with an optimistic value_init; see ``somtd.learners.planning``)."""
+    sweeps: int = 0
+    """Most value sweeps before the first env step (0: off): each sets every neuron's weight to its prototype's
+    best look-ahead score, actions held ``agent.lookahead_repeat`` steps (an env with ``states_from_obs``)."""
+    sweep_tol: float = 1e-3
+    """The sweeps stop once a sweep changes no output weight by this much (max |dv|, per agent)."""
 
     def validate(self, path: str) -> None:
         """Check the section; errors raise ``ConfigError`` naming the key under ``path``."""
+        from somtd.learners.sweeps import MAX_SWEEPS
+
+        _check(0 <= self.sweeps <= MAX_SWEEPS, f"{path}.sweeps", f"must be in 0..{MAX_SWEEPS}, got {self.sweeps}")
+        _check(0.0 < self.sweep_tol < float("inf"), f"{path}.sweep_tol", f"must be > 0, got {self.sweep_tol}")
         _check(self.steps >= 0, f"{path}.steps", f"must be >= 0, got {self.steps}")
         _at_most(self.steps, 1 << 16, f"{path}.steps")
         _check(self.batch >= 1, f"{path}.batch", f"must be >= 1, got {self.batch}")
@@ -374,6 +383,9 @@ class AgentConfig:
             f"{path}.planning.steps",
             f"planning needs learner: td0_model, got {self.learner!r}",
         )
+        needs = ((self.learner == "td0_model", "learner: td0_model"), (self.value == "som", "value: som"))
+        for ok, need in (*needs, (self.model_reward, "model_reward: true")):
+            _check(self.planning.sweeps == 0 or ok, f"{path}.planning.sweeps", f"sweeps need agent.{need}")
         depth, rep, key = self.lookahead_depth, self.lookahead_repeat, f"{path}.lookahead_"
         _check(1 <= depth <= MAX_DEPTH, key + "depth", f"must be in 1..{MAX_DEPTH}, got {depth}")
         _check(1 <= rep <= MAX_REPEAT, key + "repeat", f"must be in 1..{MAX_REPEAT}, got {rep}")
