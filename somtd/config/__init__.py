@@ -7,7 +7,7 @@ env kind: ``env.gridworld.map``; ``env.khepera.arena``, ``env.khepera.forward_re
 for ``gym:<ID>`` names (reserved). ``agent``: ``learner``, ``value``, ``gamma``, ``epsilon``, ``epsilon_final``,
 ``epsilon_decay_steps``, ``value_init``, ``model_reward``, ``bootstrap_truncated`` flat; ``agent.som.*`` (rows,
 cols, neighbourhood, init, readout, soft_width), ``agent.table.alpha``, ``agent.tiles.*`` (reserved),
-``agent.planning.*`` (steps, batch, buffer, lower_only). Then ``pretrain``, ``online``, ``logging``,
+``agent.planning.*`` (steps, batch, buffer, lower_only, sweeps, sweep_tol). Then ``pretrain``, ``online``, ``logging``,
 ``consolidation``.
 
 What a run reads (and so what ``config_to_dict``/``dump_config`` emit: config.yaml, ``--print-config``,
@@ -15,10 +15,10 @@ checkpoints, HPARAMS): the top-level keys, ``env``'s and ``agent``'s flat keys a
 ``env.gridworld`` / ``env.khepera`` / ``env.gym`` only for that ``env.name`` (a ``module:Class`` env reads
 none); ``agent.som`` / ``agent.table`` / ``agent.tiles`` only for that ``agent.value`` and a learner that has
 a value function (not ``random``); ``pretrain`` and ``online`` only when a SOM is built; ``agent.planning``
-only when ``agent.planning.steps > 0``; ``consolidation`` only when ``consolidation.enabled``. Setting keys of
-a section the run does not read is allowed (a base config can be overridden with ``--set agent.value=table``);
-building the config resets such sections to their defaults, so ``config_from_dict(config_to_dict(cfg)) ==
-cfg``.
+only when ``agent.planning.steps`` or ``agent.planning.sweeps`` > 0; ``consolidation`` only when
+``consolidation.enabled``. Setting keys of a section the run does not read is allowed (a base config can be
+overridden with ``--set agent.value=table``); building the config resets such sections to their defaults, so
+``config_from_dict(config_to_dict(cfg)) == cfg``.
 
 Loading is strict: unknown keys, wrong types, non-finite floats and out-of-range values raise ``ConfigError``
 naming the key path (``agent.som.rows: expected int, got 'ten'``); duplicate YAML keys are an error naming the

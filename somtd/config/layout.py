@@ -68,7 +68,7 @@ def sections_read(cfg: Config) -> set[str]:
         out.add(f"agent.{cfg.agent.value}")
     if uses_som(cfg):
         out |= {"pretrain", "online"}
-    if cfg.agent.planning.steps > 0:
+    if cfg.agent.planning.steps > 0 or cfg.agent.planning.sweeps > 0:
         out.add("agent.planning")
     if cfg.agent.learner == "sarsa":
         out.add("agent.sarsa")
