@@ -16,7 +16,8 @@ sweeps: an agent's sweeps depend on its own map only, so agent a of a population
 
 The prototypes do not move during the sweeps, so the successors' readout features are computed once per call:
 soft readout [A, N*K, N] float32 (4 * A * N^2 * K bytes: 97 MB for 10 agents of 900 neurons and K = 3),
-winner readout [A, N*K] long; each sweep is then one batched product (soft) or gather (winner) and a max.
+winner readout [A, N*K] long; each sweep is then one matrix-vector product per agent (soft) or a gather
+(winner) and a max.
 The result lives in the value function's output weights, which checkpoints carry, so a resumed run never sweeps
 again. The sweeps take no env steps: they use the model at the prototypes only.
 """
@@ -56,6 +57,18 @@ def check_env(env: EnvBase, value: Any) -> None:
             raise EnvProtocolError(f"{key}: needs an env with {what}; {env.describe()} has none, use 0")
 
 
+def _successor_values(value: SomValueMap, feat: torch.Tensor) -> torch.Tensor:
+    """V [A, N*K] of the successors from their ``features`` ``feat`` with the current output weights.
+
+    The winner readout is ``value_from`` (a gather, exact); the soft one is one matrix-vector product per agent
+    (``torch.mv``): ``value_from``'s batched product picks its kernel by the batch size A, so its floats for
+    agent a would differ by an ulp between a population and a solo run, and the sweeps amplify that.
+    """
+    if value.readout == "winner":
+        return value.value_from(feat)  # [A, N*K]
+    return torch.stack([torch.mv(feat[i], value.v[i]) for i in range(feat.shape[0])])  # [A, N*K]
+
+
 def sweep_values(learner: Any, env: EnvBase, max_sweeps: int, tol: float) -> SweepReport:
     """Run the value sweeps on ``learner.value`` (a ``SomValueMap``) in place; returns what each agent did.
 
@@ -77,7 +90,7 @@ def sweep_values(learner: Any, env: EnvBase, max_sweeps: int, tol: float) -> Swe
     sweeps = torch.zeros(a, dtype=torch.int64)  # [A]
     residual = torch.zeros(a, dtype=torch.float32)  # [A]
     for _ in range(max_sweeps):
-        v_next = value.value_from(feat).view(a, n, k)  # [A, N, K]
+        v_next = _successor_values(value, feat).view(a, n, k)  # [A, N, K]
         q = torch.where(valid, lookahead.held_q(edge, disc, v_next), ninf)  # [A, N, K]
         new = torch.where(some, q.amax(dim=-1), value.v)  # [A, N]
         change = (new - value.v).abs().amax(dim=-1)  # [A]
