@@ -87,6 +87,9 @@ def memory_terms(cfg: Config) -> dict[str, int]:
         n = _neurons(cfg, cfg.pretrain.sample) if v == "som" else 1
         terms["planning buffer (agents x agent.planning.buffer)"] = 2 * _F * a * p.buffer * (k * (d + 2) + d + 2)
         terms["planning backups (agents x agent.planning.batch x neurons)"] = 2 * _F * a * p.batch * k * (n + d)
+    if p.sweeps > 0 and v == "som":  # the successors' soft features, kept over the sweeps (learners.sweeps)
+        n = _neurons(cfg, cfg.pretrain.sample)
+        terms["value sweeps (agents x neurons x actions x neurons)"] = 2 * _F * a * n * k * (n + d)
     c = cfg.consolidation
     if c.enabled:
         nb = _neurons(cfg, cfg.pretrain.sample) + c.buffer
