@@ -221,8 +221,8 @@ class TD0Model(LearnerBase):
         self.lookahead_depth = int(lookahead_depth)
         self.lookahead_repeat = int(lookahead_repeat)
         self.lookahead_greedy_only = bool(lookahead_greedy_only)
-        # Feature reuse (soft SOM without refinement, ``SomValueMap.reusable_features``): the last training
-        # act's chosen successors [A, E, D], the soft features [A, E*K, N] and values [A, E*K] of all its
+        # Feature reuse (``SomValueMap.reusable_features``: soft without refinement, winners on CPU): the last training
+        # act's chosen successors [A, E, D], the features [A, E*K, N] (winners [A, E*K]) and values [A, E*K] of all its
         # successors and the actions [A, E], then the last
         # learn's next_obs [A, E, D] with its features [A, E, N]; with the versions of the prototypes (and of the
         # output weights) they are valid for.
@@ -230,7 +230,7 @@ class TD0Model(LearnerBase):
         self._next: tuple[torch.Tensor, torch.Tensor, int] | None = None
 
     def _reuse(self, e: int, k: int) -> bool:
-        """Whether the value's soft features of E x K successors can serve V(s') and V(s) bit for bit."""
+        """Whether the value's features of E x K successors can serve V(s') (and V(s)) bit for bit."""
         return isinstance(self.value, SomValueMap) and self.value.reusable_features(e, k)
 
     def score(self, next_obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
@@ -344,11 +344,12 @@ class TD0Model(LearnerBase):
     def learn(self, obs: torch.Tensor, result: StepResult, active: torch.Tensor) -> torch.Tensor:
         """TD(0) update of V(obs) toward r + gamma * V(s') for active agents; returns the TD error [A, E].
 
-        After a training act that kept its successors' soft features (``act``), the features of s' are the
+        After a training act that kept its successors' features (``act``), the features of s' are the
         chosen successor's (recomputed only in rows where s' differs from the model's prediction), V(s') is the
         look-ahead's where no row differs, and the features of s are the last step's s' (recomputed in rows
         that were reset): the same floats as evaluating them anew (``SomValueMap.features_taken`` and
-        ``features_known``), half the readout work per step on an exact model.
+        ``features_known``), half the readout work per step on an exact model. With refinement (winner readout)
+        the features of s are searched anew (the prototypes moved) and passed to the update.
         """
         succ, self._succ = self._succ, None
         if succ is None or succ[4] != self.value.w._version or succ[0].shape != result.next_obs.shape:
@@ -368,7 +369,7 @@ class TD0Model(LearnerBase):
             f_obs = self.value.features(obs)  # [A, E, N]
         self._next = (result.next_obs.clone(), f_next, version)  # a copy: an env may reuse its buffers
         mask = active.view(-1, 1).expand_as(y)  # [A, E]
-        return self.value.update_from(f_obs, y, mask)  # [A, E]
+        return self.value.update(obs, y, mask, feat=f_obs)  # [A, E]
 
 
 class RandomPolicy(LearnerBase):

@@ -28,15 +28,17 @@ import torch
 from numba import njit
 
 from somtd.som import (
+    _winner_wide,
     grid_coords,
     grid_sq_dists,
+    kernels,
     mean_neighbour_spacing,
     neighbourhood,
     row_argmin,
     sq_distances,
     winners,
 )
-from somtd.som.distance import sq_norms, x_operand
+from somtd.som.distance import _kernel_ok, sq_norms, x_operand
 from somtd.som.sparse_update import sparse_refine
 from somtd.som.update import _H_TINY, _LOG_H_TINY  # weights below 1e-30 are 0 (no subnormal floats)
 from somtd.values.base import normalised_update
@@ -254,6 +256,44 @@ class SomMapBase:
         self._reuse_probe: dict[tuple[int, int, int], bool] = {}  # (E, K, threads) -> ``reusable_features``
         self._w_side: tuple[tuple[int, int], torch.Tensor] | None = None  # ``features``' prototype operand
         self._coef: tuple[torch.Tensor, int, torch.Tensor] | None = None  # (tau, its version, the logits' scale)
+        self._win_side: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None  # ``winner_index``' operands
+
+    # -- winner search ---------------------------------------------------------------------------------------
+    def winner_kernel(self) -> bool:
+        """Whether ``winner_index`` runs the fused CPU kernel (``distance.winners``' own rule: CPU, D <= 16).
+
+        A row's winner is then a function of that row alone, whatever the batch it is searched in.
+        """
+        return _kernel_ok(self.w, self.w)
+
+    def winner_index(self, obs: torch.Tensor) -> torch.Tensor:
+        """``winners(obs, w)[0]`` [A, M] long of obs [A, M, D]: the same indices, the call's fixed costs kept.
+
+        On the fused kernel's path the prototype operands (||w||^2 by ``sq_norms``, the padded or transposed
+        codebook ``winners`` builds) are kept while ``w`` is unchanged (its storage and version), and the winning
+        distances ``winners`` adds up (unused by a readout) are not computed. Elsewhere it is ``winners``.
+        """
+        if obs.device.type != "cpu" or obs.dtype != self.w.dtype or not self.winner_kernel() or obs.shape[1] == 0:
+            return winners(obs, self.w)[0]  # [A, M]
+        key = (self.w.data_ptr(), self.w._version)
+        side = self._win_side
+        if side is None or side[0] != key:
+            w = self.w
+            a, n, d = w.shape  # A, N, D
+            w_sq = sq_norms(w).contiguous().numpy()  # [A, N]: winners' ||w||^2
+            dp = kernels.padded_dim(d)
+            if _winner_wide.AVAILABLE:  # the codebook [A, N, DP] read in place (zero-padded where D < DP)
+                wp = w.contiguous().numpy() if d == dp else np.zeros((a, n, dp), dtype=w_sq.dtype)
+                if d != dp:
+                    wp[..., :d] = w.numpy()
+            else:  # the unrolled kernels' transposed codebook [A, DP, N]
+                wp = np.zeros((a, dp, n), dtype=w_sq.dtype)
+                wp[:, :d] = w.numpy().transpose(0, 2, 1)
+            side = self._win_side = (key, wp, w_sq)
+        x = obs.contiguous().numpy()  # [A, M, D]
+        if _winner_wide.AVAILABLE:
+            return torch.from_numpy(_winner_wide.winner_search(x, side[1], side[2])[0])  # [A, M]
+        return torch.from_numpy(kernels.winner_search(x, side[1], side[2])[0])  # [A, M]
 
     # -- readout ---------------------------------------------------------------------------------------------
     def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
@@ -323,7 +363,7 @@ class SomValueMap(SomMapBase):
         normalised Gaussian g of the input-space distances.
         """
         if self.readout == "winner":
-            return winners(obs, self.w)[0]  # [A, M]
+            return self.winner_index(obs)  # [A, M]
         if obs.device.type != "cpu" or obs.dtype != torch.float32:
             return self._soft_weights_(sq_distances(obs, self.w))  # [A, M, N]
         # sq_distances' operands and matmul, the prototype side kept while w is unchanged, its clamp at 0 done
@@ -343,16 +383,21 @@ class SomValueMap(SomMapBase):
         return self._soft_weights_(torch.bmm(xa, self._w_side[1]), clamp=True)  # [A, M, N]
 
     def reusable_features(self, e: int, k: int) -> bool:
-        """Whether soft features of E states can be taken from the look-ahead's E*K rows bit for bit.
+        """Whether features of E states can be taken from the look-ahead's E*K rows bit for bit.
 
+        Winner readout: wherever the fused winner kernel serves (CPU, float32, D <= 16), with or without
+        refinement (the learner takes them only while ``w`` keeps the version it had at the look-ahead).
         A row of ``features`` (and of ``value_from``) is a function of that row alone (row-wise softmax),
         except that ``bmm`` picks its kernel by shape: on CPU a batch of one row (a matrix-vector kernel) or of
         fewer than ~400 / ((D + 2) N) rows (torch's own loop) rounds differently from the BLAS kernel of larger
-        batches, by 1-2 ulp. So reuse is on only for the soft readout without refinement on CPU, and only if a
+        batches, by 1-2 ulp. So soft reuse is on only without refinement on CPU, and only if a
         probe (once per E, K and torch thread count) finds the rows of an [A, E*K] batch, of an [A, E] batch and
         of every padded batch ``features_known`` recomputes (``_bucket`` rows, 8 to the next power of two >= E)
         the same floats, and the values ``value_from`` reads from E rows the same as from the E*K rows.
         """
+        if self.readout == "winner":
+            # a row's winner is its own in any batch (the learner checks w's version across an update)
+            return self.w.dtype == torch.float32 and self.winner_kernel()
         if self.readout != "soft" or self.refine or self.w.device.type != "cpu" or e < _MIN_BUCKET:
             return False
         key = (e, k, torch.get_num_threads())  # BLAS may pick its kernels by the thread count too
@@ -396,7 +441,7 @@ class SomValueMap(SomMapBase):
         miss = np.empty(obs.shape[:2], dtype=np.bool_)  # [A, M]
         n = _miss_rows_kernel(_bits(obs), _bits(known_obs), miss)
         if n:
-            self._fill_missing(obs, known_feat, miss)
+            self._fill_missing(obs, known_feat.unsqueeze(-1) if known_feat.dim() == 2 else known_feat, miss)
         return known_feat, n == 0
 
     def features_taken(
@@ -410,16 +455,18 @@ class SomValueMap(SomMapBase):
         ``features_known`` (their V entries are then unset: the caller recomputes V). CPU only (as the reuse).
         """
         a, e = obs.shape[0], obs.shape[1]  # A, E
-        out = np.empty((a, e, feat.shape[2]), dtype=np.float32)  # [A, E, N]
+        win = feat.dim() == 2  # winner readout: indices [A, E*K], taken as rows of one entry
+        src = feat.unsqueeze(-1) if win else feat  # [A, E*K, N] (N = 1: winners)
+        out = np.empty((a, e, src.shape[2]), dtype=np.int64 if win else np.float32)  # [A, E, N]
         out_v = np.empty((a, e), dtype=np.float32)  # [A, E]
         miss = np.empty((a, e), dtype=np.bool_)  # [A, E]
         k = feat.shape[1] // e  # K
         act = actions.numpy() if actions.dtype == torch.int64 else actions.to(torch.int64).numpy()  # [A, E]
-        n = _take_rows_kernel(_bits(obs), _bits(chosen_obs), feat.numpy(), v.numpy(), act, k, out, out_v, miss)
+        n = _take_rows_kernel(_bits(obs), _bits(chosen_obs), src.numpy(), v.numpy(), act, k, out, out_v, miss)
         f_obs = torch.from_numpy(out)  # [A, E, N]
         if n:
             self._fill_missing(obs, f_obs, miss)
-        return f_obs, torch.from_numpy(out_v), n == 0
+        return (f_obs.squeeze(-1) if win else f_obs), torch.from_numpy(out_v), n == 0
 
     def _fill_missing(self, obs: torch.Tensor, feat: torch.Tensor, miss: np.ndarray) -> None:
         """Compute ``features`` of the rows ``miss`` [A, M] of obs [A, M, D] into ``feat`` [A, M, N].
@@ -432,8 +479,8 @@ class SomValueMap(SomMapBase):
         rows = np.zeros((a, p), dtype=np.int64)  # [A, P]
         _pad_rows_kernel(miss, rows)
         idx = torch.from_numpy(rows)  # [A, P]
-        sub = self.features(obs.gather(1, idx.unsqueeze(-1).expand(a, p, d)))  # [A, P, N]
-        _put_rows_kernel(sub.numpy(), rows, miss, feat.numpy())
+        sub = self.features(obs.gather(1, idx.unsqueeze(-1).expand(a, p, d)))  # [A, P, N] ([A, P]: winners)
+        _put_rows_kernel((sub.unsqueeze(-1) if sub.dim() == 2 else sub).numpy(), rows, miss, feat.numpy())
 
     def value_from(self, feat: torch.Tensor) -> torch.Tensor:
         """V [A, M] from ``features`` (with the current output weights)."""
@@ -464,7 +511,7 @@ class SomValueMap(SomMapBase):
             return err.squeeze(-1)  # [A, M]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         if self.readout == "winner":
-            h = self._h_rows(feat).mul_(m)  # [A, M, N]
+            h = self._h_rows(feat) if every else self._h_rows(feat).mul_(m)  # [A, M, N] (h * 1 is h)
             if before is None:
                 before = torch.gather(self.v, 1, feat)  # [A, M]
             dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
@@ -481,17 +528,25 @@ class SomValueMap(SomMapBase):
         return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
 
     # -- learning --------------------------------------------------------------------------------------------
-    def update(self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def update(
+        self, obs: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, feat: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Move V(obs) toward ``target`` [A, M] where ``mask`` [A, M] (eq.
 
         7, optional eq. 3 refinement); returns the TD error before the update [A, M] (0 where masked out).
+        ``feat`` may pass ``features(obs)`` already evaluated with the current prototypes (not used by the soft
+        readout's refinement, which needs the distances).
         """
         if not self.refine:
-            return self.update_from(self.features(obs), target, mask)  # [A, M]
+            return self.update_from(self.features(obs) if feat is None else feat, target, mask)  # [A, M]
         m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         d2 = sq_distances(obs, self.w) if self.readout == "soft" else None  # [A, M, N]
-        c = winners(obs, self.w)[0] if d2 is None else row_argmin(d2)  # [A, M]
-        h = self._h_rows(c).mul_(m)  # [A, M, N]
+        if d2 is not None:
+            c = row_argmin(d2)  # [A, M]
+        else:
+            c = self.winner_index(obs) if feat is None else feat  # [A, M]
+        every = self.w.device.type == "cpu" and bool(mask.all())  # then h * m is h: skip the [A, M, N] product
+        h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
             # eq. 7: each neuron moves toward the target by its neighbourhood weight
@@ -505,10 +560,19 @@ class SomValueMap(SomMapBase):
             den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
             dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
-        # eq. 3 over the neurons with a nonzero weight only where that gives the dense update's floats
-        if not sparse_refine(self.w, obs, self._h_tab, self._h_idx, c, mask, self.eta, normalised_update):
+        return self._refine(obs, c, mask, h, torch.where(mask, target - before, torch.zeros_like(before)))  # [A, M]
+
+    def _refine(
+        self, obs: torch.Tensor, c: torch.Tensor, mask: torch.Tensor, h: torch.Tensor, td: torch.Tensor
+    ) -> torch.Tensor:
+        """Eq. 3 toward obs [A, M, D] with winners c [A, M] and kernel rows h [A, M, N]; passes ``td`` through."""
+        # over the neurons with a nonzero weight only where that gives the dense update's floats
+        if sparse_refine(self.w, obs, self._h_tab, self._h_idx, c, mask, self.eta, normalised_update):
+            # written through numpy: the version moves by hand, so what is kept per version of w is renewed
+            torch.autograd.graph.increment_version(self.w)
+        else:
             self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
-        return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
+        return td  # [A, M]
 
     # -- bookkeeping -----------------------------------------------------------------------------------------
     def num_parameters(self) -> int:

@@ -111,8 +111,9 @@ def test_features_known_equals_features(a, e, changed):
 def test_reuse_off_where_it_could_change_results():
     assert not _map(2, 10, 2).reusable_features(1, 4)  # one row: the matrix-vector kernel rounds differently
     assert not _map(2, 10, 2, refine=True).reusable_features(64, 4)  # prototypes move
-    assert not _map(2, 10, 2, readout="winner").reusable_features(64, 4)
     assert _map(2, 10, 2).reusable_features(64, 4)
+    # winners: the fused kernel's winner of a row is its own in any batch (the learner checks w's version)
+    assert _map(2, 10, 2, readout="winner").reusable_features(1, 4)
 
 
 def test_learn_recomputes_after_the_prototypes_change():
