@@ -8,13 +8,18 @@ of ``TrainedAgent`` (one per agent of the run)::
     agent = agents[0]
     agent.value(obs)            # V(s): obs [D] or [M, D], numpy or torch -> float or numpy [M]
     agent.act(obs)              # gridworld: greedy action from the env's own model (see ``TrainedAgent.act``)
-    agent.act(obs, next_obs=pred_next_obs)   # any env: you give the predicted next observation per action
+    agent.act(obs, next_obs=pred_next_obs)   # one-step runs: you give the predicted next observation per action
 
 What ``act`` needs: TD(0) with a model picks argmax_a r(s, a) + gamma * V(f(s, a)), so it needs the one-step
 prediction f(s, a) of every action. For the gridworld the observation (the cell) determines the state, and
 ``act(obs)`` asks the env's model. For the Khepera (and any env whose observation does not determine its
 state) pass ``next_obs`` [K, D] (and ``reward`` [K], ``terminated`` [K], ``valid`` [K] if not 0 / False /
 all True) from your own model, or use ``agent.act_state(state)`` with a batched env state of ``agents.env``.
+
+A run trained with a multi-step look-ahead (``agent.lookahead_depth`` or ``agent.lookahead_repeat`` > 1, e.g.
+``configs/cartpole.yaml``) acts on the model's tree (``somtd.learners.lookahead``), which one level of successors
+cannot give: for it ``q`` and ``act(next_obs=...)`` raise ``ValueError`` (they would silently disagree with the
+run's greedy policy); ``act(obs)`` and ``act_state(state)`` go through the learner's own act, tree included.
 
 The shared loader ``load_population`` is what ``somtd-eval`` and ``somtd-export`` use; every problem it finds
 raises ``RunLoadError`` with a one-line message.
@@ -178,6 +183,11 @@ def _as_tensor(x: Any, device: torch.device) -> torch.Tensor:
     return torch.as_tensor(np.asarray(x, dtype=np.float32), device=device)
 
 
+def _lookahead(learner: Any) -> tuple[int, int]:
+    """(``agent.lookahead_depth``, ``agent.lookahead_repeat``) the learner acts on; (1, 1) without a look-ahead."""
+    return int(getattr(learner, "lookahead_depth", 1)), int(getattr(learner, "lookahead_repeat", 1))
+
+
 class TrainedAgent:
     """Agent ``index`` of a loaded run: ``value(obs)``, ``act(obs, ...)`` (see the module docstring)."""
 
@@ -211,6 +221,16 @@ class TrainedAgent:
         v = self._values(o).cpu().numpy()  # [...]
         return float(v) if v.ndim == 0 else v
 
+    def _check_one_level(self, what: str) -> None:
+        """Raise ``ValueError`` (one line) if the run acts on a multi-step look-ahead tree (not ``what``)."""
+        depth, repeat = _lookahead(self._agents.pop.learner)
+        if depth > 1 or repeat > 1:
+            raise ValueError(
+                f"{what} scores one level of successors, but this run acts on the model's look-ahead tree "
+                f"(agent.lookahead_depth {depth}, agent.lookahead_repeat {repeat}): use act(obs) or "
+                "act_state(state), which plan on that tree"
+            )
+
     def q(
         self,
         next_obs: Any,
@@ -219,12 +239,18 @@ class TrainedAgent:
     ) -> np.ndarray:
         """Look-ahead scores r + gamma * V(next) [K] of K predicted successors (V = 0 at terminal ones).
 
-        They come from the learner's own scorer (``TD0Model.score``, what training acted on).
+        They come from the learner's own scorer (``TD0Model.score``, what a one-step run acts on).
+
+        Raises:
+            ValueError: the run's learner has no model look-ahead, or the run acts on a multi-step tree
+                (``agent.lookahead_depth`` or ``agent.lookahead_repeat`` > 1), whose scores these are not: use
+                ``act(obs)`` or ``act_state(state)`` there.
         """
         a = self._agents
         learner = a.pop.learner
         if not isinstance(learner, TD0Model):
             raise ValueError(f"q() scores model look-aheads; this run's learner is {a.config.agent.learner}")
+        self._check_one_level("q()")
         nxt = _as_tensor(next_obs, a.device)  # [K, D]
         k, d = nxt.shape  # K, D
         rew = _as_tensor(np.broadcast_to(np.asarray(reward, dtype=np.float32), (k,)).copy(), a.device)  # [K]
@@ -251,7 +277,9 @@ class TrainedAgent:
         gives actions [M] (numpy).
 
         With ``next_obs`` [K, D] given, it scores those predicted successors (``reward`` [K] default 0,
-        ``terminated`` [K] default False, ``valid`` [K] default all). Without it, the env must be able to
+        ``terminated`` [K] default False, ``valid`` [K] default all): ``q``, so a run that acts on a multi-step
+        look-ahead tree (``agent.lookahead_depth`` or ``agent.lookahead_repeat`` > 1) refuses it with a
+        ``ValueError`` rather than act otherwise than its greedy policy. Without it, the env must be able to
         rebuild its state from ``obs`` (``state_from_obs``): the gridworld does, from the cell; the Khepera
         does not (its readings do not determine its pose), so pass ``next_obs`` or use ``act_state``.
         """
@@ -261,6 +289,7 @@ class TrainedAgent:
             o = _as_tensor(obs, self._agents.device)  # [D] or [M, D]
             actions = self.act_state(self._agents.state_from_obs(o))  # [M]
             return int(actions[0]) if o.dim() == 1 else actions
+        self._check_one_level("act(next_obs=...)")
         q = self.q(next_obs, 0.0 if reward is None else reward, False if terminated is None else terminated)
         ok = np.ones(q.shape, dtype=bool) if valid is None else np.broadcast_to(np.asarray(valid, dtype=bool), q.shape)
         return int(np.argmax(np.where(ok, q, -np.inf)))
@@ -315,8 +344,15 @@ class TrainedAgents:
     def state_from_obs(self, obs: Any) -> Any:
         """A batched env state [A, M] at observations ``obs`` [M, D] (or [D]; every agent in the same states)."""
         o = _as_tensor(obs, self.device).reshape(-1, self.obs_dim)  # [M, D]
+        if o.shape[0] > 1 and self.env.supports("states_from_obs"):  # the classic envs' state_from_obs takes one
+            return self.env.states_from_obs(o.expand(self.num_agents, -1, -1))  # [A, M] from [A, M, D]
         if self.env.supports("state_from_obs"):  # one observation goes as [D], as envs written for 0.1 expect
             return self.env.state_from_obs(o[0] if o.shape[0] == 1 else o)
+        if max(_lookahead(self.pop.learner)) > 1:  # act(next_obs=) refuses such a run
+            raise ValueError(
+                f"{type(self.env).__name__}: an observation does not determine the state; this run acts on the "
+                "model's look-ahead tree, so pass a batched state of agents.env to act_state(state)"
+            )
         raise ValueError(
             f"{type(self.env).__name__}: an observation does not determine the state; pass next_obs [K, D] "
             "(the predicted next observation of each action) to act, or use act_state(state)"

@@ -231,3 +231,42 @@ def test_act_takes_a_batch_of_observations(run: Path) -> None:
     assert isinstance(batch, np.ndarray) and batch.shape == (4,)
     assert batch.tolist() == [agent.act(c) for c in cells]
     assert agent.value(cells).shape == (4,)
+
+
+def test_a_lookahead_run_refuses_one_level_scores(tmp_path: Path, train_tiny: Callable[..., Path]) -> None:
+    """A run that acts on the model's tree (agent.lookahead_depth > 1): ``q``/``act(next_obs=)`` score one level,
+    which is not its policy, so they refuse with one line; ``act(obs)`` is the tree's greedy choice."""
+    import somtd
+    from somtd.learners.lookahead import tree_scores
+
+    run = train_tiny(tmp_path, "deep", "agent.lookahead_depth=3")
+    agents = somtd.load(run)
+    a = agents[0]
+    nxt = np.array([[0.0, 0.25], [0.25, 0.0], [0.0, 0.0], [0.0, 0.0]], dtype=np.float32)  # [K, D]
+    for call in (lambda: a.q(nxt), lambda: a.act(next_obs=nxt)):
+        with pytest.raises(ValueError, match=r"agent\.lookahead_depth 3, .*act\(obs\)") as err:
+            call()
+        assert "\n" not in str(err.value)
+    cells = np.array([[0.0, 0.0], [0.0, 0.25], [0.5, 0.5], [1.0, 0.75]], dtype=np.float32)  # [M, D]
+    q, valid = tree_scores(agents.pop.learner, agents.env, agents.state_from_obs(cells), 3)  # [A, M, K] x2
+    best = torch.where(valid, q, -torch.inf)[0].argmax(-1)  # [M]: the first maximum
+    assert a.act(cells).tolist() == best.tolist()
+    one = somtd.load(run, ["agent.lookahead_depth=1"])[0]  # the same map acting one level deep scores again
+    assert one.q(nxt).shape == (4,) and one.act(next_obs=nxt) == int(np.argmax(one.q(nxt)))
+
+
+def test_cartpole_lookahead_run_acts_on_a_batch(tmp_path: Path, train_tiny: Callable[..., Path]) -> None:
+    """configs/cartpole.yaml (depth 4, each edge held 4 steps): ``act`` on a batch [M, D] equals one observation
+    at a time (the classic envs rebuild a batch of states), and the one-level scorers refuse."""
+    import somtd
+
+    quick = ("steps=96", "env.max_steps=40", "pretrain.sample=200", "pretrain.epochs=2", "logging.eval_episodes=1")
+    run = train_tiny(tmp_path, "cp", *quick, "logging.tensorboard=false", config="cartpole")
+    a = somtd.load(run)[0]
+    obs = np.random.default_rng(0).uniform(-1, 1, (6, 4)).astype(np.float32)  # [M, D] scaled observations
+    batch = a.act(obs)  # [M]
+    assert batch.shape == (6,) and batch.tolist() == [a.act(o) for o in obs]
+    with pytest.raises(
+        ValueError, match=r"act\(next_obs=\.\.\.\) .*agent\.lookahead_depth 4, agent\.lookahead_repeat 4"
+    ):
+        a.act(next_obs=obs[:2])
