@@ -8,6 +8,7 @@ every depth, and the one-line config errors through somtd-train.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import pytest
@@ -30,6 +31,7 @@ ACROBOT = str(ROOT / "configs" / "acrobot_td0.yaml")
 GRID = str(ROOT / "configs" / "gridworld.yaml")
 SMALL = ["pretrain.sample=300", "pretrain.epochs=3", "logging.tensorboard=false", "logging.eval_episodes=0"]
 SMALL += ["logging.eval_every=0", "logging.image_every=0", "env.num_envs=4"]
+SMALL += ["agent.som.rows=6", "agent.som.cols=6"]  # a fixed map: no sizing pass over the representative states
 TINY_GRID = ["env.gridworld.map=tiny5", "agent.som.rows=4", "agent.som.cols=4", "pretrain.epochs=5"]
 TINY_GRID += ["logging.tensorboard=false", "logging.image_every=0", "logging.eval_every=0"]
 
@@ -41,6 +43,16 @@ def _population(config: str, *sets: str):
     # output weights with structure, so that the look-ahead's choices depend on V
     pop.value.v.copy_(torch.randn(pop.value.v.shape, generator=g) * 5.0)  # [A, N]
     return pop
+
+
+@functools.cache
+def _scorer(config: str):
+    """One population per config for the tree-against-oracle tests (3 agents, gamma 0.9, structured V).
+
+    ``tree_scores`` takes the depth and the hold as arguments, and nothing here changes the population, so every
+    depth and hold of a config scores on the same one instead of building (and pre-classifying) its own.
+    """
+    return _population(config, "agents=3", "agent.gamma=0.9")
 
 
 def _oracle(env, learner, s: torch.Tensor, depth: int) -> torch.Tensor:
@@ -76,7 +88,7 @@ def _edge_states(kind: str) -> torch.Tensor:
 @pytest.mark.parametrize(("config", "kind"), [(CARTPOLE, "cartpole"), (MOUNTAINCAR, "mountaincar")])
 @pytest.mark.parametrize("depth", [2, 3, 4])
 def test_the_batched_tree_is_the_recursive_look_ahead(config, kind, depth):
-    pop = _population(config, "agents=3", f"agent.lookahead_depth={depth}", "agent.gamma=0.9")
+    pop = _scorer(config)
     env, learner = pop.env, pop.learner
     s = _edge_states(kind)  # [A, E, n]
     q, valid = lookahead.tree_scores(learner, env, env.state_at(s), depth)  # [A, E, K] each
@@ -161,9 +173,9 @@ def _train(cfgs, patch=None):
 
 
 def test_depth_one_is_the_existing_act():
-    cfg = load_config(CARTPOLE, [*SMALL, "agents=2", "steps=1200", "agent.epsilon=0.1"])
+    cfg = load_config(CARTPOLE, [*SMALL, "agents=2", "steps=600", "agent.epsilon=0.1"])
     pop, rows = _train(solo_configs(cfg))
-    assert pop.learner.lookahead_depth == 1
+    assert pop.learner.lookahead_depth == 1 and rows  # finished episodes to compare
 
     def tree_act(pop):  # every act through the tree at depth 1 (no feature reuse, no fused act)
         learner = pop.learner
@@ -185,14 +197,15 @@ def test_the_td_target_stays_one_step():
     # must learn the same values (the target is r + gamma V(s') of the real step at every depth)
     runs = []
     for depth in (1, 2, 3):
-        sets = ["agents=2", "steps=800", "agent.epsilon=1", f"agent.lookahead_depth={depth}"]
+        sets = ["agents=2", "steps=400", "agent.epsilon=1", f"agent.lookahead_depth={depth}"]
         cfg = load_config(CARTPOLE, [*SMALL, *sets])
         runs.append(_train(solo_configs(cfg)))
+    assert runs[0][1]  # finished episodes to compare
     for pop, rows in runs[1:]:
         assert rows == runs[0][1]
         assert torch.equal(pop.value.v, runs[0][0].value.v)
     # and with epsilon 0.05 the depth changes what is learned
-    cfg = load_config(CARTPOLE, [*SMALL, "agents=2", "steps=1600", "agent.epsilon=0.05"])
+    cfg = load_config(CARTPOLE, [*SMALL, "agents=2", "steps=800", "agent.epsilon=0.05"])
     base = _train(solo_configs(cfg))[0].value.v
     deep = _train(solo_configs(dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, lookahead_depth=3))))
     assert not torch.equal(deep[0].value.v, base)
@@ -290,8 +303,7 @@ def _oracle_held(env, learner, s: torch.Tensor, depth: int, hold: int) -> torch.
 @pytest.mark.parametrize(("config", "kind"), [(CARTPOLE, "cartpole"), (MOUNTAINCAR, "mountaincar")])
 @pytest.mark.parametrize(("depth", "hold"), [(1, 3), (2, 2), (2, 4)])
 def test_held_actions_are_the_recursive_look_ahead(config, kind, depth, hold):
-    sets = ["agents=3", f"agent.lookahead_depth={depth}", f"agent.lookahead_repeat={hold}", "agent.gamma=0.9"]
-    pop = _population(config, *sets)
+    pop = _scorer(config)
     env, learner = pop.env, pop.learner
     s = _edge_states(kind)  # [A, E, n]
     q, _ = lookahead.tree_scores(learner, env, env.state_at(s), depth, hold)  # [A, E, K]
@@ -312,9 +324,10 @@ def test_a_hold_of_one_is_the_plain_tree():
 def test_greedy_only_trains_the_one_step_learner():
     # training acts keep the one-step act (feature reuse included): the same episodes and values as depth 1;
     # the greedy acts use the tree
-    base = ["agents=2", "steps=1200", "agent.epsilon=0.1"]
+    base = ["agents=2", "steps=600", "agent.epsilon=0.1"]
     cfg = load_config(CARTPOLE, [*SMALL, *base])
     pop1, rows1 = _train(solo_configs(cfg))
+    assert rows1  # finished episodes to compare
     sets = ["agent.lookahead_depth=2", "agent.lookahead_repeat=3", "agent.lookahead_greedy_only=true"]
     cfg_g = load_config(CARTPOLE, [*SMALL, *base, *sets])
     pop_g, rows_g = _train(solo_configs(cfg_g))
@@ -400,8 +413,7 @@ def test_gridworld_model_step():
 @pytest.mark.parametrize(("config", "edge"), [(CARTPOLE, "cartpole"), (MOUNTAINCAR, "mountaincar"), (ACROBOT, None)])
 @pytest.mark.parametrize(("depth", "hold"), [(1, 4), (2, 3), (4, 4)])
 def test_held_tree_with_model_step_equals_the_k_successor_path(monkeypatch, config, edge, depth, hold):
-    sets = ["agents=3", f"agent.lookahead_depth={depth}", f"agent.lookahead_repeat={hold}", "agent.gamma=0.9"]
-    pop = _population(config, *sets)
+    pop = _scorer(config)
     env, learner = pop.env, pop.learner
     s = _edge_states(edge) if edge else _acrobot_edge_states()  # [A, E, n]
     state = env.state_at(s)
