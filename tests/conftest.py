@@ -42,6 +42,20 @@ TINY_KHEPERA = (
 
 TINY = {"gridworld": TINY_GRIDWORLD, "khepera": TINY_KHEPERA}
 
+TINY_GRID_QUIET = (
+    "env.gridworld.map=tiny5",
+    "agent.som.rows=4",
+    "agent.som.cols=4",
+    "pretrain.epochs=5",
+    "logging.tensorboard=false",
+    "logging.image_every=0",
+    "logging.eval_every=0",
+    "logging.eval_episodes=0",
+)
+"""Overrides of ``configs/gridworld.yaml`` for tests that build populations in-process: the tiny5 map, a 4x4
+SOM and no logging, images, periodic or final evaluation. Test modules import it (``from conftest import
+TINY_GRID_QUIET``: pytest puts ``tests/`` on ``sys.path`` for this file)."""
+
 
 def tiny_argv(config: str = "gridworld", *overrides: str) -> list[str]:
     """``somtd-train`` arguments of a tiny run of ``configs/<config>.yaml``; ``overrides`` come last (win)."""

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import TINY_GRID_QUIET
 
 from somtd.config import load_config
 from somtd.population import build_population, group_key, solo_configs
@@ -21,20 +22,7 @@ from somtd.run.training import run_training
 ROOT = Path(__file__).resolve().parents[2]
 GRID = str(ROOT / "configs" / "gridworld.yaml")
 TABLE = str(ROOT / "configs" / "gridworld_table.yaml")
-TINY = [
-    "env.gridworld.map=tiny5",
-    "agent.som.rows=4",
-    "agent.som.cols=4",
-    "pretrain.epochs=5",
-    "logging.tensorboard=false",
-    "logging.image_every=0",
-    "logging.eval_every=0",
-    "logging.eval_episodes=0",
-    "agent.epsilon=0.2",
-    "episodes=8",
-    "agents=2",
-    "env.num_envs=2",
-]
+TINY = [*TINY_GRID_QUIET, "agent.epsilon=0.2", "episodes=8", "agents=2", "env.num_envs=2"]
 KINDS = {
     "tiles_sarsa": (GRID, ["agent.value=tiles", "agent.learner=sarsa"]),
     "tiles_qlearning": (GRID, ["agent.value=tiles", "agent.learner=qlearning"]),

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import TINY_GRID_QUIET
 
 from somtd.cli.train import main
 from somtd.config import load_config
@@ -22,16 +23,7 @@ from somtd.run.training import run_training
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID = str(ROOT / "configs" / "gridworld.yaml")
-TINY = [
-    "env.gridworld.map=tiny5",
-    "agent.som.rows=4",
-    "agent.som.cols=4",
-    "pretrain.epochs=5",
-    "logging.tensorboard=false",
-    "logging.image_every=0",
-    "logging.eval_every=0",
-    "logging.eval_episodes=0",
-]
+TINY = list(TINY_GRID_QUIET)
 
 
 def oracle(start: float, final: float, decay: int, t: int) -> float:
