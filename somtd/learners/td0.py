@@ -358,6 +358,15 @@ class TD0Model(LearnerBase):
             mask = active.view(-1, 1).expand_as(y)  # [A, E]
             return self.value.update(obs, y, mask)  # [A, E]
         chosen_obs, succ_feat, succ_v, actions, version, v_version = succ  # [A, E, D], [A, E*K, N], [A, E*K], [A, E]
+        if self.value.refine and succ_feat.dim() == 2:  # winners, prototypes refined: s's winners searched anew
+            # in the same search as the rows of s' the model missed
+            taken = self.value.winners_taken(result.next_obs, chosen_obs, succ_feat, succ_v, actions, obs)
+            f_next, chosen_v, all_known, f_obs = taken  # [A, E], [A, E], bool, [A, E]
+            if not (all_known and v_version == self.value.v._version):
+                chosen_v = self.value.value_from(f_next)  # [A, E]
+            self._next = None  # the update moves the prototypes
+            mask = active.view(-1, 1).expand_as(chosen_v)  # [A, E]
+            return self.value.update(obs, self.targets(result, chosen_v), mask, feat=f_obs)  # [A, E]
         f_next, chosen_v, all_known = self.value.features_taken(result.next_obs, chosen_obs, succ_feat, succ_v, actions)
         if not (all_known and v_version == self.value.v._version):
             chosen_v = self.value.value_from(f_next)  # [A, E]

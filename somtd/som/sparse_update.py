@@ -299,3 +299,61 @@ def sparse_refine(  # noqa: PLR0913
         _full_cols(n),
     )
     return True
+
+
+# (A', M, N, threads) -> whether ``_sparse_sums``' column sums equal torch's ``h.sum(dim=1)`` bit for bit.
+_COLSUM_PROBE: dict[tuple[int, int, int, int], bool] = {}
+
+
+def _column_sums(csr: tuple, rows: np.ndarray, keep: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(den [A, N], set where touched; touched [A, N]) of the kernel rows table[rows] (0 where not ``keep``)."""
+    a, m = rows.shape
+    ptr, idx, val = csr
+    x = np.zeros((a, m, 1), dtype=val.dtype)  # [A, M, 1]: the products are not wanted
+    num = np.empty((a, n, 1), dtype=val.dtype)  # [A, N, 1]
+    den = np.empty((a, n), dtype=val.dtype)  # [A, N]
+    touched = np.empty((a, n), dtype=np.bool_)  # [A, N]
+    _sparse_sums(ptr, idx, val, rows, keep, x, n, _full_cols(n), num, den, touched)
+    return den, touched
+
+
+def _colsum_probe(a: int, m: int, n: int) -> bool:
+    """Whether ``_column_sums`` equals torch's ``kernel.sum(dim=1)`` bit for bit at these sizes on this machine.
+
+    ``_sparse_probe`` checks the column sums together with the products, whose order is MKL's sgemm's at C >= 2;
+    the column sums alone are torch's own cascade at any C, so this probe serves callers that take only them
+    (eq. 7 of the winner readout, C = 1, whose products stay torch's matrix-vector ``bmm``).
+    """
+    key = (min(a, 3), m, n, torch.get_num_threads())
+    if key not in _COLSUM_PROBE:
+        g = torch.Generator().manual_seed(19)
+        a2 = key[0]
+        table = torch.rand(m, n, generator=g) * (torch.rand(m, n, generator=g) < 0.5)  # [M, N] one row per sample
+        keep = torch.rand(a2, m, generator=g) < 0.9  # [A', M]
+        want = (table.expand(a2, m, n) * keep.to(torch.float32).unsqueeze(-1)).sum(dim=1)  # [A', N]
+        rows = torch.arange(m).expand(a2, m).contiguous().numpy()  # [A', M]
+        got, touched = _column_sums(table_csr(table.numpy()), rows, keep.numpy(), n)
+        got[~touched] = 0.0  # a column no kept sample reaches sums to +0
+        _COLSUM_PROBE[key] = torch.equal(torch.from_numpy(got).view(torch.int32), want.view(torch.int32))
+    return _COLSUM_PROBE[key]
+
+
+def sparse_column_sums(
+    table: torch.Tensor, rows: torch.Tensor, mask: torch.Tensor, max_density: float = _SPARSE_MAX_DENSITY
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Torch's column sums ``h.sum(dim=1)`` of kernel rows h[a, m] = table[rows[a, m]] * mask[a, m], sparsely.
+
+    table [U, N, N] (its rows flattened to [U*N, N]), rows [A, M] indices of the flattened rows, mask [A, M]
+    bool. Returns (den [A, N], touched [A, N] bool): den is the dense sum bit for bit where touched (a nonzero
+    weight from a kept sample) and unset elsewhere, where the dense sum is +0. None where the sparse path does
+    not apply (as for ``sparse_refine``: CPU float32, at most ``max_density`` nonzeros, the probe at these sizes).
+    """
+    a, m = rows.shape
+    n = table.shape[-1]
+    if table.dtype != torch.float32 or table.device.type != "cpu" or m == 0:
+        return None
+    csr = _table_csr(table)
+    if csr[1].shape[0] > max_density * table.numel() or not _colsum_probe(a, m, n):
+        return None
+    keep = (mask if mask.dtype == torch.bool else mask.to(torch.bool)).contiguous().numpy()  # [A, M]
+    return _column_sums(csr, rows.to(torch.int64).contiguous().numpy(), keep, n)

@@ -39,8 +39,15 @@ from somtd.som import (
     winners,
 )
 from somtd.som.distance import _kernel_ok, sq_norms, x_operand
-from somtd.som.sparse_update import sparse_refine
+from somtd.som.sparse_update import sparse_column_sums, sparse_refine
 from somtd.som.update import _H_TINY, _LOG_H_TINY  # weights below 1e-30 are 0 (no subnormal floats)
+from somtd.values._som_kernels import (
+    _eq7_kernel,
+    _miss_rows_kernel,
+    _pad_rows_kernel,
+    _put_rows_kernel,
+    _take_rows_kernel,
+)
 from somtd.values.base import normalised_update
 
 READOUTS = ("winner", "soft")
@@ -132,63 +139,6 @@ def _all_f32(*ts: torch.Tensor) -> bool:
     return all(t.dtype == torch.float32 and t.device.type == "cpu" and t.is_contiguous() for t in ts)
 
 
-@njit(cache=True, nogil=True)
-def _miss_rows_kernel(obs: np.ndarray, known: np.ndarray, miss: np.ndarray) -> int:
-    """``miss`` [A, M] = the rows of ``obs`` [A, M, D] (int32 bits) that differ from ``known``'s; returns how many."""
-    n = 0
-    for a in range(obs.shape[0]):
-        for m in range(obs.shape[1]):
-            differ = False
-            for d in range(obs.shape[2]):
-                differ |= obs[a, m, d] != known[a, m, d]
-            miss[a, m] = differ
-            n += differ
-    return n
-
-
-@njit(cache=True, nogil=True)
-def _take_rows_kernel(obs, chosen, src_feat, src_v, act, k, out_feat, out_v, miss):  # noqa: ANN001, ANN202
-    """Take the chosen successors' rows of a look-ahead's features and values where the observation matches.
-
-    Row (a, m) of ``out_feat`` [A, M, N] / ``out_v`` [A, M] is row m*K + act[a, m] of ``src_feat`` [A, M*K, N] /
-    ``src_v`` [A, M*K] where ``obs`` [A, M, D] equals ``chosen`` bit for bit (int32 views), else ``miss``; returns
-    the number of misses (their rows are left unset). Plain copies: the same floats as ``index_select``.
-    """
-    n = _miss_rows_kernel(obs, chosen, miss)
-    for a in range(obs.shape[0]):
-        for m in range(obs.shape[1]):
-            if miss[a, m]:
-                continue
-            r = m * k + act[a, m]
-            for i in range(out_feat.shape[2]):
-                out_feat[a, m, i] = src_feat[a, r, i]
-            out_v[a, m] = src_v[a, r]
-    return n
-
-
-@njit(cache=True, nogil=True)
-def _pad_rows_kernel(miss: np.ndarray, rows: np.ndarray) -> None:
-    """``rows`` [A, P] (zeros in): each agent's missing rows (``miss`` [A, M]) in order, padded with row 0."""
-    for a in range(miss.shape[0]):
-        j = 0
-        for m in range(miss.shape[1]):
-            if miss[a, m]:
-                rows[a, j] = m
-                j += 1
-
-
-@njit(cache=True, nogil=True)
-def _put_rows_kernel(sub: np.ndarray, rows: np.ndarray, miss: np.ndarray, feat: np.ndarray) -> None:
-    """``feat[a, rows[a, j]] = sub[a, j]`` for each agent's missing rows (``miss`` [A, M]), ``_pad_rows_kernel``'s."""
-    for a in range(miss.shape[0]):
-        j = 0
-        for m in range(miss.shape[1]):
-            if miss[a, m]:
-                for i in range(feat.shape[2]):
-                    feat[a, m, i] = sub[a, j, i]
-                j += 1
-
-
 def _bits(x: torch.Tensor) -> np.ndarray:
     """A float32 CPU tensor's contiguous bits as an int32 array (a view where already contiguous)."""
     return x.contiguous().numpy().view(np.int32)
@@ -250,6 +200,7 @@ class SomMapBase:
         every = torch.arange(n, device=dev).expand(uniq.shape[0], n)  # [U, N]
         h_tab = neighbourhood(neighbourhood_name, self.grid_d2, every, uniq)  # [U, N, N]
         self._h_tab = h_tab.masked_fill(h_tab.abs() < _H_TINY, 0.0)  # [U, N, N]
+        self._h_nonneg = bool((self._h_tab >= 0).all())  # no -0 in masked rows: ``_eq7``'s sparse column sums apply
         width = soft_width if soft_width is not None else torch.ones(self.num_agents)  # [A]
         spacing = mean_neighbour_spacing(self.w, self.coords)  # [A]
         self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
@@ -468,6 +419,34 @@ class SomValueMap(SomMapBase):
             self._fill_missing(obs, f_obs, miss)
         return (f_obs.squeeze(-1) if win else f_obs), torch.from_numpy(out_v), n == 0
 
+    def winners_taken(
+        self, obs: torch.Tensor, chosen_obs: torch.Tensor, feat: torch.Tensor, v: torch.Tensor, actions: torch.Tensor,
+        prev_obs: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, bool, torch.Tensor]:  # fmt: skip
+        """``features_taken`` of the winner readout, plus the winners [A, E] of ``prev_obs`` [A, E, D], one search.
+
+        The winners of ``prev_obs`` and of the rows of ``obs`` that differ from the chosen successors are searched
+        in one ``winner_index`` call (a row's winner does not depend on its batch). Returns (winners of obs [A, E],
+        V there [A, E] (unset where not known), whether every row was known, winners of prev_obs).
+        """
+        a, e = obs.shape[0], obs.shape[1]  # A, E
+        out = np.empty((a, e, 1), dtype=np.int64)  # [A, E, 1]
+        out_v = np.empty((a, e), dtype=np.float32)  # [A, E]
+        miss = np.empty((a, e), dtype=np.bool_)  # [A, E]
+        act = actions.numpy() if actions.dtype == torch.int64 else actions.to(torch.int64).numpy()  # [A, E]
+        src = feat.unsqueeze(-1).numpy()  # [A, E*K, 1]
+        n = _take_rows_kernel(_bits(obs), _bits(chosen_obs), src, v.numpy(), act, feat.shape[1] // e, out, out_v, miss)
+        if n == 0:
+            c_prev = self.winner_index(prev_obs)  # [A, E]
+        else:
+            rows = np.zeros((a, int(miss.sum(axis=1).max())), dtype=np.int64)  # [A, P]: missing rows, padded with 0
+            _pad_rows_kernel(miss, rows)
+            idx = torch.from_numpy(rows).unsqueeze(-1).expand(a, rows.shape[1], obs.shape[2])  # [A, P, D]
+            c_all = self.winner_index(torch.cat((prev_obs, obs.gather(1, idx)), dim=1))  # [A, E+P]
+            c_prev = c_all[:, :e]  # [A, E]
+            _put_rows_kernel(c_all[:, e:].unsqueeze(-1).contiguous().numpy(), rows, miss, out)
+        return torch.from_numpy(out).view(a, e), torch.from_numpy(out_v), n == 0, c_prev
+
     def _fill_missing(self, obs: torch.Tensor, feat: torch.Tensor, miss: np.ndarray) -> None:
         """Compute ``features`` of the rows ``miss`` [A, M] of obs [A, M, D] into ``feat`` [A, M, N].
 
@@ -514,16 +493,16 @@ class SomValueMap(SomMapBase):
             h = self._h_rows(feat) if every else self._h_rows(feat).mul_(m)  # [A, M, N] (h * 1 is h)
             if before is None:
                 before = torch.gather(self.v, 1, feat)  # [A, M]
-            dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
-        else:
-            g = feat if every else feat * m  # [A, M, N]
-            if before is None:
-                before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
-            err = (target - before).unsqueeze(-1)  # [A, M, 1]
-            if not every:
-                err = err * m  # [A, M, 1]
-            den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
-            dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
+            self._eq7(h, feat, target, mask)
+            return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
+        g = feat if every else feat * m  # [A, M, N]
+        if before is None:
+            before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+        err = (target - before).unsqueeze(-1)  # [A, M, 1]
+        if not every:
+            err = err * m  # [A, M, 1]
+        den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
+        dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
         return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
 
@@ -549,18 +528,35 @@ class SomValueMap(SomMapBase):
         h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
-            # eq. 7: each neuron moves toward the target by its neighbourhood weight
-            dv = normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2)  # [A, N, 1]
-        else:
-            g = self._soft_weights_(d2).mul_(m)  # [A, M, N]
-            before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
-            # the readout's own weights share the TD error (semi-gradient of (y - V)^2): pulling every
-            # neighbour toward y instead would drag the successor's neuron toward r + V(s') and drift down
-            err = (target - before).unsqueeze(-1) * m  # [A, M, 1]
-            den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
-            dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
+            self._eq7(h, c, target, mask)  # eq. 7: each neuron moves toward the target by its neighbourhood weight
+            return self._refine(obs, c, mask, h, torch.where(mask, target - before, torch.zeros_like(before)))
+        g = self._soft_weights_(d2).mul_(m)  # [A, M, N]
+        before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
+        # the readout's own weights share the TD error (semi-gradient of (y - V)^2): pulling every
+        # neighbour toward y instead would drag the successor's neuron toward r + V(s') and drift down
+        err = (target - before).unsqueeze(-1) * m  # [A, M, 1]
+        den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
+        dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
         return self._refine(obs, c, mask, h, torch.where(mask, target - before, torch.zeros_like(before)))  # [A, M]
+
+    def _eq7(self, h: torch.Tensor, c: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> None:
+        """Eq. 7 of the winner readout: v += ``normalised_update(h, target, v, eta2)``, h [A, M, N] the winners' rows.
+
+        On CPU the column sums of h come from the table's nonzeros (``sparse_column_sums``) and the increment from
+        ``_eq7_kernel``, around torch's product bmm(h^T, y): the same floats, two passes over h fewer; elsewhere
+        (or a table with negative weights, whose masked rows could sum to -0) the torch ops.
+        """
+        u, n, _ = self._h_tab.shape  # U, N
+        sums = None
+        if self._h_nonneg and h.is_contiguous() and _all_f32(self.v, target, self.eta2) and mask.dtype == torch.bool:
+            sums = sparse_column_sums(self._h_tab, c if u == 1 else c + self._h_idx.view(-1, 1) * n, mask)
+        if sums is None:
+            self.v += normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2).squeeze(-1)
+            return
+        num = torch.bmm(h.transpose(1, 2), target.unsqueeze(-1))  # [A, N, 1]: normalised_update's product
+        _eq7_kernel(self.v.numpy(), num.numpy(), *sums, self.eta2.numpy())
+        torch.autograd.graph.increment_version(self.v)  # written through numpy (the feature reuse checks v's version)
 
     def _refine(
         self, obs: torch.Tensor, c: torch.Tensor, mask: torch.Tensor, h: torch.Tensor, td: torch.Tensor

@@ -5,9 +5,11 @@
   whenever ``w`` moves (by a torch op or by the sparse refinement, which writes through numpy and moves the
   version by hand: before that, the soft readout's kept operand could go stale after a sparse refinement).
 - ``TD0Model`` takes V(s') of the winner readout from the look-ahead's winners of the chosen successor (the
-  prototypes do not move between act and learn) and passes the winners of s to the update: training with this
-  reuse equals training without it (everything compared), on Khepera's own model and on a broken one.
-- The update skips ``_h_rows(c) * mask`` where every row is active (h * 1 is h).
+  prototypes do not move between act and learn), searches s's winners in one call with the rows the model
+  missed (``SomValueMap.winners_taken``) and passes them to the update: training with this reuse equals
+  training without it (everything compared), on Khepera's own model and on a broken one.
+- The update skips ``_h_rows(c) * mask`` where every row is active (h * 1 is h), and eq. 7 takes the column
+  sums of h from the table's nonzeros and its increment from one numba pass (``SomValueMap._eq7``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def _map(a: int, rows: int, cols: int, d: int, *, readout: str = "winner", sigma
         value_init=torch.zeros(a),
         sigma=torch.full((a,), sigma),
         eta=torch.full((a,), 0.3),
-        eta2=torch.full((a,), 0.5),
+        eta2=torch.full((a,), 0.37),  # not a power of two: every rounding of eq. 7 shows
         refine=True,
         readout=readout,
     )
@@ -85,25 +87,40 @@ def test_soft_features_follow_the_sparse_refinement():
     assert torch.equal(got, som._soft_weights_(sq_distances(x, som.w)))
 
 
+@pytest.mark.parametrize("refine", [True, False])
+@pytest.mark.parametrize("m", [1, 48, 256])
 @pytest.mark.parametrize("every", [True, False])
-def test_update_equals_the_torch_ops(every):
-    # eq. 7 and eq. 3 for winners passed in (or searched), against _h_rows * mask and normalised_update
-    som = _map(2, 30, 30, 8)
-    ref = _map(2, 30, 30, 8)
+def test_update_equals_the_torch_ops(every, m, refine):
+    # eq. 7 (and eq. 3) for winners passed in (or searched), against _h_rows * mask and normalised_update: the
+    # sparse column sums, the kernel's increment (and the sparse refinement) give the dense ops' floats
+    from somtd.som import sparse_update
+
+    som, ref = _map(2, 30, 30, 8), _map(2, 30, 30, 8)
+    som.refine = ref.refine = refine
+    som.v.normal_(generator=torch.Generator().manual_seed(m))  # [A, N]: values of both signs (v * den rounds)
+    ref.v.copy_(som.v)
     g = torch.Generator().manual_seed(4)
     for step in range(3):
-        obs = torch.rand(2, 48, 8, generator=g)  # [A, M, D]
-        y = torch.randn(2, 48, generator=g)  # [A, M]
-        mask = torch.ones(2, 48, dtype=torch.bool) if every else torch.rand(2, 48, generator=g) < 0.7  # [A, M]
+        obs = torch.rand(2, m, 8, generator=g)  # [A, M, D]
+        obs[1, -1] = obs[1, 0]  # two samples with one winner
+        y = torch.randn(2, m, generator=g)  # [A, M]
+        mask = torch.ones(2, m, dtype=torch.bool) if every else torch.rand(2, m, generator=g) < 0.7  # [A, M]
         c = winners(obs, ref.w)[0]  # [A, M]
         h = ref._h_rows(c).mul_(mask.to(torch.float32).unsqueeze(-1))  # [A, M, N]
         before = torch.gather(ref.v, 1, c)  # [A, M]
         ref.v += normalised_update(h, y.unsqueeze(-1), ref.v.unsqueeze(-1), ref.eta2).squeeze(-1)  # [A, N]
-        ref.w += normalised_update(h, obs, ref.w, ref.eta)  # [A, N, D]
-        td = som.update(obs, y, mask, feat=som.winner_index(obs) if step % 2 else None)  # [A, M]
+        if refine:
+            ref.w += normalised_update(h, obs, ref.w, ref.eta)  # [A, N, D]
+        version = som.v._version
+        if refine:
+            td = som.update(obs, y, mask, feat=som.winner_index(obs) if step % 2 else None)  # [A, M]
+        else:
+            td = som.update_from(som.winner_index(obs), y, mask)  # [A, M]
+        assert som.v._version != version
         assert torch.equal(td, torch.where(mask, y - before, torch.zeros_like(y)))
-        assert torch.equal(som.v, ref.v)
+        assert torch.equal(som.v.view(torch.int32), ref.v.view(torch.int32))
         assert torch.equal(som.w.view(torch.int32), ref.w.view(torch.int32))
+    assert sparse_update.sparse_column_sums(som._h_tab, c, mask) is not None  # the fused path ran
 
 
 def _train(reuse: bool, break_model: bool):
@@ -113,14 +130,14 @@ def _train(reuse: bool, break_model: bool):
     if not reuse:
         pop.value.reusable_features = lambda e, k: False
     taken = {"rows": 0}
-    orig = pop.value.features_taken
+    for name in ("features_taken", "winners_taken"):  # V(s') from the look-ahead (with s's winners: refined)
+        orig = getattr(pop.value, name)
 
-    def counted(*args):
-        out = orig(*args)
-        taken["rows"] += 1
-        return out
+        def counted(*args, orig=orig):
+            taken["rows"] += 1
+            return orig(*args)
 
-    pop.value.features_taken = counted
+        setattr(pop.value, name, counted)
     if break_model:
         exact = pop.env.model
 
@@ -145,3 +162,28 @@ def test_khepera_training_with_winner_reuse_equals_without(break_model):
     assert torch.equal(pop_on.value.v, pop_off.value.v)
     assert torch.equal(pop_on.value.w, pop_off.value.w)
     assert torch.equal(ls_on.td_abs_sum, ls_off.td_abs_sum)
+
+
+@pytest.mark.parametrize("changed", [0, 1, 5, 23])
+def test_winners_taken_equals_searching_anew(changed):
+    # the chosen successors' winners where s' equals them, the others (different counts per agent) and s's
+    # winners searched together: each equals its own search
+    som = _map(2, 30, 30, 8, seed=5)
+    g = torch.Generator().manual_seed(changed)
+    a, e, k = 2, 24, 3
+    succ = torch.rand(a, e, k, 8, generator=g)  # [A, E, K, D]
+    feat = som.winner_index(succ.reshape(a, e * k, 8))  # [A, E*K]
+    v_succ = som.value_from(feat)  # [A, E*K]
+    actions = torch.randint(0, k, (a, e), generator=g)  # [A, E]
+    chosen = succ[torch.arange(a)[:, None], torch.arange(e)[None], actions]  # [A, E, D]
+    nxt = chosen.clone()  # [A, E, D]
+    nxt.view(-1, 8)[torch.randperm(a * e, generator=g)[:changed]] += 0.25  # rows the model missed
+    if changed:
+        nxt[0, :4] += 0.5  # agent 0 misses more rows than agent 1 (padded rows in agent 1's search)
+    prev = torch.rand(a, e, 8, generator=g)  # [A, E, D]
+    c_next, v_next, all_known, c_prev = som.winners_taken(nxt, chosen, feat, v_succ, actions, prev)
+    assert torch.equal(c_next, winners(nxt, som.w)[0])
+    assert torch.equal(c_prev, winners(prev, som.w)[0])
+    known = (nxt == chosen).all(-1)  # [A, E]
+    assert all_known == bool(known.all())
+    assert torch.equal(v_next[known], som.value_from(c_next)[known])
