@@ -39,10 +39,9 @@ from somtd.som import (
     winners,
 )
 from somtd.som.distance import _kernel_ok, sq_norms, x_operand
-from somtd.som.sparse_update import sparse_column_sums, sparse_refine
+from somtd.som.sparse_update import sparse_refine
 from somtd.som.update import _H_TINY, _LOG_H_TINY  # weights below 1e-30 are 0 (no subnormal floats)
-from somtd.values._som_kernels import (
-    _eq7_kernel,
+from somtd.values._rows import (
     _miss_rows_kernel,
     _pad_rows_kernel,
     _put_rows_kernel,
@@ -200,7 +199,6 @@ class SomMapBase:
         every = torch.arange(n, device=dev).expand(uniq.shape[0], n)  # [U, N]
         h_tab = neighbourhood(neighbourhood_name, self.grid_d2, every, uniq)  # [U, N, N]
         self._h_tab = h_tab.masked_fill(h_tab.abs() < _H_TINY, 0.0)  # [U, N, N]
-        self._h_nonneg = bool((self._h_tab >= 0).all())  # no -0 in masked rows: ``_eq7``'s sparse column sums apply
         width = soft_width if soft_width is not None else torch.ones(self.num_agents)  # [A]
         spacing = mean_neighbour_spacing(self.w, self.coords)  # [A]
         self.tau = (width.to(self.w) * spacing).clamp_min(1e-6)  # [A]
@@ -493,7 +491,7 @@ class SomValueMap(SomMapBase):
             h = self._h_rows(feat) if every else self._h_rows(feat).mul_(m)  # [A, M, N] (h * 1 is h)
             if before is None:
                 before = torch.gather(self.v, 1, feat)  # [A, M]
-            self._eq7(h, feat, target, mask)
+            self.v += normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2).squeeze(-1)  # [A, N]
             return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
         g = feat if every else feat * m  # [A, M, N]
         if before is None:
@@ -528,7 +526,8 @@ class SomValueMap(SomMapBase):
         h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
-            self._eq7(h, c, target, mask)  # eq. 7: each neuron moves toward the target by its neighbourhood weight
+            # eq. 7: each neuron moves toward the target by its neighbourhood weight
+            self.v += normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2).squeeze(-1)  # [A, N]
             return self._refine(obs, c, mask, h, torch.where(mask, target - before, torch.zeros_like(before)))
         g = self._soft_weights_(d2).mul_(m)  # [A, M, N]
         before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
@@ -539,24 +538,6 @@ class SomValueMap(SomMapBase):
         dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
         return self._refine(obs, c, mask, h, torch.where(mask, target - before, torch.zeros_like(before)))  # [A, M]
-
-    def _eq7(self, h: torch.Tensor, c: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> None:
-        """Eq. 7 of the winner readout: v += ``normalised_update(h, target, v, eta2)``, h [A, M, N] the winners' rows.
-
-        On CPU the column sums of h come from the table's nonzeros (``sparse_column_sums``) and the increment from
-        ``_eq7_kernel``, around torch's product bmm(h^T, y): the same floats, two passes over h fewer; elsewhere
-        (or a table with negative weights, whose masked rows could sum to -0) the torch ops.
-        """
-        u, n, _ = self._h_tab.shape  # U, N
-        sums = None
-        if self._h_nonneg and h.is_contiguous() and _all_f32(self.v, target, self.eta2) and mask.dtype == torch.bool:
-            sums = sparse_column_sums(self._h_tab, c if u == 1 else c + self._h_idx.view(-1, 1) * n, mask)
-        if sums is None:
-            self.v += normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2).squeeze(-1)
-            return
-        num = torch.bmm(h.transpose(1, 2), target.unsqueeze(-1))  # [A, N, 1]: normalised_update's product
-        _eq7_kernel(self.v.numpy(), num.numpy(), *sums, self.eta2.numpy())
-        torch.autograd.graph.increment_version(self.v)  # written through numpy (the feature reuse checks v's version)
 
     def _refine(
         self, obs: torch.Tensor, c: torch.Tensor, mask: torch.Tensor, h: torch.Tensor, td: torch.Tensor

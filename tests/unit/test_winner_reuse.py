@@ -8,8 +8,7 @@
   prototypes do not move between act and learn), searches s's winners in one call with the rows the model
   missed (``SomValueMap.winners_taken``) and passes them to the update: training with this reuse equals
   training without it (everything compared), on Khepera's own model and on a broken one.
-- The update skips ``_h_rows(c) * mask`` where every row is active (h * 1 is h), and eq. 7 takes the column
-  sums of h from the table's nonzeros and its increment from one numba pass (``SomValueMap._eq7``).
+- The update skips ``_h_rows(c) * mask`` where every row is active (h * 1 is h).
 """
 
 from __future__ import annotations
@@ -91,10 +90,8 @@ def test_soft_features_follow_the_sparse_refinement():
 @pytest.mark.parametrize("m", [1, 48, 256])
 @pytest.mark.parametrize("every", [True, False])
 def test_update_equals_the_torch_ops(every, m, refine):
-    # eq. 7 (and eq. 3) for winners passed in (or searched), against _h_rows * mask and normalised_update: the
-    # sparse column sums, the kernel's increment (and the sparse refinement) give the dense ops' floats
-    from somtd.som import sparse_update
-
+    # eq. 7 (and eq. 3) for winners passed in (or searched), against _h_rows * mask and normalised_update (the
+    # sparse refinement gives the dense ops' floats)
     som, ref = _map(2, 30, 30, 8), _map(2, 30, 30, 8)
     som.refine = ref.refine = refine
     som.v.normal_(generator=torch.Generator().manual_seed(m))  # [A, N]: values of both signs (v * den rounds)
@@ -120,7 +117,6 @@ def test_update_equals_the_torch_ops(every, m, refine):
         assert torch.equal(td, torch.where(mask, y - before, torch.zeros_like(y)))
         assert torch.equal(som.v.view(torch.int32), ref.v.view(torch.int32))
         assert torch.equal(som.w.view(torch.int32), ref.w.view(torch.int32))
-    assert sparse_update.sparse_column_sums(som._h_tab, c, mask) is not None  # the fused path ran
 
 
 def _train(reuse: bool, break_model: bool):

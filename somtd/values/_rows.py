@@ -1,9 +1,7 @@
-"""Numba kernels of ``SomValueMap``'s CPU paths, each the floats of the torch ops it replaces.
+"""Row kernels of ``SomValueMap``'s feature reuse (numba): which rows of a batch are known, and their copies.
 
-- Feature reuse: which rows of a batch are known, and plain copies of features (soft weights [.., N] or winners
-  [.., 1]) and values between batches, keyed by the observations' bits (the same floats as ``index_select``).
-- ``_eq7_kernel``: the winner readout's eq. 7 increment and update of the output weights from the products and
-  column sums of the neighbourhood rows, in torch's operation order (``normalised_update``).
+Plain copies of features (soft weights [.., N] or winners [.., 1]) and values between batches, keyed by the
+observations' bits: the same floats as ``index_select`` / ``gather``.
 """
 
 from __future__ import annotations
@@ -67,24 +65,3 @@ def _put_rows_kernel(sub: np.ndarray, rows: np.ndarray, miss: np.ndarray, feat: 
                 for i in range(feat.shape[2]):
                     feat[a, m, i] = sub[a, j, i]
                 j += 1
-
-
-@njit(cache=True, nogil=True)
-def _eq7_kernel(v: np.ndarray, num: np.ndarray, den: np.ndarray, touched: np.ndarray, eta2: np.ndarray) -> None:
-    """Eq. 7 in place: v [A, N] += eta2 * (num - den v) / max(den, 1), ``normalised_update``'s float32 ops.
-
-    ``num`` [A, N, 1] is bmm(h^T, y), ``den`` [A, N] the column sums of h where ``touched`` (+0 elsewhere, as the
-    dense sum of zero columns); each step is one torch op's rounding (den * v, num - that, eta2 * that, / the
-    clamp at 1, which keeps NaN), then v's own += (no contraction: numba without fastmath).
-    """
-    zero = np.float32(0.0)
-    one = np.float32(1.0)
-    for a in range(v.shape[0]):
-        e2 = eta2[a]
-        for j in range(v.shape[1]):
-            d = den[a, j] if touched[a, j] else zero
-            cl = d if d >= one else one
-            if d != d:
-                cl = d
-            cur = v[a, j]
-            v[a, j] = cur + (e2 * (num[a, j, 0] - d * cur)) / cl
