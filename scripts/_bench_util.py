@@ -75,16 +75,20 @@ def sgemm_gflops(n: int, warmup: int, repeats: int) -> float:
     return 2.0 * n**3 / median(t) / 1e9
 
 
-def machine_info() -> dict[str, Any]:
-    cpu = platform.processor() or platform.machine()
+def cpu_name(default: str) -> str:
+    """The CPU's model name from /proc/cpuinfo, else ``default``."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
                 if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
+    return default
+
+
+def machine_info() -> dict[str, Any]:
+    cpu = cpu_name(platform.processor() or platform.machine())
     try:
         load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:

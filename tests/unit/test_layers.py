@@ -11,13 +11,9 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[2] / "somtd"
 SCRIPTS = PKG.parent / "scripts"
-SCRIPT_EXCEPTIONS = {
-    # Over 600 lines when scripts/ came under the limit; the benchmark work (issue 17) owns them: split them into
-    # helper modules (as scripts/_khepera_*.py, scripts/_baselines_*.py) and drop them from here.
-    "bench_core.py",
-    "bench_som.py",
-}
-"""Scripts allowed over 600 lines for now; every other script is held to the package's limit."""
+SCRIPT_EXCEPTIONS: set[str] = set()
+"""Scripts allowed over 600 lines: none (bench_core.py and bench_som.py were until their helpers moved to
+scripts/_bench_grid_env.py and scripts/_bench_som_runs.py); split a long script into helper modules instead."""
 
 RANK = {
     "rng": 0,
