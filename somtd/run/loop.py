@@ -289,8 +289,9 @@ def train_steps(
             learner.epsilon.copy_(scheduled_epsilon(schedule, upcoming))  # [A]
             schedule = None if bool((upcoming.cpu().numpy() >= schedule[2]).all()) else schedule
         td = learner.learn(ls.obs, res, active)  # [A, E]
-        bad = nonfinite_agents(pop.value, td)  # [A] on the device
-        bad_step.masked_fill_(bad & (bad_step < 0), len(hist))  # [A]
+        if not _mark_nonfinite(pop.value, td, bad_step, len(hist)):  # CPU: one numba pass, the same flags
+            bad = nonfinite_agents(pop.value, td)  # [A] on the device
+            bad_step.masked_fill_(bad & (bad_step < 0), len(hist))  # [A]
         ls.agent_steps += counted  # [A]
         hist.append(ls.agent_steps.clone())  # [A]
         ls.td_abs_sum += td.abs().sum(dim=1)  # [A]
@@ -323,11 +324,37 @@ def _accumulate_kernel(ret, length, reward, terminated, truncated, done) -> int:
     return n
 
 
+@njit(cache=True, nogil=True)
+def _info_kernel(col, collision, dist, distance) -> None:  # noqa: ANN001
+    """``_accumulate``'s Khepera counters in one pass (flat [A*E]): col += collision (bool), dist += distance."""
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    for i in range(col.shape[0]):
+        col[i] = col[i] + (one if collision[i] else zero)
+        dist[i] = dist[i] + distance[i]
+
+
+def _info_arrays(ls: LoopState, res: Any) -> tuple[np.ndarray, ...] | None:
+    """Flat numpy views of Khepera's counters and infos for ``_info_kernel``, or None where it does not apply."""
+    col, dist = res.info.get("collision"), res.info.get("distance")
+    if not (isinstance(col, torch.Tensor) and isinstance(dist, torch.Tensor)):
+        return None
+    parts = (ls.ep_collisions, col, ls.ep_distance, dist)
+    if not (
+        all(t.device.type == "cpu" and t.is_contiguous() and t.shape == ls.ep_return.shape for t in parts)
+        and col.dtype == torch.bool
+        and ls.ep_collisions.dtype == ls.ep_distance.dtype == dist.dtype == torch.float32
+    ):
+        return None
+    return tuple(t.view(-1).numpy() for t in parts)
+
+
 def _accumulate(ls: LoopState, res: Any) -> tuple[torch.Tensor, bool]:
     """Add a step to the running episodes (return, length, Khepera's collisions and distance); (done [A, E], any).
 
     On CPU with float32 returns and rewards one numba pass (float32 adds are exact: the torch ops' floats) that
-    also counts the finished envs; elsewhere the torch ops.
+    also counts the finished envs, and one for Khepera's collisions (bool, added as 1 or 0) and distance;
+    elsewhere the torch ops.
     """
     flat = (ls.ep_return, ls.ep_length, res.reward, res.terminated, res.truncated)
     if all(t.device.type == "cpu" and t.is_contiguous() for t in flat) and (
@@ -339,6 +366,10 @@ def _accumulate(ls: LoopState, res: Any) -> tuple[torch.Tensor, bool]:
         done_np = np.empty(ls.ep_return.numel(), dtype=np.bool_)  # [A*E]
         any_done = _accumulate_kernel(*(t.view(-1).numpy() for t in flat), done_np) > 0
         done = torch.from_numpy(done_np).view(ls.ep_return.shape)  # [A, E]
+        info = _info_arrays(ls, res)
+        if info is not None:
+            _info_kernel(*info)
+            return done, any_done
     else:
         ls.ep_return += res.reward  # [A, E]
         ls.ep_length += 1  # [A, E]
@@ -364,6 +395,60 @@ def nonfinite_agents(value: Any, td: torch.Tensor) -> torch.Tensor:
         if isinstance(t, torch.Tensor):
             total = total + t.reshape(t.shape[0], -1).sum(dim=1)  # [A]
     return (total - total) != 0  # [A]
+
+
+_SUM_BOUND = 1.0e38
+"""Below this sum of magnitudes no float32 partial sum of finite values can overflow (float32 max ~3.4e38)."""
+
+
+@njit(cache=True, nogil=True)
+def _nonfinite_kernel(td, v, w, bad_step, mark) -> bool:  # noqa: ANN001
+    """``nonfinite_agents`` then ``bad_step``'s mark in one pass over td [A, E], v [A, N], w [A, P] float32.
+
+    An agent is bad iff any entry is NaN or inf (torch's sums are then NaN or inf) or its float32 sums overflow,
+    which only a sum of magnitudes >= ``_SUM_BOUND`` allows: returns False (nothing marked) if one agent's is, so
+    the caller runs the torch ops; True after marking ``bad_step[a] = mark`` where bad and not yet marked.
+    """
+    a_n = td.shape[0]
+    bad = np.zeros(a_n, dtype=np.bool_)
+    for a in range(a_n):
+        s = 0.0
+        for arr in (td[a], v[a], w[a]):
+            for x in arr:
+                if not np.isfinite(x):
+                    bad[a] = True
+                s += abs(np.float64(x))
+        if not bad[a] and s >= _SUM_BOUND:
+            return False
+    for a in range(a_n):
+        if bad[a] and bad_step[a] < 0:
+            bad_step[a] = mark
+    return True
+
+
+def _mark_nonfinite(value: Any, td: torch.Tensor, bad_step: torch.Tensor, mark: int) -> bool:
+    """``bad_step.masked_fill_(nonfinite_agents(value, td) & (bad_step < 0), mark)`` by ``_nonfinite_kernel``.
+
+    Returns False (nothing done) where the kernel does not apply (off CPU, other dtypes, a value without ``v``, a
+    sum that could overflow): the caller runs the torch ops. The same flags (``nonfinite_agents``'s rule).
+    """
+    refine = getattr(value, "refine", True)
+    v, w = getattr(value, "v", None), getattr(value, "w", None) if refine else None
+    if not (isinstance(v, torch.Tensor) and (isinstance(w, torch.Tensor) or not refine)):
+        return False
+    a = td.shape[0]
+    parts = [td, v] if w is None else [td, v, w]
+    if not (
+        all(
+            t.device.type == "cpu" and t.dtype == torch.float32 and t.is_contiguous() and t.shape[0] == a for t in parts
+        )
+        and td.dim() == 2
+        and bad_step.dtype == torch.int64
+        and bad_step.device.type == "cpu"
+    ):
+        return False
+    w_np = w.view(a, -1).numpy() if w is not None else np.zeros((a, 0), dtype=np.float32)  # [A, P]
+    return _nonfinite_kernel(td.numpy(), v.view(a, -1).numpy(), w_np, bad_step.numpy(), mark)
 
 
 def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) -> list[EpisodeRow]:
