@@ -192,13 +192,19 @@ def sparse_normalised_update(  # noqa: PLR0913
     keep [A, M] bool, step [A], all float arrays of one dtype; ``full_cols`` the columns torch's column sum
     reduces in its multi-row cascade (see ``sparse_refine``).
     """
+    ptr, idx, val = csr
+    _sparse_update(ptr, idx, val, rows, keep, x, w, step, full_cols, w.dtype.type(1.0))
+
+
+@njit(cache=True, nogil=True)
+def _sparse_update(ptr, idx, val, rows, keep, x, w, step, full_cols, one):  # noqa: ANN001, PLR0913
+    """``_sparse_sums`` then ``_sparse_apply`` in one call (their scratch arrays allocated here)."""
     a, n, ch = w.shape
     num = np.empty((a, n, ch), dtype=w.dtype)  # [A, N, C]
     den = np.empty((a, n), dtype=w.dtype)  # [A, N]
     touched = np.empty((a, n), dtype=np.bool_)  # [A, N]
-    ptr, idx, val = csr
     _sparse_sums(ptr, idx, val, rows, keep, x, n, full_cols, num, den, touched)
-    _sparse_apply(w, num, den, touched, step, w.dtype.type(1.0))
+    _sparse_apply(w, num, den, touched, step, one)
 
 
 Dense = Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
@@ -288,13 +294,16 @@ def sparse_refine(  # noqa: PLR0913
     csr = _table_csr(table)
     if csr[1].shape[0] > max_density * table.numel() or not _sparse_probe(a, m, n, ch, dense):
         return False
-    rows = (c if table.shape[0] == 1 else c + table_idx.view(-1, 1) * n).to(torch.int64).contiguous()  # [A, M]
+    rows = c if table.shape[0] == 1 else c + table_idx.view(-1, 1) * n  # [A, M]
+    if rows.dtype != torch.int64 or not rows.is_contiguous():
+        rows = rows.to(torch.int64).contiguous()  # [A, M]
+    keep = mask if mask.dtype == torch.bool else mask.to(torch.bool)  # [A, M]
     sparse_normalised_update(
         w.numpy(),
         x.contiguous().numpy(),
         csr,
         rows.numpy(),
-        (mask if mask.dtype == torch.bool else mask.to(torch.bool)).contiguous().numpy(),
+        keep.contiguous().numpy(),
         step.contiguous().numpy(),
         _full_cols(n),
     )

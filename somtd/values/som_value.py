@@ -516,13 +516,13 @@ class SomValueMap(SomMapBase):
         """
         if not self.refine:
             return self.update_from(self.features(obs) if feat is None else feat, target, mask)  # [A, M]
-        m = mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         d2 = sq_distances(obs, self.w) if self.readout == "soft" else None  # [A, M, N]
         if d2 is not None:
             c = row_argmin(d2)  # [A, M]
         else:
             c = self.winner_index(obs) if feat is None else feat  # [A, M]
         every = self.w.device.type == "cpu" and bool(mask.all())  # then h * m is h: skip the [A, M, N] product
+        m = None if every and d2 is None else mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
         h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
