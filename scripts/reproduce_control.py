@@ -24,8 +24,10 @@ Writes into ``docs/results/`` (``--out``):
 - ``control_<task>.png``: return against env steps, median line and IQR band over the seeds, with the
   published DQN figures as reference lines.
 
-``--quick`` (seconds; CI's ``make bench-quick``): 2 seeds, tiny budgets, into a temporary directory, checking
-only that everything runs.
+``--quick`` (CI's ``make bench-quick``): 2 seeds, tiny budgets (200 env steps), into a temporary directory,
+checking only that everything runs. It takes about a minute, not seconds: 39 s CPU, 75 s wall at a load of 3
+(round 6), mostly MountainCar's value sweeps at the prototypes (``agent.planning.sweeps``), the Acrobot rows'
+500-step episodes and CartPole's look-ahead greedy episodes, which the tiny budgets do not shorten.
 
     .venv/bin/python scripts/reproduce_control.py                  # the real run, ~10 minutes on 2 cores
     .venv/bin/python scripts/reproduce_control.py --tasks cartpole --methods som_td0
@@ -424,7 +426,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
     p.add_argument("--out", default=str(ROOT / "docs" / "results"))
     p.add_argument("--tables-only", action="store_true", help="only regenerate control.md and the PNGs")
-    p.add_argument("--quick", action="store_true", help="2 seeds, tiny budgets, into a temporary directory")
+    p.add_argument(
+        "--quick", action="store_true", help="2 seeds, tiny budgets, into a temporary directory (about a minute)"
+    )
     p.add_argument(
         "--steps",
         type=int,
