@@ -188,7 +188,7 @@ def stages(worlds: int, steps: int, config: str) -> dict[str, dict[str, float]]:
     for n in ("act", "learn", "score", "targets"):
         wrap(td0.TD0Model, n, f"td0.{n}")
     wrap(td0, "epsilon_greedy", "td0.epsilon_greedy")
-    for n in ("features", "update", "_h_rows"):
+    for n in ("features", "update", "_h_rows", "winner_index", "winners_taken"):
         wrap(sv.SomValueMap, n, f"som.{n}")
     wrap(sv, "normalised_update", "som.normalised_update")
     wrap(sv, "winners", "som.winners")
