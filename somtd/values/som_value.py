@@ -523,12 +523,17 @@ class SomValueMap(SomMapBase):
             c = self.winner_index(obs) if feat is None else feat  # [A, M]
         every = self.w.device.type == "cpu" and bool(mask.all())  # then h * m is h: skip the [A, M, N] product
         m = None if every and d2 is None else mask.to(self.w.dtype).unsqueeze(-1)  # [A, M, 1]
-        h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
         if self.readout == "winner":
             before = torch.gather(self.v, 1, c)  # [A, M]
+            # eq. 3 first (eq. 7 reads neither w nor x: the same floats), while w and x are still in cache
+            sparse = self._sparse_refine(obs, c, mask)
+            h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
             # eq. 7: each neuron moves toward the target by its neighbourhood weight
             self.v += normalised_update(h, target.unsqueeze(-1), self.v.unsqueeze(-1), self.eta2).squeeze(-1)  # [A, N]
-            return self._refine(obs, c, mask, h, torch.where(mask, target - before, torch.zeros_like(before)))
+            if not sparse:
+                self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
+            return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
+        h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
         g = self._soft_weights_(d2).mul_(m)  # [A, M, N]
         before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
         # the readout's own weights share the TD error (semi-gradient of (y - V)^2): pulling every
@@ -537,19 +542,20 @@ class SomValueMap(SomMapBase):
         den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
         dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
-        return self._refine(obs, c, mask, h, torch.where(mask, target - before, torch.zeros_like(before)))  # [A, M]
-
-    def _refine(
-        self, obs: torch.Tensor, c: torch.Tensor, mask: torch.Tensor, h: torch.Tensor, td: torch.Tensor
-    ) -> torch.Tensor:
-        """Eq. 3 toward obs [A, M, D] with winners c [A, M] and kernel rows h [A, M, N]; passes ``td`` through."""
-        # over the neurons with a nonzero weight only where that gives the dense update's floats
-        if sparse_refine(self.w, obs, self._h_tab, self._h_idx, c, mask, self.eta, normalised_update):
-            # written through numpy: the version moves by hand, so what is kept per version of w is renewed
-            torch.autograd.graph.increment_version(self.w)
-        else:
+        if not self._sparse_refine(obs, c, mask):
             self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
-        return td  # [A, M]
+        return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
+
+    def _sparse_refine(self, obs: torch.Tensor, c: torch.Tensor, mask: torch.Tensor) -> bool:
+        """Eq. 3 toward obs [A, M, D] with winners c [A, M] by ``sparse_refine``; False: the caller runs it dense.
+
+        Over the neurons with a nonzero weight only, where that gives the dense update's floats.
+        """
+        if not sparse_refine(self.w, obs, self._h_tab, self._h_idx, c, mask, self.eta, normalised_update):
+            return False
+        # written through numpy: the version moves by hand, so what is kept per version of w is renewed
+        torch.autograd.graph.increment_version(self.w)
+        return True
 
     # -- bookkeeping -----------------------------------------------------------------------------------------
     def num_parameters(self) -> int:
