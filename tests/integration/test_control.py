@@ -103,16 +103,16 @@ def test_cartpole_one_step_som_td0_balances():
 
 @pytest.mark.slow
 def test_mountaincar_som_lookahead_climbs():
-    """configs/mountaincar.yaml (two-step look-ahead), 24,000 steps (60 % of its budget), 3 agents, 10 greedy episodes.
+    """configs/mountaincar.yaml (value sweeps, hold 8), 24,000 steps (60 % of its budget), 3 agents, 10 greedy eps.
 
-    Measured (2026-12-15, this test's setting, lookahead_depth 2, soft_width 0.6, eta2 1.0): greedy means
-    -143.6, -124.7, -117.5 (mean -128.6); the one-step mountaincar_td0.yaml in the same setting: -137.0, -149.4,
-    -143.9 (mean -143.4, best -137.0), which this test rejects. After the full 40,000 steps the held-out seeds
-    reach a median of -112.9 (docs/results/control_raw.json).
+    Measured (2026-12-15, this test's setting, round 6's config): greedy means -117.2, -96.4, -110.3 (mean
+    -108.0); round 5's two-step look-ahead (no sweeps) -143.6, -124.7, -117.5 (mean -128.6) and the one-step
+    mountaincar_td0.yaml -137.0, -149.4, -143.9 (mean -143.4) in the same setting, which this test rejects.
+    After the full 40,000 steps the held-out seeds reach a median of -100.4 (docs/results/control_raw.json).
     """
     pop, _ = _train("mountaincar.yaml", "steps=24000", "agents=3", "logging.eval_episodes=10", base=LEARN)
     means = _eval_means(pop)
-    assert sum(means) / 3 > -136 and max(means) > -125
+    assert sum(means) / 3 > -113 and max(means) > -100
 
 
 @pytest.mark.slow

@@ -240,3 +240,27 @@ def test_the_swept_keys_round_trip_through_config_yaml():
     d = config_to_dict(cfg)
     assert d["agent"]["planning"]["sweeps"] == 7 and math.isclose(d["agent"]["planning"]["sweep_tol"], 0.01)
     assert config_from_dict(d) == cfg
+
+
+def _eval_means(pop) -> list[float]:
+    """Mean evaluation return per agent (the evaluation protocol, ``logging.eval_episodes`` greedy episodes)."""
+    from somtd.run.rollout import evaluation_episodes
+
+    return [float(x) for x in evaluation_episodes(pop).ret.mean(axis=-1)]
+
+
+@pytest.mark.slow
+def test_the_shipped_mountaincar_sweeps_climb_before_any_learning():
+    """configs/mountaincar.yaml at 8 env steps (one loop step: the swept map, nothing learned yet), seeds 0-2.
+
+    Measured (2026-12-15, this setting, 10 greedy episodes; docs/control.md, "Value sweeps at the prototypes"):
+    -109.8, -96.5, -110.8 (mean -105.7); the same maps without sweeps (agent.planning.sweeps=0): -200.0 x 3,
+    which this test rejects. The held-out seeds after the full 40,000 steps: median -100.4, 20/20 >= -110.
+    """
+    sets = ["logging.tensorboard=false", "logging.checkpoint_every=0", "seed=0", "steps=8", "agents=3"]
+    sets += ["logging.eval_episodes=10"]
+    pop = build_population(solo_configs(load_config("mountaincar.yaml", sets)))
+    means = _eval_means(pop)
+    assert sum(means) / 3 > -109 and min(means) > -114 and max(means) > -100, means
+    off = build_population(solo_configs(load_config("mountaincar.yaml", [*sets, "agent.planning.sweeps=0"])))
+    assert max(_eval_means(off)) < -150  # the unswept map (value_init 0 everywhere) never finds the goal
