@@ -224,6 +224,10 @@ class SomMapBase:
         """
         if obs.device.type != "cpu" or obs.dtype != self.w.dtype or not self.winner_kernel() or obs.shape[1] == 0:
             return winners(obs, self.w)[0]  # [A, M]
+        return torch.from_numpy(self._winner_index_np(obs.contiguous().numpy()))  # [A, M]
+
+    def _winner_index_np(self, x: np.ndarray) -> np.ndarray:
+        """``winner_index`` on the kernel's path: x [A, M, D] C-contiguous in w's dtype -> winners [A, M] int64."""
         key = (self.w.data_ptr(), self.w._version)
         side = self._win_side
         if side is None or side[0] != key:
@@ -239,10 +243,9 @@ class SomMapBase:
                 wp = np.zeros((a, dp, n), dtype=w_sq.dtype)
                 wp[:, :d] = w.numpy().transpose(0, 2, 1)
             side = self._win_side = (key, wp, w_sq)
-        x = obs.contiguous().numpy()  # [A, M, D]
         if _winner_wide.AVAILABLE:
-            return torch.from_numpy(_winner_wide.winner_search(x, side[1], side[2])[0])  # [A, M]
-        return torch.from_numpy(kernels.winner_search(x, side[1], side[2])[0])  # [A, M]
+            return _winner_wide.winner_search(x, side[1], side[2])[0]  # [A, M]
+        return kernels.winner_search(x, side[1], side[2])[0]  # [A, M]
 
     # -- readout ---------------------------------------------------------------------------------------------
     def _soft_logits(self, d2: torch.Tensor) -> torch.Tensor:
@@ -424,26 +427,31 @@ class SomValueMap(SomMapBase):
         """``features_taken`` of the winner readout, plus the winners [A, E] of ``prev_obs`` [A, E, D], one search.
 
         The winners of ``prev_obs`` and of the rows of ``obs`` that differ from the chosen successors are searched
-        in one ``winner_index`` call (a row's winner does not depend on its batch). Returns (winners of obs [A, E],
-        V there [A, E] (unset where not known), whether every row was known, winners of prev_obs).
+        in one kernel call (a row's winner does not depend on its batch; needs ``reusable_features``: CPU
+        float32). Returns (winners of obs [A, E], V there [A, E] (unset where not known), whether every row was
+        known, winners of prev_obs). numpy between the kernels: the same indices as ``winner_index``.
         """
-        a, e = obs.shape[0], obs.shape[1]  # A, E
+        if not (obs.dtype == prev_obs.dtype == chosen_obs.dtype == self.w.dtype == torch.float32):
+            c_obs = self.winner_index(obs)  # [A, E]: nothing taken (rows of other dtypes are not compared)
+            return c_obs, self.value_from(c_obs), False, self.winner_index(prev_obs)
+        a, e, d = obs.shape  # A, E, D
+        x, px = obs.contiguous().numpy(), prev_obs.contiguous().numpy()  # [A, E, D] each
         out = np.empty((a, e, 1), dtype=np.int64)  # [A, E, 1]
         out_v = np.empty((a, e), dtype=np.float32)  # [A, E]
         miss = np.empty((a, e), dtype=np.bool_)  # [A, E]
         act = actions.numpy() if actions.dtype == torch.int64 else actions.to(torch.int64).numpy()  # [A, E]
-        src = feat.unsqueeze(-1).numpy()  # [A, E*K, 1]
-        n = _take_rows_kernel(_bits(obs), _bits(chosen_obs), src, v.numpy(), act, feat.shape[1] // e, out, out_v, miss)
+        bits = (x.view(np.int32), _bits(chosen_obs))  # [A, E, D] each
+        n = _take_rows_kernel(*bits, feat.numpy()[..., None], v.numpy(), act, feat.shape[1] // e, out, out_v, miss)
         if n == 0:
-            c_prev = self.winner_index(prev_obs)  # [A, E]
+            c_prev = self._winner_index_np(px)  # [A, E]
         else:
             rows = np.zeros((a, int(miss.sum(axis=1).max())), dtype=np.int64)  # [A, P]: missing rows, padded with 0
             _pad_rows_kernel(miss, rows)
-            idx = torch.from_numpy(rows).unsqueeze(-1).expand(a, rows.shape[1], obs.shape[2])  # [A, P, D]
-            c_all = self.winner_index(torch.cat((prev_obs, obs.gather(1, idx)), dim=1))  # [A, E+P]
-            c_prev = c_all[:, :e]  # [A, E]
-            _put_rows_kernel(c_all[:, e:].unsqueeze(-1).contiguous().numpy(), rows, miss, out)
-        return torch.from_numpy(out).view(a, e), torch.from_numpy(out_v), n == 0, c_prev
+            batch = np.concatenate((px, np.take_along_axis(x, rows[..., None], axis=1)), axis=1)  # [A, E+P, D]
+            c_all = self._winner_index_np(batch)  # [A, E+P]
+            _put_rows_kernel(np.ascontiguousarray(c_all[:, e:, None]), rows, miss, out)
+            c_prev = np.ascontiguousarray(c_all[:, :e])  # [A, E]
+        return torch.from_numpy(out).view(a, e), torch.from_numpy(out_v), n == 0, torch.from_numpy(c_prev)
 
     def _fill_missing(self, obs: torch.Tensor, feat: torch.Tensor, miss: np.ndarray) -> None:
         """Compute ``features`` of the rows ``miss`` [A, M] of obs [A, M, D] into ``feat`` [A, M, N].

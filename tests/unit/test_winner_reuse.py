@@ -183,3 +183,15 @@ def test_winners_taken_equals_searching_anew(changed):
     known = (nxt == chosen).all(-1)  # [A, E]
     assert all_known == bool(known.all())
     assert torch.equal(v_next[known], som.value_from(c_next)[known])
+
+
+def test_winners_taken_of_float64_states_takes_the_torch_path():
+    som = _map(1, 5, 5, 3, seed=6)
+    g = torch.Generator().manual_seed(6)
+    succ = torch.rand(1, 4 * 2, 3, generator=g)  # [A, E*K, D]
+    feat = som.winner_index(succ)  # [A, E*K]
+    actions = torch.zeros(1, 4, dtype=torch.int64)  # [A, E]
+    nxt, prev = succ[:, ::2].double(), torch.rand(1, 4, 3, generator=g).double()  # [A, E, D] float64
+    c_next, _, all_known, c_prev = som.winners_taken(nxt, succ[:, ::2], feat, som.value_from(feat), actions, prev)
+    assert torch.equal(c_next, winners(nxt, som.w)[0]) and torch.equal(c_prev, winners(prev, som.w)[0])
+    assert not all_known  # rows of another dtype are searched, not compared
