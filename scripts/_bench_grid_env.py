@@ -47,7 +47,7 @@ class LeanGridEnv:
 
         self._succ = [[nxt(r, c, dr, dc) for dr, dc in moves] for r in range(h) for c in range(w)]
         rs, cs = max(h - 1, 1), max(w - 1, 1)
-        self._obs = [np.array([r / rs, c / cs], dtype=np.float32) for r in range(h) for c in range(w)]
+        self._obs = [np.array([r / rs, c / cs], dtype=np.float32) for r in range(h) for c in range(w)]  # S x [D]
         self._start = gmap.start[0] * w + gmap.start[1]
         self._goal = gmap.goal[0] * w + gmap.goal[1]
         self._max = max_steps

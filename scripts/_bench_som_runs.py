@@ -66,19 +66,19 @@ PEERS = _try_import()
 def qe_te(x: np.ndarray, w: np.ndarray, rows: int, cols: int) -> tuple[float, float]:
     """QE (mean Euclidean distance to the BMU) and TE (fraction of samples whose best and second-best units
     are not 8-neighbours), in numpy float64 from the final weights, identical for every implementation."""
-    x = np.asarray(x, dtype=np.float64).reshape(len(x), -1)
-    w = np.asarray(w, dtype=np.float64).reshape(rows * cols, -1)
-    r, c = np.divmod(np.arange(rows * cols), cols)
+    x = np.asarray(x, dtype=np.float64).reshape(len(x), -1)  # [M, D]
+    w = np.asarray(w, dtype=np.float64).reshape(rows * cols, -1)  # [N, D]
+    r, c = np.divmod(np.arange(rows * cols), cols)  # [N] grid row, [N] grid column
     qe_sum, te_n = 0.0, 0
     for s in range(0, len(x), 512):
         d2 = ((x[s : s + 512, None, :] - w[None, :, :]) ** 2).sum(-1)  # [m, N]
-        best = d2.argmin(1)
-        rng = np.arange(len(best))
-        qe_sum += np.sqrt(d2[rng, best]).sum()
-        d2[rng, best] = np.inf
-        second = d2.argmin(1)
-        cheb = np.maximum(np.abs(r[best] - r[second]), np.abs(c[best] - c[second]))
-        te_n += int((cheb != 1).sum())
+        best = d2.argmin(1)  # [m]
+        rng = np.arange(len(best))  # [m]
+        qe_sum += np.sqrt(d2[rng, best]).sum()  # scalar from [m]
+        d2[rng, best] = np.inf  # [m, N]: the BMU masked out
+        second = d2.argmin(1)  # [m]
+        cheb = np.maximum(np.abs(r[best] - r[second]), np.abs(c[best] - c[second]))  # [m]
+        te_n += int((cheb != 1).sum())  # scalar from [m]
     return qe_sum / len(x), te_n / len(x)
 
 
@@ -92,10 +92,10 @@ def init_codebook(seed: int, n: int, d: int, low: np.ndarray, high: np.ndarray) 
     w = S.uniform_init(
         torch.tensor([seed]),
         n,
-        torch.as_tensor(low, dtype=torch.float32),
-        torch.as_tensor(high, dtype=torch.float32),
-    )
-    return w[0].numpy()
+        torch.as_tensor(low, dtype=torch.float32),  # [D]
+        torch.as_tensor(high, dtype=torch.float32),  # [D]
+    )  # [1, N, D]
+    return w[0].numpy()  # [N, D]
 
 
 class Cfg:
@@ -143,8 +143,8 @@ def run_minisom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, p
         neighborhood_function="gaussian",
         random_seed=seed,
     )
-    m._weights = w0.astype(np.float64).reshape(cfg.rows, cfg.cols, -1).copy()
-    xd = x.astype(np.float64)
+    m._weights = w0.astype(np.float64).reshape(cfg.rows, cfg.cols, -1).copy()  # [rows, cols, D]
+    xd = x.astype(np.float64)  # [M, D]
     M, E = len(x), cfg.epochs
     if mode == "batch":
         # train_batch_offline blends w = (1 - lr) w + lr * batch_map(w): lr = 1 is Kohonen's batch map.
@@ -164,7 +164,7 @@ def run_minisom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, p
         m._sigma_decay_function = lambda s, t, T: lin(cfg.s0, cfg.s1, t, T - 1)
         t = time.perf_counter()
         m.train(xd, E * M, random_order=True, use_epochs=False)
-    return m.get_weights().reshape(cfg.n, -1), time.perf_counter() - t
+    return m.get_weights().reshape(cfg.n, -1), time.perf_counter() - t  # [N, D]
 
 
 def run_xpysom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "batch", per: str = "epoch"):
@@ -185,10 +185,10 @@ def run_xpysom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "
         random_seed=seed,
         xp=np,
     )
-    m._weights = w0.astype(np.float32).reshape(cfg.rows, cfg.cols, -1).copy()
+    m._weights = w0.astype(np.float32).reshape(cfg.rows, cfg.cols, -1).copy()  # [rows, cols, D]
     t = time.perf_counter()
-    m.train(x.astype(np.float32), cfg.epochs)
-    return np.asarray(m._weights).reshape(cfg.n, -1), time.perf_counter() - t
+    m.train(x.astype(np.float32), cfg.epochs)  # x [M, D]
+    return np.asarray(m._weights).reshape(cfg.n, -1), time.perf_counter() - t  # [N, D]
 
 
 def run_torchsom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str = "online", per: str = "epoch"):
@@ -210,14 +210,14 @@ def run_torchsom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str =
         random_seed=seed,
     )
     T = cfg.epochs - 1
-    m.lr_schedule = torch.tensor([lin(cfg.e0, cfg.e1, e, T) for e in range(cfg.epochs)])
-    m.sigma_schedule = torch.tensor([lin(cfg.s0, cfg.s1, e, T) for e in range(cfg.epochs)])
+    m.lr_schedule = torch.tensor([lin(cfg.e0, cfg.e1, e, T) for e in range(cfg.epochs)])  # [epochs]
+    m.sigma_schedule = torch.tensor([lin(cfg.s0, cfg.s1, e, T) for e in range(cfg.epochs)])  # [epochs]
     with torch.no_grad():
-        m.weights.data.copy_(torch.as_tensor(w0, dtype=torch.float32).view(cfg.rows, cfg.cols, -1))
+        m.weights.data.copy_(torch.as_tensor(w0, dtype=torch.float32).view(cfg.rows, cfg.cols, -1))  # [rows, cols, D]
     torch.manual_seed(seed)
     t = time.perf_counter()
-    m.fit(torch.as_tensor(x, dtype=torch.float32), verbose=False)
-    return m.weights.detach().numpy().reshape(cfg.n, -1), time.perf_counter() - t
+    m.fit(torch.as_tensor(x, dtype=torch.float32), verbose=False)  # x [M, D]
+    return m.weights.detach().numpy().reshape(cfg.n, -1), time.perf_counter() - t  # [N, D]
 
 
 # (label, family, runner, mode, per); family groups the rows that compete (same update rule).
@@ -237,7 +237,7 @@ PEER_OF = {run_minisom: "minisom", run_xpysom: "xpysom", run_torchsom: "torchsom
 def warm_up():
     """One tiny run of each somtd path so one-time costs (allocator, kernels) are not timed."""
     cfg = Cfg("warm", 5, 5, 2, 2.0, 0.5, 0.5, 0.1)
-    x = np.random.default_rng(0).random((300, 3), dtype=np.float32)
-    w0 = init_codebook(0, cfg.n, 3, np.zeros(3), np.ones(3))
+    x = np.random.default_rng(0).random((300, 3), dtype=np.float32)  # [M, D]
+    w0 = init_codebook(0, cfg.n, 3, np.zeros(3), np.ones(3))  # [N, D]
     for mode, per in (("online", "epoch"), ("online", "sample"), ("batch", "epoch")):
         run_somtd(cfg, x, w0, 0, mode, per)
