@@ -126,14 +126,20 @@ def issue17_rows(d: Path) -> list[list[str]]:
                     _verdict(r["loop cpu"] >= 100e3) if goal else "",
                 ]
             )
-    vs = _load(d, "bench_khepera_versus")
-    if vs is not None:
+    for name, what in (
+        ("bench_khepera_versus", "this round's env kernels vs the env before them"),
+        ("bench_khepera_versus_learner", "the winner readout's learner and loop kernels vs the tree before them"),
+        ("bench_khepera_versus_learner_driving", "the driving robot (`configs/khepera.yaml`), the same vs that tree"),
+    ):
+        vs = _load(d, name)
+        if vs is None:
+            continue
         v = vs["results"]["versus"]
         for w, ratio in v["median ratio this / versus (loop cpu)"].items():
             rows.append(
                 [
-                    f"Khepera full loop, {w} worlds, this round's env kernels vs the env before them",
-                    _src(vs, "bench_khepera_versus"),
+                    f"Khepera full loop, {w} worlds, {what}",
+                    _src(vs, name),
                     f"**{ratio:.2f}x** (median of {v['rounds']} alternating whole runs per tree)",
                     "(progress toward the 100k goal)",
                     "",
