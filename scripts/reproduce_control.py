@@ -491,6 +491,21 @@ def main(argv: list[str] | None = None) -> int:
     if (args.note or args.drop_note) and not args.merge:
         print("error: --note/--drop-note: only with --merge", file=sys.stderr)
         return 2
+    if args.seeds < 1 or args.seed0 < 0:
+        print(
+            f"error: --seeds/--seed0: need --seeds >= 1 and --seed0 >= 0, got {args.seeds}, {args.seed0}",
+            file=sys.stderr,
+        )
+        return 2
+    reads_out = args.tables_only and not (args.merge or args.collect_tuning or args.add_tuning)
+    needed = [("--merge", Path(d) / RAW) for d in args.merge or ()] + [("--tables-only", out / RAW)] * reads_out
+    needed += [("--add-tuning", out / TUNING)] if args.add_tuning else []
+    for flag, dirs in (("--collect-tuning", args.collect_tuning), ("--add-tuning", args.add_tuning)):
+        needed += [(flag, Path(d) / name) for d in dirs or () for name in ("meta.json", "sweep.csv")]
+    missing = [(flag, path) for flag, path in needed if not path.is_file()]
+    if missing:
+        print(f"error: {missing[0][0]}: no file {missing[0][1]}", file=sys.stderr)
+        return 2
     if args.collect_tuning:
         (out / TUNING).write_text(json.dumps(collect_tuning(args.collect_tuning), indent=1) + "\n")
     if args.add_tuning:

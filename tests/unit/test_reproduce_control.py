@@ -85,3 +85,23 @@ def test_bad_steps_is_one_line_exit_2(rc, tmp_path: Path, capsys) -> None:
     assert rc.main(["--steps", "0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: --steps") and "\n" not in err
+
+
+@pytest.mark.parametrize(
+    ("args", "flag"),
+    [
+        (["--seeds", "0"], "--seeds"),
+        (["--seed0", "-1"], "--seeds/--seed0"),
+        (["--merge", "{missing}"], "--merge"),
+        (["--tables-only"], "--tables-only"),
+        (["--add-tuning", "{missing}"], "--add-tuning"),
+        (["--collect-tuning", "{missing}"], "--collect-tuning"),
+    ],
+)
+def test_bad_arguments_are_one_line_exit_2(rc, tmp_path: Path, capsys, args: list[str], flag: str) -> None:
+    """A missing input file or a bad seed count is one line naming the flag, exit 2 (no traceback, no run)."""
+    argv = [a.replace("{missing}", str(tmp_path / "missing")) for a in args] + ["--out", str(tmp_path / "out")]
+    assert rc.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: {flag}") and "\n" not in err
+    assert not (tmp_path / "out" / rc.RAW).exists()
