@@ -1,7 +1,7 @@
 # MountainCar (native, Gymnasium's MountainCar-v0) by SOM TD(0) with the env's exact model and the paper's one-step
 # look-ahead (the "SOM TD(0) with the model" row of docs/results/control.md); map sized from the data.
-# mountaincar.yaml ships the same learner with a two-step look-ahead (round 5); these are the settings
-# mountaincar.yaml had until then (rounds 1-4), unchanged.
+# mountaincar.yaml ships the same learner with value sweeps at the prototypes and a held look-ahead (round 6;
+# round 5's was a two-step look-ahead); these are the settings mountaincar.yaml had in rounds 1-4, unchanged.
 # Run: somtd-train --config mountaincar_td0.yaml     (results: docs/results/control.md; tuning: docs/control.md)
 # Tuned on seeds 0-3 (somtd-sweep --objective eval_return100): a fixed pre-classified map (online.refine:
 # false), eta2 0.6 and soft_width 0.8 were best of {0.1, 0.3, 0.6, 0.8, 1} x {0.4, 0.8, 1, 1.3}; the auto
