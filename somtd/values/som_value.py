@@ -205,7 +205,8 @@ class SomMapBase:
         self._reuse_probe: dict[tuple[int, int, int], bool] = {}  # (E, K, threads) -> ``reusable_features``
         self._w_side: tuple[tuple[int, int], torch.Tensor] | None = None  # ``features``' prototype operand
         self._coef: tuple[torch.Tensor, int, torch.Tensor] | None = None  # (tau, its version, the logits' scale)
-        self._win_side: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None  # ``winner_index``' operands
+        # ``winner_index``' operands: (w itself, its version), the padded codebook, ||w||^2
+        self._win_side: tuple[tuple[torch.Tensor, int], np.ndarray, np.ndarray] | None = None
 
     # -- winner search ---------------------------------------------------------------------------------------
     def winner_kernel(self) -> bool:
@@ -219,7 +220,7 @@ class SomMapBase:
         """``winners(obs, w)[0]`` [A, M] long of obs [A, M, D]: the same indices, the call's fixed costs kept.
 
         On the fused kernel's path the prototype operands (||w||^2 by ``sq_norms``, the padded or transposed
-        codebook ``winners`` builds) are kept while ``w`` is unchanged (its storage and version), and the winning
+        codebook ``winners`` builds) are kept while ``w`` is unchanged (the same tensor, its version), and the winning
         distances ``winners`` adds up (unused by a readout) are not computed. Elsewhere it is ``winners``.
         """
         if obs.device.type != "cpu" or obs.dtype != self.w.dtype or not self.winner_kernel() or obs.shape[1] == 0:
@@ -228,9 +229,8 @@ class SomMapBase:
 
     def _winner_index_np(self, x: np.ndarray) -> np.ndarray:
         """``winner_index`` on the kernel's path: x [A, M, D] C-contiguous in w's dtype -> winners [A, M] int64."""
-        key = (self.w.data_ptr(), self.w._version)
         side = self._win_side
-        if side is None or side[0] != key:
+        if side is None or side[0][0] is not self.w or side[0][1] != self.w._version:  # w kept: no address reuse
             w = self.w
             a, n, d = w.shape  # A, N, D
             w_sq = sq_norms(w).contiguous().numpy()  # [A, N]: winners' ||w||^2
@@ -242,7 +242,7 @@ class SomMapBase:
             else:  # the unrolled kernels' transposed codebook [A, DP, N]
                 wp = np.zeros((a, dp, n), dtype=w_sq.dtype)
                 wp[:, :d] = w.numpy().transpose(0, 2, 1)
-            side = self._win_side = (key, wp, w_sq)
+            side = self._win_side = ((w, w._version), wp, w_sq)
         if _winner_wide.AVAILABLE:
             return _winner_wide.winner_search(x, side[1], side[2])[0]  # [A, M]
         return kernels.winner_search(x, side[1], side[2])[0]  # [A, M]

@@ -195,3 +195,11 @@ def test_winners_taken_of_float64_states_takes_the_torch_path():
     c_next, _, all_known, c_prev = som.winners_taken(nxt, succ[:, ::2], feat, som.value_from(feat), actions, prev)
     assert torch.equal(c_next, winners(nxt, som.w)[0]) and torch.equal(c_prev, winners(prev, som.w)[0])
     assert not all_known  # rows of another dtype are searched, not compared
+
+
+def test_winner_index_follows_a_replaced_codebook():
+    som = _map(1, 6, 6, 4, seed=7)
+    x = torch.rand(1, 20, 4, generator=torch.Generator().manual_seed(7))  # [A, M, D]
+    som.winner_index(x)  # keeps the operands of this w
+    som.w = torch.rand(1, 36, 4, generator=torch.Generator().manual_seed(8))  # a new tensor, version 0
+    assert torch.equal(som.winner_index(x), winners(x, som.w)[0])
