@@ -147,8 +147,8 @@ def load_population(
     """Rebuild a run's population and restore its value function from ``checkpoint.pt``.
 
     The population has ``num_envs`` envs per agent, with env seeds ``seed + k`` if given, else the run's. The
-    phase-1 pre-classification is skipped: the checkpoint holds the trained prototypes. A ``module:Class`` env
-    needs ``allow_import``.
+    phase-1 pre-classification and the value sweeps (``agent.planning.sweeps``) are skipped: the checkpoint holds
+    the trained prototypes and output weights. A ``module:Class`` env needs ``allow_import``.
 
     Works while a run still trains there: the checkpoint is replaced by an atomic rename, so it is read whole,
     and nothing is written into the run directory.
@@ -160,6 +160,7 @@ def load_population(
         seed=cfg.seed if seed is None else seed,
         env=dataclasses.replace(cfg.env, num_envs=num_envs),
         pretrain=dataclasses.replace(cfg.pretrain, epochs=0),
+        agent=dataclasses.replace(cfg.agent, planning=dataclasses.replace(cfg.agent.planning, sweeps=0)),
     )
     try:
         pop = build_population(solo_configs(build), device=device)

@@ -270,3 +270,27 @@ def test_cartpole_lookahead_run_acts_on_a_batch(tmp_path: Path, train_tiny: Call
         ValueError, match=r"act\(next_obs=\.\.\.\) .*agent\.lookahead_depth 4, agent\.lookahead_repeat 4"
     ):
         a.act(next_obs=obs[:2])
+
+
+def test_loading_a_swept_run_does_not_sweep_again(
+    tmp_path: Path, train_tiny: Callable[..., Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """configs/mountaincar.yaml (value sweeps at the prototypes): ``somtd.load`` restores the swept output weights
+    from the checkpoint and runs no sweeps of its own (they would cost the successors' features for nothing)."""
+    import somtd
+    import somtd.population
+
+    quick = ("steps=16", "pretrain.sample=200", "pretrain.epochs=2", "logging.eval_episodes=1")
+    run = train_tiny(
+        tmp_path, "mc", *quick, "agent.planning.sweeps=20", "logging.tensorboard=false", config="mountaincar"
+    )
+    saved = torch.load(run / "checkpoint.pt", weights_only=False)["value"]["v"]  # [A, N]
+    assert saved.abs().max() > 1.0  # swept (value_init 0)
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("somtd.load ran the value sweeps")
+
+    monkeypatch.setattr(somtd.population, "sweep_values", refuse)
+    agents = somtd.load(run)
+    assert agents.config.agent.planning.sweeps == 20  # the run's config, as trained
+    assert torch.equal(agents.value_fn.v, saved)
