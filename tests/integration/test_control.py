@@ -141,8 +141,22 @@ def test_acrobot_som_td0_swings_up():
 
 
 @pytest.mark.slow
+def test_acrobot_shipped_sweeps_swing_up():
+    """configs/acrobot.yaml (SOM TD(0), value sweeps, hold 4), 20,000 steps (40 % of its budget), seeds 0-2, 10 eps.
+
+    Measured (2026-12-15, this test's setting, round 6's config): greedy means -90.4, -97.0, -90.4 (mean -92.6;
+    22 s); round 3-5's Sarsa(lambda) (acrobot_sarsa.yaml) reached a mean of -212.1 at this budget (seeds 2-4,
+    below) and acrobot_td0.yaml -324.7, which this test rejects. After the full 50,000 steps the held-out seeds
+    reach a median of -99.0 (docs/results/control_raw.json).
+    """
+    pop, _ = _train("acrobot.yaml", "steps=20000", "agents=3", "logging.eval_episodes=10", base=LEARN)
+    means = _eval_means(pop)
+    assert sum(means) / 3 > -100 and max(means) > -95
+
+
+@pytest.mark.slow
 def test_acrobot_som_sarsa_swings_up():
-    """configs/acrobot.yaml (SOM Sarsa(lambda)), 20,000 steps (40 % of its budget), seeds 2-4, 10 greedy episodes.
+    """configs/acrobot_sarsa.yaml (SOM Sarsa(lambda), acrobot.yaml until round 6), 20,000 steps, seeds 2-4, 10 eps.
 
     Measured (2026-12-15, this test's setting, accumulating traces, eta2 0.5): greedy means -172.2, -317.2,
     -146.8 (median -172.2, mean -212.1); acrobot_td0.yaml (SOM TD(0)) in the same setting: -315.9, -450.3,
@@ -150,7 +164,7 @@ def test_acrobot_som_sarsa_swings_up():
     the seeds Sarsa(lambda) with replacing traces failed on (-500 after 40,000 steps). After the full 50,000
     steps the held-out seeds reach a median of -118.5 (docs/results/control_raw.json).
     """
-    pop, _ = _train("acrobot.yaml", "steps=20000", "agents=3", "seed=2", "logging.eval_episodes=10", base=LEARN)
+    pop, _ = _train("acrobot_sarsa.yaml", "steps=20000", "agents=3", "seed=2", "logging.eval_episodes=10", base=LEARN)
     means = sorted(_eval_means(pop))
     assert means[1] > -200 and sum(means) / 3 > -260
 
