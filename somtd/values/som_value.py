@@ -406,6 +406,9 @@ class SomValueMap(SomMapBase):
         chosen successor bit for bit its row is taken (V included); the other rows are computed as in
         ``features_known`` (their V entries are then unset: the caller recomputes V). CPU only (as the reuse).
         """
+        if not (obs.dtype == chosen_obs.dtype == torch.float32):  # the row compare reads float32 bits only
+            f_obs = self.features(obs)  # [A, E, N] or [A, E]: nothing taken
+            return f_obs, self.value_from(f_obs), False
         a, e = obs.shape[0], obs.shape[1]  # A, E
         win = feat.dim() == 2  # winner readout: indices [A, E*K], taken as rows of one entry
         src = feat.unsqueeze(-1) if win else feat  # [A, E*K, N] (N = 1: winners)

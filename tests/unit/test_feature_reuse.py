@@ -219,3 +219,20 @@ def test_in_place_softmax_equals_the_allocating_one():
         want = torch.softmax(x, -1)  # [A, M, N]
         torch.softmax(x, -1, out=x)
         torch.testing.assert_close(x, want, rtol=0, atol=0, equal_nan=True)
+
+
+def test_features_taken_never_reads_other_dtypes_as_float32_bits():
+    """float64 rows are not compared as float32 bits (the row kernel would read past the end): it fails as features."""
+    cfg = load_config("cartpole_td0.yaml", ["agents=2", "env.num_envs=4", "pretrain.sample=200", "pretrain.epochs=2"])
+    val = build_population(solo_configs(cfg), device="cpu").value
+    k, d = 2, 4  # K actions, D dims of CartPole
+    succ = torch.rand(2, 4 * k, d)  # [A, E*K, D]
+    feat = val.features(succ)  # [A, E*K, N]
+    chosen = succ.view(2, 4, k, d)[:, :, 0]  # [A, E, D]: action 0's successors
+    actions = torch.zeros(2, 4, dtype=torch.int64)  # [A, E]
+    f, _, known = val.features_taken(chosen.clone(), chosen, feat, val.value_from(feat), actions)
+    assert known and torch.equal(f, feat.view(2, 4, k, -1)[:, :, 0])  # float32: every row taken
+    with pytest.raises(RuntimeError, match="Double"):
+        val.features(chosen.double())
+    with pytest.raises(RuntimeError, match="Double"):  # the same error as features, not rows of garbage
+        val.features_taken(chosen.double(), chosen, feat, val.value_from(feat), actions)
