@@ -33,11 +33,12 @@ def budget(cfg) -> list[str]:
 
 
 SOM_CONFIGS = {"acrobot": "acrobot_td0.yaml", "cartpole": "cartpole_td0.yaml", "mountaincar": "mountaincar_td0.yaml"}
-"""SOM rows that read another config than configs/<task>.yaml: acrobot.yaml ships Sarsa(lambda) since issue 14's
-round 3; acrobot_td0.yaml keeps the TD(0) settings the Acrobot SOM cells ran with (the same settings).
-cartpole.yaml acts on a 4-step look-ahead since round 5 (td0_model only); cartpole_td0.yaml keeps the one-step
-settings the CartPole SOM cells ran with; likewise mountaincar.yaml (a 2-step look-ahead, soft_width 0.6, eta2 1.0
-since round 5) and mountaincar_td0.yaml (the MountainCar SOM cells' one-step settings)."""
+"""SOM rows that read another config than configs/<task>.yaml: acrobot.yaml shipped Sarsa(lambda) from issue 14's
+round 3 (now acrobot_sarsa.yaml) and value sweeps since round 6; acrobot_td0.yaml keeps the TD(0) settings the
+Acrobot SOM cells ran with (the same settings). cartpole.yaml acts on a 4-step look-ahead since round 5 (td0_model
+only); cartpole_td0.yaml keeps the one-step settings the CartPole SOM cells ran with; likewise mountaincar.yaml (a
+2-step look-ahead in round 5, value sweeps since round 6) and mountaincar_td0.yaml (the MountainCar SOM cells'
+one-step settings)."""
 
 
 def cell_spec(task: str, value: str) -> tuple[Path, list[str]] | str:
