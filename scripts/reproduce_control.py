@@ -25,9 +25,10 @@ Writes into ``docs/results/`` (``--out``):
   published DQN figures as reference lines.
 
 ``--quick`` (CI's ``make bench-quick``): 2 seeds, tiny budgets (200 env steps), into a temporary directory,
-checking only that everything runs. It takes about a minute, not seconds: 39 s CPU, 75 s wall at a load of 3
-(round 6), mostly MountainCar's value sweeps at the prototypes (``agent.planning.sweeps``), the Acrobot rows'
-500-step episodes and CartPole's look-ahead greedy episodes, which the tiny budgets do not shorten.
+checking only that everything runs. It takes about a minute, not seconds: 45 s CPU, 66 s wall at a load of 3
+(round 6, with acrobot.yaml's value sweeps), mostly MountainCar's value sweeps at the prototypes
+(``agent.planning.sweeps``), CartPole's and Acrobot's greedy episodes on the held look-ahead and the other
+Acrobot rows' 500-step episodes, which the tiny budgets do not shorten.
 
     .venv/bin/python scripts/reproduce_control.py                  # the real run, ~10 minutes on 2 cores
     .venv/bin/python scripts/reproduce_control.py --tasks cartpole --methods som_td0
