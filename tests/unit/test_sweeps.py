@@ -194,7 +194,7 @@ def test_sweeps_off_leaves_the_map_and_the_written_config_as_they_were():
     from somtd.config import config_to_dict
 
     sets = [*SMALL, "steps=8", "agents=2", "agent.value_init=-3"]
-    cfg = load_config("mountaincar.yaml", sets)
+    cfg = load_config("mountaincar.yaml", [*sets, "agent.planning.sweeps=0"])  # the shipped config sweeps
     off = build_population(solo_configs(cfg))
     assert bool((off.value.v == -3).all())  # value_init, untouched
     assert "planning" not in config_to_dict(cfg)["agent"]  # no agent.planning section without steps or sweeps
