@@ -346,7 +346,7 @@ def _info_arrays(ls: LoopState, res: Any) -> tuple[np.ndarray, ...] | None:
         and ls.ep_collisions.dtype == ls.ep_distance.dtype == dist.dtype == torch.float32
     ):
         return None
-    return tuple(t.view(-1).numpy() for t in parts)
+    return tuple(t.view(-1).numpy() for t in parts)  # per part: [A*E] or [A] flat views
 
 
 def _accumulate(ls: LoopState, res: Any) -> tuple[torch.Tensor, bool]:
@@ -410,7 +410,7 @@ def _nonfinite_kernel(td, v, w, bad_step, mark) -> bool:  # noqa: ANN001
     the caller runs the torch ops; True after marking ``bad_step[a] = mark`` where bad and not yet marked.
     """
     a_n = td.shape[0]
-    bad = np.zeros(a_n, dtype=np.bool_)
+    bad = np.zeros(a_n, dtype=np.bool_)  # [A]
     for a in range(a_n):
         s = 0.0
         for arr in (td[a], v[a], w[a]):
@@ -448,7 +448,7 @@ def _mark_nonfinite(value: Any, td: torch.Tensor, bad_step: torch.Tensor, mark: 
     ):
         return False
     w_np = w.view(a, -1).numpy() if w is not None else np.zeros((a, 0), dtype=np.float32)  # [A, P]
-    return _nonfinite_kernel(td.numpy(), v.view(a, -1).numpy(), w_np, bad_step.numpy(), mark)
+    return _nonfinite_kernel(td.numpy(), v.view(a, -1).numpy(), w_np, bad_step.numpy(), mark)  # bool: [A] agents marked
 
 
 def _finish_episodes(ls: LoopState, done: torch.Tensor, budget: torch.Tensor) -> list[EpisodeRow]:

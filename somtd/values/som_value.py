@@ -236,12 +236,12 @@ class SomMapBase:
             w_sq = sq_norms(w).contiguous().numpy()  # [A, N]: winners' ||w||^2
             dp = kernels.padded_dim(d)
             if _winner_wide.AVAILABLE:  # the codebook [A, N, DP] read in place (zero-padded where D < DP)
-                wp = w.contiguous().numpy() if d == dp else np.zeros((a, n, dp), dtype=w_sq.dtype)
+                wp = w.contiguous().numpy() if d == dp else np.zeros((a, n, dp), dtype=w_sq.dtype)  # [A, N, DP]
                 if d != dp:
-                    wp[..., :d] = w.numpy()
+                    wp[..., :d] = w.numpy()  # [A, N, :D] of [A, N, DP]
             else:  # the unrolled kernels' transposed codebook [A, DP, N]
-                wp = np.zeros((a, dp, n), dtype=w_sq.dtype)
-                wp[:, :d] = w.numpy().transpose(0, 2, 1)
+                wp = np.zeros((a, dp, n), dtype=w_sq.dtype)  # [A, DP, N]
+                wp[:, :d] = w.numpy().transpose(0, 2, 1)  # [A, :D, N] of [A, DP, N]
             side = self._win_side = ((w, w._version), wp, w_sq)
         if _winner_wide.AVAILABLE:
             return _winner_wide.winner_search(x, side[1], side[2])[0]  # [A, M]
@@ -417,7 +417,8 @@ class SomValueMap(SomMapBase):
         miss = np.empty((a, e), dtype=np.bool_)  # [A, E]
         k = feat.shape[1] // e  # K
         act = actions.numpy() if actions.dtype == torch.int64 else actions.to(torch.int64).numpy()  # [A, E]
-        n = _take_rows_kernel(_bits(obs), _bits(chosen_obs), src.numpy(), v.numpy(), act, k, out, out_v, miss)
+        bits = (_bits(obs), _bits(chosen_obs))  # [A, E, D] each, int32 views
+        n = _take_rows_kernel(*bits, src.numpy(), v.numpy(), act, k, out, out_v, miss)  # int: rows missed
         f_obs = torch.from_numpy(out)  # [A, E, N]
         if n:
             self._fill_missing(obs, f_obs, miss)
@@ -444,7 +445,8 @@ class SomValueMap(SomMapBase):
         miss = np.empty((a, e), dtype=np.bool_)  # [A, E]
         act = actions.numpy() if actions.dtype == torch.int64 else actions.to(torch.int64).numpy()  # [A, E]
         bits = (x.view(np.int32), _bits(chosen_obs))  # [A, E, D] each
-        n = _take_rows_kernel(*bits, feat.numpy()[..., None], v.numpy(), act, feat.shape[1] // e, out, out_v, miss)
+        src = feat.numpy()[..., None]  # [A, E*K, 1]
+        n = _take_rows_kernel(*bits, src, v.numpy(), act, feat.shape[1] // e, out, out_v, miss)  # int: rows missed
         if n == 0:
             c_prev = self._winner_index_np(px)  # [A, E]
         else:
@@ -452,7 +454,7 @@ class SomValueMap(SomMapBase):
             _pad_rows_kernel(miss, rows)
             batch = np.concatenate((px, np.take_along_axis(x, rows[..., None], axis=1)), axis=1)  # [A, E+P, D]
             c_all = self._winner_index_np(batch)  # [A, E+P]
-            _put_rows_kernel(np.ascontiguousarray(c_all[:, e:, None]), rows, miss, out)
+            _put_rows_kernel(np.ascontiguousarray(c_all[:, e:, None]), rows, miss, out)  # [A, rows, 1] into [A, E, 1]
             c_prev = np.ascontiguousarray(c_all[:, :e])  # [A, E]
         return torch.from_numpy(out).view(a, e), torch.from_numpy(out_v), n == 0, torch.from_numpy(c_prev)
 
