@@ -18,8 +18,10 @@ The prototypes do not move during the sweeps, so the successors' readout feature
 soft readout [A, N*K, N] float32 (4 * A * N^2 * K bytes: 97 MB for 10 agents of 900 neurons and K = 3),
 winner readout [A, N*K] long; each sweep is then one matrix-vector product per agent (soft) or a gather
 (winner) and a max.
-The result lives in the value function's output weights, which checkpoints carry, so a resumed run never sweeps
-again. The sweeps take no env steps: they use the model at the prototypes only.
+The result lives in the value function's output weights, which checkpoints carry. A resumed run builds its
+population as a new one does (pre-classification, then these sweeps) before the checkpoint's weights replace the
+result: the same floats, at the sweeps' cost once more. The sweeps take no env steps: they use the model at the
+prototypes only.
 """
 
 from __future__ import annotations
