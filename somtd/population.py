@@ -12,6 +12,7 @@ import dataclasses
 import importlib
 import inspect
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -390,7 +391,13 @@ def build_population(cfgs: list[Config], device: torch.device | str = "cpu") -> 
     else:
         learner = build_learner(value)
     if c0.agent.planning.sweeps > 0:  # phase 1b: value sweeps at the prototypes, before the first env step
-        sweep_values(learner, env, c0.agent.planning.sweeps, c0.agent.planning.sweep_tol)
+        plan = c0.agent.planning
+
+        def report(done: int, change: float) -> None:  # a silent hour is worse than a line every 10 s
+            line = f"value sweeps: {done} of at most {plan.sweeps}, max |dv| {change:.3g} (tol {plan.sweep_tol:g})"
+            print(line, file=sys.stderr, flush=True)
+
+        sweep_values(learner, env, plan.sweeps, plan.sweep_tol, progress=report)
     episodes = torch.tensor([c.episodes for c in cfgs], dtype=torch.int64)  # [A]
     steps = torch.tensor([c.steps for c in cfgs], dtype=torch.int64)  # [A]
     return Population(

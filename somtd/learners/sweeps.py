@@ -26,6 +26,8 @@ prototypes only.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,12 +73,24 @@ def _successor_values(value: SomValueMap, feat: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.mv(feat[i], value.v[i]) for i in range(feat.shape[0])])  # [A, N*K]
 
 
-def sweep_values(learner: Any, env: EnvBase, max_sweeps: int, tol: float) -> SweepReport:
+PROGRESS_SECONDS = 10.0
+"""Long sweeps call ``progress`` at most this often (a tiny ``sweep_tol`` may never be met in float32)."""
+
+
+def sweep_values(
+    learner: Any,
+    env: EnvBase,
+    max_sweeps: int,
+    tol: float,
+    progress: Callable[[int, float], None] | None = None,
+) -> SweepReport:
     """Run the value sweeps on ``learner.value`` (a ``SomValueMap``) in place; returns what each agent did.
 
     ``learner`` is a ``TD0Model`` (its ``value``, ``gamma`` [A], ``model_reward`` and ``lookahead_repeat``, the
     hold h). Agent a stops after the sweep whose max |dv| is below ``tol`` (its weights are that sweep's) or
     after ``max_sweeps``. Memory: the successors' features (the module docstring), computed once.
+    ``progress(sweeps_done, largest max |dv| among the agents still sweeping)`` is called every
+    ``PROGRESS_SECONDS`` while they run (the caller prints it: this layer writes nothing).
     """
     value = learner.value
     check_env(env, value)
@@ -91,7 +105,8 @@ def sweep_values(learner: Any, env: EnvBase, max_sweeps: int, tol: float) -> Swe
     active = torch.ones(a, dtype=torch.bool, device=value.v.device)  # [A]
     sweeps = torch.zeros(a, dtype=torch.int64)  # [A]
     residual = torch.zeros(a, dtype=torch.float32)  # [A]
-    for _ in range(max_sweeps):
+    last = time.monotonic()
+    for i in range(max_sweeps):
         v_next = _successor_values(value, feat).view(a, n, k)  # [A, N, K]
         q = torch.where(valid, lookahead.held_q(edge, disc, v_next), ninf)  # [A, N, K]
         new = torch.where(some, q.amax(dim=-1), value.v)  # [A, N]
@@ -103,7 +118,10 @@ def sweep_values(learner: Any, env: EnvBase, max_sweeps: int, tol: float) -> Swe
         active = active & ~(change < tol)  # [A] (a NaN change keeps sweeping to the cap)
         if not bool(active.any()):
             break
+        if progress is not None and time.monotonic() - last >= PROGRESS_SECONDS:
+            last = time.monotonic()
+            progress(i + 1, float(torch.where(on, residual, 0.0).max()))
     return SweepReport(sweeps=sweeps, residual=residual)
 
 
-__all__ = ["MAX_SWEEPS", "SweepReport", "check_env", "sweep_values"]
+__all__ = ["MAX_SWEEPS", "PROGRESS_SECONDS", "SweepReport", "check_env", "sweep_values"]

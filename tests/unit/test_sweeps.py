@@ -264,3 +264,31 @@ def test_the_shipped_mountaincar_sweeps_climb_before_any_learning():
     assert sum(means) / 3 > -109 and min(means) > -114 and max(means) > -100, means
     off = build_population(solo_configs(load_config("mountaincar.yaml", [*sets, "agent.planning.sweeps=0"])))
     assert max(_eval_means(off)) < -150  # the unswept map (value_init 0 everywhere) never finds the goal
+
+
+def test_long_sweeps_report_progress_and_the_same_weights(monkeypatch):
+    """A sweep that runs on calls ``progress`` (sweeps done, the largest change still moving); results unchanged."""
+    import somtd.learners.sweeps as sweeps_mod
+
+    env, w = _prototypes("mountaincar")
+    quiet, loud = _map(env, w, "soft", 0.9, 2), _map(env, w, "soft", 0.9, 2)
+    rep = sweep_values(quiet, env, 50, 1e-4)
+    monkeypatch.setattr(sweeps_mod, "PROGRESS_SECONDS", 0.0)
+    seen: list[tuple[int, float]] = []
+    rep2 = sweep_values(loud, env, 50, 1e-4, progress=lambda done, change: seen.append((done, change)))
+    assert torch.equal(quiet.value.v, loud.value.v) and torch.equal(rep.sweeps, rep2.sweeps)
+    last = int(rep.sweeps.max())  # the sweep that stopped the last agent reports nothing
+    assert [d for d, _ in seen] == list(range(1, last))
+    assert all(c >= 1e-4 for _, c in seen)  # a change still above the tolerance
+    assert seen[-1][1] < seen[0][1]  # the contraction shrinks it
+
+
+def test_a_long_sweep_in_a_run_prints_a_progress_line(monkeypatch, capsys):
+    import somtd.learners.sweeps as sweeps_mod
+
+    monkeypatch.setattr(sweeps_mod, "PROGRESS_SECONDS", 0.0)
+    sets = [*SMALL, "agent.planning.sweeps=5", "agent.planning.sweep_tol=1e-9", "steps=8"]
+    build_population(solo_configs(load_config("mountaincar.yaml", sets)))
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("value sweeps: 1 of at most 5, max |dv| ") and lines[0].endswith("(tol 1e-09)")
+    assert [int(s.split()[2]) for s in lines] == [1, 2, 3, 4, 5]  # every sweep (none met the tolerance)
