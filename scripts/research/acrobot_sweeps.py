@@ -215,7 +215,7 @@ def rollouts(policy, seeds, eps, rng):
 
 def sample_states(kind, mseed):
     """A pool of states [4, M] of one kind (seeded by the map seed)."""
-    rng = np.random.default_rng(1000 * mseed + hash(kind) % 997)
+    rng = np.random.default_rng([mseed, ["random", "sign_d2", "uniform", "uniform_v3"].index(kind)])
     if kind == "random":  # 40 random-policy episodes (~20k states)
         return rollouts(lambda s: np.zeros(s.shape[1], int), range(10000 + 100 * mseed, 10040 + 100 * mseed), 1.0, rng)
     if kind == "sign_d2":  # 200 episodes of torque sign(dtheta2) with 30% random actions (~25k states)
@@ -273,7 +273,7 @@ EXPERIMENTS = {
     "som_library_vw58": dict(protos="som:library", **SOM, **VW58),
     "som_v3_vw58_d2_soft": dict(protos="som:v3", **SOM, **VW58, k=None),
     "som_v3_vw610_d3": dict(protos="som:v3", **SOM, **{**VW58, "vw": (6.0, 10.0)}, depth=3, maps=10),
-    "som_v3_vw58_h2_d4": dict(protos="som:v3", **SOM, **{**VW58, "h": 2}, depth=4, maps=5),
+    "som_v3_vw58_h2_d4": dict(protos="som:v3", **SOM, **{**VW58, "h": 2}, depth=4, maps=10),
 }
 
 
@@ -349,6 +349,7 @@ def main():
     p.add_argument("--only", nargs="*", help="experiment names (default: all)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--table", help="print the markdown tables of this raw JSON")
+    p.add_argument("--update", action="store_true", help="keep --out's other experiments and its references")
     a = p.parse_args()
     if a.table:
         return table(a.table)
@@ -359,7 +360,13 @@ def main():
     if bad:
         print(f"--only: unknown experiment {bad[0]!r}; valid: {sorted(EXPERIMENTS)}", file=sys.stderr)
         sys.exit(2)
-    data = {"episodes": a.episodes, "references": references(a.episodes), "experiments": {}}
+    if a.update and Path(a.out).exists():
+        data = json.loads(Path(a.out).read_text())
+        if data["episodes"] != a.episodes:
+            print(f"--episodes: {a.out} has {data['episodes']}, not {a.episodes}", file=sys.stderr)
+            sys.exit(2)
+    else:
+        data = {"episodes": a.episodes, "references": references(a.episodes), "experiments": {}}
     for n in names:
         data["experiments"][n] = run_experiment(n, a.episodes)
         Path(a.out).write_text(json.dumps(data, indent=1))
