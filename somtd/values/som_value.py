@@ -546,7 +546,6 @@ class SomValueMap(SomMapBase):
             if not sparse:
                 self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
             return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
-        h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
         g = self._soft_weights_(d2).mul_(m)  # [A, M, N]
         before = torch.bmm(g, self.v.unsqueeze(-1)).squeeze(-1)  # [A, M]
         # the readout's own weights share the TD error (semi-gradient of (y - V)^2): pulling every
@@ -555,7 +554,8 @@ class SomValueMap(SomMapBase):
         den = g.sum(dim=1).unsqueeze(-1).clamp_min(1.0)  # [A, N, 1]
         dv = self.eta2.view(-1, 1, 1) * torch.bmm(g.transpose(1, 2), err) / den  # [A, N, 1]
         self.v += dv.squeeze(-1)  # [A, N]
-        if not self._sparse_refine(obs, c, mask):
+        if not self._sparse_refine(obs, c, mask):  # the dense eq. 3: only then the [A, M, N] neighbourhood rows
+            h = self._h_rows(c) if every else self._h_rows(c).mul_(m)  # [A, M, N]
             self.w += normalised_update(h, obs, self.w, self.eta)  # [A, N, D]
         return torch.where(mask, target - before, torch.zeros_like(before))  # [A, M]
 
