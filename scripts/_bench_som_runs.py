@@ -112,11 +112,9 @@ class Cfg:
 # runners: each returns (final weights [N, D] numpy, training seconds)
 
 
-def run_somtd(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, per: str = "epoch"):
-    gd2 = S.grid_sq_dists(S.grid_coords(cfg.rows, cfg.cols))  # [N, N]
-    xt = torch.as_tensor(x, dtype=torch.float32).unsqueeze(0)  # [1, M, D]
-    wt = torch.as_tensor(w0, dtype=torch.float32).unsqueeze(0)  # [1, N, D]
-    kw = dict(
+def offline_kwargs(cfg: Cfg, mode: str, per: str, seeds: list[int]) -> dict:
+    """``somtd.som.train_offline``'s schedule and mode keywords for a workload (linear schedules, ``seeds`` [A])."""
+    return dict(
         epochs=cfg.epochs,
         sigma_start=cfg.s0,
         sigma_end=cfg.s1,
@@ -125,8 +123,15 @@ def run_somtd(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, per
         schedule="linear",
         mode=mode,
         per=per,
-        seeds=torch.tensor([seed]),
+        seeds=torch.tensor(seeds),  # [A]
     )
+
+
+def run_somtd(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, per: str = "epoch"):
+    gd2 = S.grid_sq_dists(S.grid_coords(cfg.rows, cfg.cols))  # [N, N]
+    xt = torch.as_tensor(x, dtype=torch.float32).unsqueeze(0)  # [1, M, D]
+    wt = torch.as_tensor(w0, dtype=torch.float32).unsqueeze(0)  # [1, N, D]
+    kw = offline_kwargs(cfg, mode, per, [seed])
     t = time.perf_counter()
     w = S.train_offline(wt, xt, gd2, **kw)
     return w[0].numpy(), time.perf_counter() - t
@@ -152,18 +157,15 @@ def run_minisom(cfg: Cfg, x: np.ndarray, w0: np.ndarray, seed: int, mode: str, p
         m._sigma_decay_function = lambda s, t, T: lin(cfg.s0, cfg.s1, t, T - 1)
         t = time.perf_counter()
         m.train_batch_offline(xd, E)
-    elif per == "epoch":
-        # use_epochs: t = epoch, T = epochs; the order is one shuffle repeated every epoch (MiniSom's choice).
-        m._learning_rate_decay_function = lambda lr, t, T: lin(cfg.e0, cfg.e1, t, T - 1)
-        m._sigma_decay_function = lambda s, t, T: lin(cfg.s0, cfg.s1, t, T - 1)
-        t = time.perf_counter()
-        m.train(xd, E, random_order=True, use_epochs=True)
     else:
-        # per sample: t = iteration, T = epochs * M; the order shuffles the multiset of epochs copies.
+        # the same linear decays over MiniSom's (t, T): per epoch t = epoch, T = epochs, the order one shuffle
+        # repeated every epoch (MiniSom's choice); per sample t = iteration, T = epochs * M, the order a shuffle of
+        # the multiset of epochs copies
         m._learning_rate_decay_function = lambda lr, t, T: lin(cfg.e0, cfg.e1, t, T - 1)
         m._sigma_decay_function = lambda s, t, T: lin(cfg.s0, cfg.s1, t, T - 1)
+        per_epoch = per == "epoch"
         t = time.perf_counter()
-        m.train(xd, E * M, random_order=True, use_epochs=False)
+        m.train(xd, E if per_epoch else E * M, random_order=True, use_epochs=per_epoch)
     return m.get_weights().reshape(cfg.n, -1), time.perf_counter() - t  # [N, D]
 
 

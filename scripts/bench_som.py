@@ -77,6 +77,7 @@ from _bench_som_runs import (  # noqa: E402
     SKIPPED,
     Cfg,
     init_codebook,
+    offline_kwargs,
     qe_te,
     run_torchsom,
     warm_up,
@@ -228,20 +229,7 @@ def population(cfg: Cfg, make_data, n_maps: int, res_a: dict) -> dict[str, float
         (f"somtd online (per-epoch sched.), {n_maps} at once", "online", "epoch"),
     ):
         t = time.perf_counter()
-        w = S.train_offline(
-            w0,
-            x,
-            gd2,
-            epochs=cfg.epochs,
-            sigma_start=cfg.s0,
-            sigma_end=cfg.s1,
-            eta_start=cfg.e0,
-            eta_end=cfg.e1,
-            schedule="linear",
-            mode=mode,
-            per=per,
-            seeds=torch.tensor(seeds),
-        )
+        w = S.train_offline(w0, x, gd2, **offline_kwargs(cfg, mode, per, seeds))
         sec = time.perf_counter() - t
         q = [qe_te(xs[k], w[k].numpy(), cfg.rows, cfg.cols) for k in range(0, n_maps, 8)]
         speeds[label] = total / sec
